@@ -1,0 +1,83 @@
+"""Footprints on the floor plane: the 2D shapes of walls and obstacles, and distances to them.
+
+Used to check scenes, to measure the robot's clearance, and to draw top-down maps.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+import shapely
+import shapely.affinity
+import shapely.geometry as sg
+import trimesh
+
+from scenes.spec import Box, Cylinder, Mesh, Obstacle, Pose2D, SceneSpec, Wall
+
+
+def rectangle(cx: float, cy: float, length: float, width: float, yaw: float) -> sg.Polygon:
+    """A rectangle of `length` along its heading `yaw` and `width` across, centred at (cx, cy)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    hl, hw = length / 2, width / 2
+    corners = [(hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw)]
+    return sg.Polygon([(cx + c * x - s * y, cy + s * x + c * y) for x, y in corners])
+
+
+def wall_footprint(wall: Wall) -> sg.Polygon:
+    (x0, y0), (x1, y1) = wall.start, wall.end
+    yaw = math.atan2(y1 - y0, x1 - x0)
+    return rectangle((x0 + x1) / 2, (y0 + y1) / 2, math.hypot(x1 - x0, y1 - y0), wall.thickness, yaw)
+
+
+@lru_cache(maxsize=64)
+def _mesh_hull_xy(path: str, scale: float) -> tuple[np.ndarray, float, float]:
+    """The file's x-y convex hull (scaled), its lowest z and its height."""
+    mesh = trimesh.load(path, force="mesh")
+    v = np.asarray(mesh.vertices, dtype=np.float64) * scale
+    hull = sg.MultiPoint(v[:, :2]).convex_hull
+    return np.asarray(hull.exterior.coords if hull.geom_type == "Polygon" else hull.buffer(1e-3).exterior.coords), \
+        float(v[:, 2].min()), float(np.ptp(v[:, 2]))
+
+
+def mesh_extent(spec: SceneSpec, mesh: Mesh) -> tuple[float, float]:
+    """Lowest z and height of a mesh obstacle, in metres after scaling."""
+    _, zmin, height = _mesh_hull_xy(str(spec.resolve(mesh)), mesh.scale)
+    return zmin, height
+
+
+def obstacle_footprint(spec: SceneSpec, obstacle: Obstacle) -> sg.Polygon:
+    if isinstance(obstacle, Box):
+        return rectangle(*obstacle.center, obstacle.size[0], obstacle.size[1], obstacle.yaw)
+    if isinstance(obstacle, Cylinder):
+        return sg.Point(obstacle.center).buffer(obstacle.radius, quad_segs=16)
+    if isinstance(obstacle, Mesh):
+        hull, _, _ = _mesh_hull_xy(str(spec.resolve(obstacle)), obstacle.scale)
+        poly = shapely.affinity.rotate(sg.Polygon(hull), obstacle.yaw, origin=(0, 0), use_radians=True)
+        return shapely.affinity.translate(poly, *obstacle.center)
+    raise TypeError(f"unknown obstacle {obstacle!r}")
+
+
+def footprints(spec: SceneSpec) -> list[sg.Polygon]:
+    """Every wall's and obstacle's footprint, walls first."""
+    return [wall_footprint(w) for w in spec.walls] + [obstacle_footprint(spec, o) for o in spec.obstacles]
+
+
+def robot_footprint(pose: Pose2D, length: float, width: float) -> sg.Polygon:
+    return rectangle(pose.x, pose.y, length, width, pose.yaw)
+
+
+class ClearanceMap:
+    """Distance from a robot footprint to the nearest wall or obstacle, in one C call per query."""
+
+    def __init__(self, spec: SceneSpec):
+        shapes = footprints(spec)
+        self._all = shapely.union_all(shapes) if shapes else sg.GeometryCollection()
+        shapely.prepare(self._all)
+
+    def distance(self, footprint: sg.Polygon) -> float:
+        """0 when touching or overlapping; inf in an empty scene."""
+        if self._all.is_empty:
+            return math.inf
+        return float(self._all.distance(footprint))
