@@ -1,0 +1,175 @@
+"""TrackedNav-v0: collision-free navigation from 4 stacked depth frames, as in the LND3QN paper.
+
+Observation: float32 array (4, 128, 160), depth in metres along the optical axis, clipped to
+[0, max_depth]; 0 means invalid (no return, or closer than min_depth). Index 3 is the newest frame.
+Actions: Discrete(7) from twin.actions (two set v, five set w). Reward: the paper's
+c1 * v^2 * cos(c2 * v * w) - c3 per step, -10 on collision, which also ends the episode.
+Episodes are truncated after max_steps; an episode that reaches it without collision is a success.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from scenes.catalog import resolve_scene
+from scenes.spec import Pose2D, SceneSpec
+from twin.actions import ActionTable
+from twin.preprocess import preprocess_depth
+from twin.sim import SimConfig, TwinSim
+from twin.view import TopDownPainter, colorize_depth, side_by_side
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """The paper's reward, r = c1 * v^2 * cos(c2 * v * w) - c3, and the collision penalty."""
+
+    c1: float = 3.0
+    """Speed gain."""
+    c2: float = 3.0
+    """Turning penalty inside the cosine."""
+    c3: float = 0.1
+    """Per-step cost."""
+    collision: float = -10.0
+    """Reward on the colliding step (the episode ends)."""
+
+    def step_reward(self, v: float, w: float) -> float:
+        return float(self.c1 * v * v * np.cos(self.c2 * v * w) - self.c3)
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything TrackedNav-v0 can be set up with."""
+
+    max_steps: int = 500
+    """Truncate after this many steps; reaching it without collision is a success."""
+    frame_stack: int = 4
+    """How many consecutive depth frames make an observation."""
+    actions: ActionTable = field(default_factory=ActionTable)
+    """Discrete action table."""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """Reward terms."""
+    sim: SimConfig = field(default_factory=SimConfig)
+    """Physics, drive and camera."""
+    start_jitter_xy: float = 0.0
+    """Uniform jitter of the start position per episode (m); 0 = always the spec's start."""
+    start_jitter_yaw: float = 0.0
+    """Uniform jitter of the start heading per episode (rad)."""
+    min_start_clearance: float = 0.15
+    """A jittered start closer than this to an obstacle is redrawn (m)."""
+
+
+class TrackedNavEnv(gym.Env):
+    """The tracked robot in one scene; see the module docstring for spaces and reward."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
+
+    def __init__(self, scene: str | SceneSpec = "env1_open", config: EnvConfig | None = None,
+                 render_mode: str | None = None):
+        self.config = config or EnvConfig()
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.scene_spec = scene if isinstance(scene, SceneSpec) else resolve_scene(scene)
+        self.config = replace(self.config, sim=replace(self.config.sim, policy_view=True))
+        self.sim = TwinSim(self.scene_spec, self.config.sim)
+        cam = self.config.sim.camera
+        h, w = cam.policy_intrinsics().height, cam.policy_intrinsics().width
+        self.max_depth = cam.max_depth
+        self.observation_space = gym.spaces.Box(0.0, self.max_depth, (self.config.frame_stack, h, w), np.float32)
+        self.action_space = gym.spaces.Discrete(len(self.config.actions))
+        self._frames: deque[np.ndarray] = deque(maxlen=self.config.frame_stack)
+        self._painter: TopDownPainter | None = None
+        self._path: list[tuple[float, float]] = []
+        self._v = self._w = 0.0
+        self._steps = 0
+        self._last_info: dict[str, Any] = {}
+
+    # --- gymnasium API --------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        start = self._draw_start()
+        self.sim.reset(start)
+        self._v, self._w = self.config.actions.initial_v, self.config.actions.initial_w
+        self._steps = 0
+        frame = self._observe()
+        self._frames.clear()
+        for _ in range(self.config.frame_stack):
+            self._frames.append(frame)
+        pose = self.sim.robot.pose()
+        self._path = [(pose.x, pose.y)]
+        info = self._info(pose, collided=False, hit="", success=False)
+        info["start"] = (start.x, start.y, start.yaw)
+        return self._stack(), info
+
+    def step(self, action):
+        if not self.action_space.contains(action):
+            raise ValueError(f"action must be an int in [0, {self.action_space.n}), got {action!r}")
+        self._v, self._w = self.config.actions.apply(int(action), self._v, self._w)
+        outcome = self.sim.step(self._v, self._w)
+        self._steps += 1
+        self._frames.append(self._observe())
+        self._path.append((outcome.pose.x, outcome.pose.y))
+        terminated = outcome.collided
+        truncated = not terminated and self._steps >= self.config.max_steps
+        reward = self.config.reward.collision if terminated else self.config.reward.step_reward(self._v, self._w)
+        info = self._info(outcome.pose, outcome.collided, outcome.collided_with, success=truncated)
+        info["distance"] = outcome.distance
+        return self._stack(), reward, terminated, truncated, info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        if self._painter is None:
+            g = self.sim.robot.geometry
+            hfov = np.radians(self.config.sim.camera.native.fov_deg[0])
+            self._painter = TopDownPainter(self.scene_spec, (g.length, g.width), hfov)
+        info = self._last_info
+        pose = Pose2D(*info["pose"])
+        depth = colorize_depth(self._frames[-1], self.max_depth)
+        top = self._painter.draw(pose, np.asarray(self._path), info["collision"], self.sim.robot.head[0])
+        caption = (f"{self.scene_spec.name}  step {self._steps}  v={self._v:.2f} m/s  w={self._w:+.2f} rad/s  "
+                   f"clearance {info['closest_obstacle_distance']:.2f} m" + ("  COLLISION" if info["collision"]
+                                                                               else ""))
+        return side_by_side(depth, top, caption)
+
+    def close(self):
+        self.sim.close()
+
+    # --- helpers --------------------------------------------------------------------------------
+    def _observe(self) -> np.ndarray:
+        self.sim.render()
+        return preprocess_depth(self.sim.depth("policy"), self.max_depth)
+
+    def _stack(self) -> np.ndarray:
+        return np.stack(self._frames, axis=0)
+
+    def _draw_start(self) -> Pose2D:
+        base = self.scene_spec.robot_start
+        cfg = self.config
+        if cfg.start_jitter_xy <= 0 and cfg.start_jitter_yaw <= 0:
+            return base
+        for _ in range(100):
+            dx, dy = self.np_random.uniform(-cfg.start_jitter_xy, cfg.start_jitter_xy, 2)
+            dyaw = self.np_random.uniform(-cfg.start_jitter_yaw, cfg.start_jitter_yaw)
+            pose = Pose2D(base.x + float(dx), base.y + float(dy), base.yaw + float(dyaw))
+            if self.sim.clearance_distance(pose) >= cfg.min_start_clearance:
+                return pose
+        return base
+
+    def _info(self, pose: Pose2D, collided: bool, hit: str, success: bool) -> dict[str, Any]:
+        info = {
+            "pose": (pose.x, pose.y, pose.yaw),
+            "collision": collided,
+            "collided_with": hit,
+            "closest_obstacle_distance": self.sim.clearance_distance(pose),
+            "success": success,
+            "command": (self._v, self._w),
+            "step": self._steps,
+        }
+        self._last_info = info
+        return info

@@ -1,0 +1,160 @@
+"""The tracked robot in a SAPIEN scene: URDF loading, base pose and velocity, pan/tilt, wheel spin, contacts."""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from scenes.spec import Pose2D
+from twin.track_drive import TrackDriveConfig, body_twist, track_speeds
+
+OPTICAL_FRAME = "camera_depth_optical_frame"
+
+
+def default_urdf() -> Path:
+    return Path(str(resources.files("assets.urdf"))) / "tracked_robot.urdf"
+
+
+@dataclass(frozen=True)
+class RobotGeometry:
+    """Facts read from the URDF, so that one file defines the robot."""
+
+    gauge: float
+    """Distance between the track centre lines (m)."""
+    length: float
+    """Footprint length along x (m)."""
+    width: float
+    """Footprint width along y, tracks included (m)."""
+    sprocket_radius: float
+    """Drive sprocket pitch radius (m): belt speed / radius = sprocket rate."""
+    road_wheel_radius: float
+    """Road wheel radius (m)."""
+    pan_limits: tuple[float, float]
+    """Pan joint limits (rad)."""
+    tilt_limits: tuple[float, float]
+    """Tilt joint limits (rad); positive tilts the camera down."""
+
+
+@lru_cache(maxsize=4)
+def read_geometry(urdf: str) -> RobotGeometry:
+    root = ET.parse(urdf).getroot()
+    joints = {j.get("name"): j for j in root.iter("joint")}
+    links = {link.get("name"): link for link in root.iter("link")}
+
+    def origin(joint: str) -> list[float]:
+        return [float(v) for v in joints[joint].find("origin").get("xyz").split()]
+
+    def limits(joint: str) -> tuple[float, float]:
+        lim = joints[joint].find("limit")
+        return float(lim.get("lower")), float(lim.get("upper"))
+
+    box = [float(v) for v in links["left_track"].find("collision/geometry/box").get("size").split()]
+    gauge = origin("left_track_joint")[1] - origin("right_track_joint")[1]
+    sprocket_r = origin("left_sprocket_joint")[2]
+    road_r = float(links["left_road_wheel_1"].find("visual/geometry/cylinder").get("radius"))
+    return RobotGeometry(gauge=gauge, length=box[0], width=gauge + box[1], sprocket_radius=sprocket_r,
+                         road_wheel_radius=road_r, pan_limits=limits("pan_joint"), tilt_limits=limits("tilt_joint"))
+
+
+def planar_quat(yaw: float) -> list[float]:
+    """SAPIEN quaternion (w, x, y, z) for a rotation about z."""
+    return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+
+
+class TrackedRobot:
+    """The URDF as a floating SAPIEN articulation driven by setting the base twist every physics substep.
+
+    Gravity is off and the floor is visual only: the tracks' ground contact is modelled by the track
+    drive's kinematics, and PhysX is used for what it does well, contacts with everything else.
+    """
+
+    def __init__(self, scene, drive: TrackDriveConfig | None = None, urdf: Path | None = None):
+        import sapien
+
+        self._sapien = sapien
+        self.urdf = urdf or default_urdf()
+        self.geometry = read_geometry(str(self.urdf))
+        self.drive = drive or TrackDriveConfig(gauge=self.geometry.gauge)
+        loader = scene.create_urdf_loader()
+        loader.fix_root_link = False
+        self.articulation = loader.load(str(self.urdf))
+        self.links = {link.name: link for link in self.articulation.links}
+        for link in self.articulation.links:
+            link.disable_gravity = True
+        names = [j.name for j in self.articulation.active_joints]
+        self._pan, self._tilt = names.index("pan_joint"), names.index("tilt_joint")
+        self._left_wheels = [i for i, n in enumerate(names) if n.startswith("left_")]
+        self._right_wheels = [i for i, n in enumerate(names) if n.startswith("right_")]
+        self._wheel_radius = np.array([self._radius(names[i]) for i in range(len(names))])
+        self._qpos = np.zeros(len(names), dtype=np.float32)
+        self.link_entities = {link.entity for link in self.articulation.links}
+        self.entity_ids = {e.per_scene_id for e in self.link_entities}
+        self.twist = (0.0, 0.0)  # the body (v, w) the tracks currently produce
+        self.belt = (0.0, 0.0)
+
+    def _radius(self, joint: str) -> float:
+        big = "sprocket" in joint or "idler" in joint
+        return self.geometry.sprocket_radius if big else self.geometry.road_wheel_radius
+
+    # --- pose -----------------------------------------------------------------------------------
+    def set_pose(self, pose: Pose2D) -> None:
+        """Places the base and zeroes every joint, so an episode never inherits the last one's state."""
+        self._qpos[:] = 0.0
+        self.articulation.set_qpos(self._qpos)
+        self.articulation.set_qvel(self._qpos)
+        self.articulation.set_root_pose(self._sapien.Pose([pose.x, pose.y, 0.0], planar_quat(pose.yaw)))
+        self.articulation.set_root_linear_velocity([0.0, 0.0, 0.0])
+        self.articulation.set_root_angular_velocity([0.0, 0.0, 0.0])
+        self.twist = (0.0, 0.0)
+
+    def pose(self) -> Pose2D:
+        p = self.articulation.get_root_pose()
+        w, x, y, z = p.q
+        return Pose2D(float(p.p[0]), float(p.p[1]), math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+
+    def keep_planar(self) -> None:
+        """Contacts can nudge the free base out of the floor plane; put it back (z = 0, level)."""
+        pose = self.pose()
+        self.articulation.set_root_pose(self._sapien.Pose([pose.x, pose.y, 0.0], planar_quat(pose.yaw)))
+
+    # --- head -----------------------------------------------------------------------------------
+    def set_head(self, pan: float, tilt: float) -> tuple[float, float]:
+        """Sets pan/tilt, clamped to the URDF limits; returns what was applied."""
+        pan = float(np.clip(pan, *self.geometry.pan_limits))
+        tilt = float(np.clip(tilt, *self.geometry.tilt_limits))
+        self._qpos[self._pan], self._qpos[self._tilt] = pan, tilt
+        self.articulation.set_qpos(self._qpos)
+        return pan, tilt
+
+    @property
+    def head(self) -> tuple[float, float]:
+        return float(self._qpos[self._pan]), float(self._qpos[self._tilt])
+
+    # --- drive ----------------------------------------------------------------------------------
+    def command(self, v: float, w: float) -> None:
+        """Sets the commanded twist; the belt speeds and the resulting body twist follow the drive model."""
+        self.belt = track_speeds(v, w, self.drive)
+        self.twist = body_twist(*self.belt, self.drive)
+
+    def apply_twist(self, yaw: float) -> None:
+        """Called every physics substep: the body-frame twist expressed in the world at heading yaw."""
+        v, w = self.twist
+        self.articulation.set_root_linear_velocity([v * math.cos(yaw), v * math.sin(yaw), 0.0])
+        self.articulation.set_root_angular_velocity([0.0, 0.0, w])
+
+    def spin_wheels(self, dt: float) -> None:
+        """Advances the wheel joints by the belt travel over dt (visual only), keeping pan/tilt."""
+        left, right = self.belt
+        for idx, speed in ((self._left_wheels, left), (self._right_wheels, right)):
+            self._qpos[idx] = (self._qpos[idx] + speed * dt / self._wheel_radius[idx]) % (2 * math.pi)
+        self.articulation.set_qpos(self._qpos)
+        self.articulation.set_qvel(np.zeros_like(self._qpos))
+
+    def link_pose(self, name: str):
+        return self.links[name].entity_pose

@@ -1,0 +1,108 @@
+"""Builds a SAPIEN scene from a SceneSpec: floor, walls, boxes, cylinders, meshes, lights and the robot."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from scenes.geometry import mesh_extent
+from scenes.spec import Box, Cylinder, Mesh, SceneSpec, Wall
+from twin.rendering import new_scene
+from twin.robot import TrackedRobot, planar_quat
+from twin.track_drive import TrackDriveConfig
+
+# SAPIEN cylinders lie along x; this turns them upright.
+UPRIGHT = (math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0)
+
+
+@dataclass
+class BuiltWorld:
+    """What the builder made: the scene, the robot, and a name for every obstacle entity id."""
+
+    spec: SceneSpec
+    scene: object
+    robot: TrackedRobot
+    names: dict[int, str]
+    """SAPIEN entity id -> 'walls[3]', 'obstacles[0]' (the SceneSpec path), for contacts and masks."""
+
+    def close(self) -> None:
+        """Releases the scene's PhysX and render resources now rather than at garbage collection."""
+        for entity in list(self.scene.entities):
+            self.scene.remove_entity(entity)
+        self.scene = None
+
+
+def _material(rgb):
+    import sapien
+
+    return sapien.render.RenderMaterial(base_color=[*rgb, 1.0], roughness=0.8)
+
+
+def _add_wall(scene, wall: Wall, name: str):
+    import sapien
+
+    (x0, y0), (x1, y1) = wall.start, wall.end
+    half = [math.hypot(x1 - x0, y1 - y0) / 2, wall.thickness / 2, wall.height / 2]
+    b = scene.create_actor_builder()
+    b.add_box_collision(half_size=half)
+    b.add_box_visual(half_size=half, material=_material(wall.color))
+    actor = b.build_static(name=name)
+    actor.set_pose(sapien.Pose([(x0 + x1) / 2, (y0 + y1) / 2, wall.height / 2],
+                               planar_quat(math.atan2(y1 - y0, x1 - x0))))
+    return actor
+
+
+def _add_obstacle(scene, spec: SceneSpec, obstacle, name: str):
+    import sapien
+
+    b = scene.create_actor_builder()
+    material = _material(obstacle.color)
+    if isinstance(obstacle, Box):
+        half = [s / 2 for s in obstacle.size]
+        b.add_box_collision(half_size=half)
+        b.add_box_visual(half_size=half, material=material)
+        z, yaw = obstacle.size[2] / 2, obstacle.yaw
+    elif isinstance(obstacle, Cylinder):
+        upright = sapien.Pose([0, 0, 0], list(UPRIGHT))
+        b.add_cylinder_collision(pose=upright, radius=obstacle.radius, half_length=obstacle.height / 2)
+        b.add_cylinder_visual(pose=upright, radius=obstacle.radius, half_length=obstacle.height / 2,
+                              material=material)
+        z, yaw = obstacle.height / 2, 0.0
+    elif isinstance(obstacle, Mesh):
+        path, scale = str(spec.resolve(obstacle)), [obstacle.scale] * 3
+        b.add_nonconvex_collision_from_file(path, scale=scale)
+        b.add_visual_from_file(path, scale=scale, material=material)
+        z, yaw = -mesh_extent(spec, obstacle)[0], obstacle.yaw
+    else:
+        raise TypeError(f"unknown obstacle {obstacle!r}")
+    actor = b.build_static(name=name)
+    actor.set_pose(sapien.Pose([obstacle.center[0], obstacle.center[1], z], planar_quat(yaw)))
+    return actor
+
+
+def build_world(spec: SceneSpec, physics_hz: float = 100.0, drive: TrackDriveConfig | None = None) -> BuiltWorld:
+    """A ready scene with the robot at spec.robot_start."""
+    import sapien
+
+    scene = new_scene(1.0 / physics_hz)
+    scene.set_ambient_light([0.35, 0.35, 0.35])
+    scene.add_directional_light([0.3, 0.5, -1.0], [0.9, 0.9, 0.85])
+    scene.add_point_light([0.0, 0.0, 2.5], [2.0, 2.0, 2.0])
+
+    # The floor is visual only: the track model handles ground contact (see TrackedRobot).
+    b = scene.create_actor_builder()
+    sx, sy = spec.floor.size
+    b.add_box_visual(half_size=[sx / 2, sy / 2, 0.005], material=_material(spec.floor.color))
+    floor = b.build_static(name="floor")
+    floor.set_pose(sapien.Pose([0, 0, -0.005]))
+
+    names = {floor.per_scene_id: "floor"}
+    for i, wall in enumerate(spec.walls):
+        names[_add_wall(scene, wall, f"walls[{i}]").per_scene_id] = f"walls[{i}]"
+    for i, obstacle in enumerate(spec.obstacles):
+        names[_add_obstacle(scene, spec, obstacle, f"obstacles[{i}]").per_scene_id] = f"obstacles[{i}]"
+    robot = TrackedRobot(scene, drive)
+    robot.set_pose(spec.robot_start)
+    for entity_id in robot.entity_ids:
+        names[entity_id] = "robot"
+    return BuiltWorld(spec=spec, scene=scene, robot=robot, names=names)
