@@ -1,0 +1,70 @@
+"""`twin drive`, `twin demo` and `twin check`: drive the simulated robot and watch its depth camera."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from twin.drive import POLICIES, drive
+
+DEMO_SCENE = "env1_open"
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    d = sub.add_parser(
+        "drive", help="drive the robot through a scene; write a video and PNG frames",
+        description="Drive the tracked robot through a scene with a scripted or random policy. Writes "
+                    "OUT/drive.mp4 (or .gif): the depth camera beside a top-down view; OUT/frames/depth_NNNN.png "
+                    "(uint16 millimetres, 128x160) and view_NNNN.png; OUT/summary.json.")
+    d.add_argument("scene", help="built-in scene name (see `twin scenes list`) or a SceneSpec YAML file")
+    _drive_options(d, steps=150, out="out/drive")
+    d.set_defaults(func=cmd_drive)
+
+    demo = sub.add_parser("demo", help=f"a short drive through {DEMO_SCENE} (the README's main job)",
+                          description=f"Check the renderer, then drive {DEMO_SCENE} for a short while and "
+                                      "write the video and frames.")
+    _drive_options(demo, steps=60, out="out/demo")
+    demo.set_defaults(func=cmd_demo, scene=DEMO_SCENE)
+
+    chk = sub.add_parser("check", help="check that SAPIEN can render here (Vulkan device)",
+                         description="Create a SAPIEN scene and print the render device; explains what "
+                                     "to install when there is none.")
+    chk.set_defaults(func=cmd_check)
+
+
+def _drive_options(p: argparse.ArgumentParser, steps: int, out: str) -> None:
+    p.add_argument("--steps", type=int, default=steps, help=f"control steps at 5 Hz (default {steps})")
+    p.add_argument("--policy", choices=POLICIES, default="wander",
+                   help="wander: reactive, turns away from close depth (default); random: uniform actions")
+    p.add_argument("--seed", type=int, default=0, help="seed for the episode and the random policy (default 0)")
+    p.add_argument("--out", type=Path, default=Path(out), help=f"output folder (default {out})")
+    p.add_argument("--format", choices=("mp4", "gif"), default="mp4", help="video format (default mp4)")
+    p.add_argument("--png-every", type=int, default=1, metavar="K",
+                   help="write PNG frames every K steps; 0 = none (default 1)")
+
+
+def cmd_drive(args: argparse.Namespace) -> int:
+    if args.steps < 1:
+        raise SystemExit("twin: --steps must be >= 1")
+    result = drive(args.scene, args.out, steps=args.steps, policy=args.policy, seed=args.seed,
+                   video_format=args.format, png_every=args.png_every)
+    print(json.dumps(result.as_dict(), indent=2))
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    print(f"render device: {_device()}")
+    return cmd_drive(args)
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    print(f"render device OK: {_device()}")
+    return 0
+
+
+def _device() -> str:
+    from twin.rendering import check_render_device
+
+    summary = check_render_device().strip()
+    return summary.splitlines()[0] if summary else "unknown"

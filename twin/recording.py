@@ -1,0 +1,59 @@
+"""Writes videos (MP4 or GIF) and PNG frames; each file appears complete or not at all."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+from PIL import Image
+
+
+class VideoWriter:
+    """Collects RGB frames and writes an MP4 (OpenCV) or GIF (Pillow) on close, atomically."""
+
+    def __init__(self, path: Path, fps: float):
+        self.path, self.fps = Path(path), fps
+        if self.path.suffix.lower() not in (".mp4", ".gif"):
+            raise ValueError(f"{self.path}: video must end in .mp4 or .gif")
+        self._tmp = self.path.with_name(f".{self.path.stem}.tmp{self.path.suffix}")
+        self._frames: list[np.ndarray] = []
+        self._mp4 = None
+
+    def add(self, rgb: np.ndarray) -> None:
+        if self.path.suffix.lower() == ".gif":
+            self._frames.append(rgb)
+            return
+        if self._mp4 is None:
+            h, w = rgb.shape[:2]
+            self._mp4 = cv2.VideoWriter(str(self._tmp), cv2.VideoWriter_fourcc(*"mp4v"), self.fps, (w, h))
+            if not self._mp4.isOpened():
+                raise RuntimeError(f"{self.path}: OpenCV cannot write MP4 here; use a .gif path instead")
+        self._mp4.write(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+
+    def close(self) -> Path:
+        if self._mp4 is not None:
+            self._mp4.release()
+        elif self._frames:
+            images = [Image.fromarray(f) for f in self._frames]
+            images[0].save(self._tmp, format="GIF", save_all=True, append_images=images[1:],
+                           duration=int(1000 / self.fps), loop=0, optimize=False)
+        else:
+            return self.path
+        self._tmp.replace(self.path)
+        return self.path
+
+
+def write_png(path: Path, image: np.ndarray) -> None:
+    """RGB uint8 or single-channel uint16 (e.g. depth in millimetres) PNG, written atomically."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp.png")
+    data = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if image.ndim == 3 else image
+    if not cv2.imwrite(str(tmp), data):
+        raise OSError(f"{path}: could not write PNG")
+    tmp.replace(path)
+
+
+def depth_to_mm(depth_m: np.ndarray) -> np.ndarray:
+    """Metres (0 = invalid) to uint16 millimetres, the RealSense / REP 118 16UC1 convention."""
+    return np.clip(np.round(depth_m * 1000.0), 0, 65535).astype(np.uint16)
