@@ -32,7 +32,7 @@ class MapView:
         sx, sy = spec.floor.size
         scale = (size_px - 1) / (max(sx, sy) + 2 * margin_m)
         return cls(-sx / 2 - margin_m, sy / 2 + margin_m, scale,
-                   int(round((sx + 2 * margin_m) * scale)) + 1, int(round((sy + 2 * margin_m) * scale)) + 1)
+                   round((sx + 2 * margin_m) * scale) + 1, round((sy + 2 * margin_m) * scale) + 1)
 
     def to_px(self, xy: np.ndarray) -> np.ndarray:
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
@@ -40,7 +40,7 @@ class MapView:
 
 
 def bgr(rgb: tuple[float, float, float]) -> tuple[int, int, int]:
-    r, g, b = (int(round(255 * min(max(c, 0.0), 1.0))) for c in rgb)
+    r, g, b = (round(255 * min(max(c, 0.0), 1.0)) for c in rgb)
     return b, g, r
 
 

@@ -18,7 +18,7 @@ install_system_packages() {
   if [ -z "$have" ] || ! version_ge "$have" "$MIN_MESA"; then need+=(mesa); fi
   dpkg-query -W -f='${Status}' libusb-1.0-0 2>/dev/null | grep -q 'ok installed' || need+=(libusb)
   dpkg-query -W -f='${Status}' libvulkan1 2>/dev/null | grep -q 'ok installed' || need+=(mesa)
-  dpkg-query -W -f='${Status}' python3-venv 2>/dev/null | grep -q 'ok installed' || python3 -m venv --help >/dev/null 2>&1 || need+=(venv)
+  command -v python3 >/dev/null && python3 -c 'import ensurepip, venv' 2>/dev/null || need+=(python)
   if [ ${#need[@]} -eq 0 ]; then log "system packages present (mesa-vulkan-drivers $have)"; return; fi
   command -v apt-get >/dev/null || { echo "setup: need apt-get (Debian 12/13) to install Mesa >= $MIN_MESA lavapipe and libusb" >&2; exit 1; }
   local debian; debian=$(cut -d. -f1 /etc/debian_version 2>/dev/null || echo unknown)
@@ -34,7 +34,9 @@ install_system_packages() {
   log "installing system packages: ${need[*]}"
   as_root apt-get update -qq
   as_root apt-get install -y -qq --no-install-recommends "${target[@]}" mesa-vulkan-drivers libvulkan1
-  as_root apt-get install -y -qq --no-install-recommends libusb-1.0-0 python3-venv ca-certificates
+  as_root apt-get install -y -qq --no-install-recommends libusb-1.0-0 ca-certificates
+  command -v python3 >/dev/null && python3 -c 'import ensurepip, venv' 2>/dev/null ||
+    as_root apt-get install -y -qq --no-install-recommends python3 python3-venv python3-dev
   have=$(mesa_version)
   version_ge "$have" "$MIN_MESA" || { echo "setup: mesa-vulkan-drivers $have < $MIN_MESA; SAPIEN cannot render on lavapipe" >&2; exit 1; }
 }

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 import scenes.commands
 import twin.commands
 from scenes.spec import SceneSpecError
-from twin.rendering import RenderDeviceUnavailable
+from twin.rendering import NoRenderDeviceError
 
 COMMAND_MODULES = (twin.commands, scenes.commands)
 
@@ -33,7 +33,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SceneSpecError as e:
         print(f"twin: invalid scene: {e}", file=sys.stderr)
         return 2
-    except RenderDeviceUnavailable as e:
+    except NoRenderDeviceError as e:
         print(f"twin: {e}", file=sys.stderr)
         return 3
     except (ValueError, OSError) as e:

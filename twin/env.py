@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -66,7 +66,7 @@ class EnvConfig:
 class TrackedNavEnv(gym.Env):
     """The tracked robot in one scene; see the module docstring for spaces and reward."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 5}
 
     def __init__(self, scene: str | SceneSpec = "env1_open", config: EnvConfig | None = None,
                  render_mode: str | None = None):

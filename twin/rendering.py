@@ -21,11 +21,11 @@ DEPTH_SHADER = "minimal"
 COLOR_SHADER = "default"
 
 
-class RenderDeviceUnavailable(RuntimeError):
+class NoRenderDeviceError(RuntimeError):
     """No Vulkan device SAPIEN can render with; the message says what to install."""
 
-    def __init__(self, detail: str = ""):
-        super().__init__(INSTALL_HINT + (f"\n(SAPIEN said: {detail})" if detail else ""))
+    def __init__(self) -> None:
+        super().__init__(INSTALL_HINT)
 
 
 def prepare_headless() -> None:
@@ -37,7 +37,7 @@ def prepare_headless() -> None:
 
 
 def new_scene(timestep: float):
-    """A fresh sapien.Scene; raises RenderDeviceUnavailable instead of SAPIEN's bare RuntimeError."""
+    """A fresh sapien.Scene; raises NoRenderDeviceError instead of SAPIEN's bare RuntimeError."""
     prepare_headless()
     import sapien
 
@@ -46,7 +46,7 @@ def new_scene(timestep: float):
         scene = sapien.Scene()
     except RuntimeError as e:
         if "render" in str(e).lower() or "vulkan" in str(e).lower():
-            raise RenderDeviceUnavailable(str(e)) from None
+            raise NoRenderDeviceError() from None
         raise
     scene.set_timestep(timestep)
     return scene

@@ -21,7 +21,7 @@ def colorize_depth(depth: np.ndarray, max_depth: float = 10.0, height: int = PAN
     img = cv2.applyColorMap((255 * (1 - d)).astype(np.uint8), cv2.COLORMAP_TURBO)
     img[depth <= 0] = 0
     img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
-    width = int(round(depth.shape[1] * height / depth.shape[0]))
+    width = round(depth.shape[1] * height / depth.shape[0])
     return cv2.resize(img, (width, height), interpolation=cv2.INTER_NEAREST)
 
 
