@@ -308,8 +308,10 @@ def spec_to_dict(spec: SceneSpec) -> dict[str, Any]:
 
 
 def dump_spec(spec: SceneSpec) -> str:
-    """Deterministic YAML text for a spec (same spec, same bytes)."""
-    return yaml.safe_dump(spec_to_dict(spec), sort_keys=False, default_flow_style=None, width=100)
+    """Deterministic YAML text for a spec (same spec, same bytes); re-parsing first makes the numbers
+    canonical (an int given for a float field is written as a float) and validates the spec."""
+    canonical = spec_from_dict(spec_to_dict(spec), f"<spec {spec.name}>")
+    return yaml.safe_dump(spec_to_dict(canonical), sort_keys=False, default_flow_style=None, width=100)
 
 
 def save_spec(spec: SceneSpec, path: str | Path) -> None:

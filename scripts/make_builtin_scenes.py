@@ -53,7 +53,7 @@ def env2_office() -> SceneSpec:
     """A 20 x 14 m floor: a 1.4 m corridor with offices on one side and a large open-plan area."""
     walls = list(perimeter(20, 14))
     # Corridor along x between y = 2.0 and y = 3.4; offices above it, open plan below.
-    for i, x0 in enumerate(range(-10, 10, 4)):
+    for i, x0 in enumerate(float(x) for x in range(-10, 10, 4)):
         walls += wall_with_door((x0, 3.4), (x0 + 4, 3.4), door_at=0.3 if i % 2 else 0.7)
         if x0 > -10:
             walls.append(Wall(start=(x0, 3.4), end=(x0, 7.0), thickness=0.12))

@@ -46,7 +46,7 @@ def cyl_inertia_z(m: float, r: float, h: float) -> tuple[float, float, float]:
 
 
 def fmt(*v: float) -> str:
-    return " ".join(f"{x:.6g}" for x in v)
+    return " ".join(f"{x:.10g}" for x in v)
 
 
 @dataclass

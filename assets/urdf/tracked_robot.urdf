@@ -24,19 +24,19 @@
   </link>
   <link name="left_idler">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.35"/><inertia ixx="0.000299141" ixy="0" ixz="0" iyy="0.0004375" iyz="0" izz="0.000299141"/></inertial>
-    <visual><origin xyz="0 0 0" rpy="1.5708 0 0"/><geometry><cylinder radius="0.05" length="0.0525"/></geometry><material name="metal"/></visual>
+    <visual><origin xyz="0 0 0" rpy="1.570796327 0 0"/><geometry><cylinder radius="0.05" length="0.0525"/></geometry><material name="metal"/></visual>
   </link>
   <link name="left_road_wheel_1">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.15"/><inertia ixx="8.03906e-05" ixy="0" ixz="0" iyy="9.1875e-05" iyz="0" izz="8.03906e-05"/></inertial>
-    <visual><origin xyz="0 0 0" rpy="1.5708 0 0"/><geometry><cylinder radius="0.035" length="0.0525"/></geometry><material name="metal"/></visual>
+    <visual><origin xyz="0 0 0" rpy="1.570796327 0 0"/><geometry><cylinder radius="0.035" length="0.0525"/></geometry><material name="metal"/></visual>
   </link>
   <link name="left_road_wheel_2">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.15"/><inertia ixx="8.03906e-05" ixy="0" ixz="0" iyy="9.1875e-05" iyz="0" izz="8.03906e-05"/></inertial>
-    <visual><origin xyz="0 0 0" rpy="1.5708 0 0"/><geometry><cylinder radius="0.035" length="0.0525"/></geometry><material name="metal"/></visual>
+    <visual><origin xyz="0 0 0" rpy="1.570796327 0 0"/><geometry><cylinder radius="0.035" length="0.0525"/></geometry><material name="metal"/></visual>
   </link>
   <link name="left_road_wheel_3">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.15"/><inertia ixx="8.03906e-05" ixy="0" ixz="0" iyy="9.1875e-05" iyz="0" izz="8.03906e-05"/></inertial>
-    <visual><origin xyz="0 0 0" rpy="1.5708 0 0"/><geometry><cylinder radius="0.035" length="0.0525"/></geometry><material name="metal"/></visual>
+    <visual><origin xyz="0 0 0" rpy="1.570796327 0 0"/><geometry><cylinder radius="0.035" length="0.0525"/></geometry><material name="metal"/></visual>
   </link>
   <link name="right_track">
     <inertial><origin xyz="0 0 0.06" rpy="0 0 0"/><mass value="1.6"/><inertia ixx="0.00267" ixy="0" ixz="0" iyy="0.0265733" iyz="0" izz="0.0254033"/></inertial>
@@ -49,19 +49,19 @@
   </link>
   <link name="right_idler">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.35"/><inertia ixx="0.000299141" ixy="0" ixz="0" iyy="0.0004375" iyz="0" izz="0.000299141"/></inertial>
-    <visual><origin xyz="0 0 0" rpy="1.5708 0 0"/><geometry><cylinder radius="0.05" length="0.0525"/></geometry><material name="metal"/></visual>
+    <visual><origin xyz="0 0 0" rpy="1.570796327 0 0"/><geometry><cylinder radius="0.05" length="0.0525"/></geometry><material name="metal"/></visual>
   </link>
   <link name="right_road_wheel_1">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.15"/><inertia ixx="8.03906e-05" ixy="0" ixz="0" iyy="9.1875e-05" iyz="0" izz="8.03906e-05"/></inertial>
-    <visual><origin xyz="0 0 0" rpy="1.5708 0 0"/><geometry><cylinder radius="0.035" length="0.0525"/></geometry><material name="metal"/></visual>
+    <visual><origin xyz="0 0 0" rpy="1.570796327 0 0"/><geometry><cylinder radius="0.035" length="0.0525"/></geometry><material name="metal"/></visual>
   </link>
   <link name="right_road_wheel_2">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.15"/><inertia ixx="8.03906e-05" ixy="0" ixz="0" iyy="9.1875e-05" iyz="0" izz="8.03906e-05"/></inertial>
-    <visual><origin xyz="0 0 0" rpy="1.5708 0 0"/><geometry><cylinder radius="0.035" length="0.0525"/></geometry><material name="metal"/></visual>
+    <visual><origin xyz="0 0 0" rpy="1.570796327 0 0"/><geometry><cylinder radius="0.035" length="0.0525"/></geometry><material name="metal"/></visual>
   </link>
   <link name="right_road_wheel_3">
     <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.15"/><inertia ixx="8.03906e-05" ixy="0" ixz="0" iyy="9.1875e-05" iyz="0" izz="8.03906e-05"/></inertial>
-    <visual><origin xyz="0 0 0" rpy="1.5708 0 0"/><geometry><cylinder radius="0.035" length="0.0525"/></geometry><material name="metal"/></visual>
+    <visual><origin xyz="0 0 0" rpy="1.570796327 0 0"/><geometry><cylinder radius="0.035" length="0.0525"/></geometry><material name="metal"/></visual>
   </link>
   <link name="pan_link">
     <inertial><origin xyz="0 0 0.02" rpy="0 0 0"/><mass value="0.25"/><inertia ixx="8.95833e-05" ixy="0" ixz="0" iyy="8.95833e-05" iyz="0" izz="0.0001125"/></inertial>
@@ -104,6 +104,6 @@
   <joint name="tilt_joint" type="revolute"><parent link="pan_link"/><child link="tilt_link"/><origin xyz="0 0 0.065" rpy="0 0 0"/><axis xyz="0 1 0"/><limit lower="-0.6" upper="0.9" effort="1" velocity="3"/></joint>
   <joint name="camera_joint" type="fixed"><parent link="tilt_link"/><child link="camera_link"/><origin xyz="0 0 0" rpy="0 0 0"/></joint>
   <joint name="camera_depth_joint" type="fixed"><parent link="camera_link"/><child link="camera_depth_frame"/><origin xyz="0 0 0" rpy="0 0 0"/></joint>
-  <joint name="camera_depth_optical_joint" type="fixed"><parent link="camera_depth_frame"/><child link="camera_depth_optical_frame"/><origin xyz="0 0 0" rpy="-1.5708 0 -1.5708"/></joint>
+  <joint name="camera_depth_optical_joint" type="fixed"><parent link="camera_depth_frame"/><child link="camera_depth_optical_frame"/><origin xyz="0 0 0" rpy="-1.570796327 0 -1.570796327"/></joint>
   <joint name="lidar_joint" type="fixed"><parent link="base_link"/><child link="lidar_link"/><origin xyz="-0.1 0 0.23" rpy="0 0 0"/></joint>
 </robot>

@@ -25,88 +25,88 @@ walls:
   thickness: 0.15
   height: 1.2
   color: [0.8, 0.8, 0.78]
-- start: [-10, 3.4]
+- start: [-10.0, 3.4]
   end: [-7.65, 3.4]
   thickness: 0.12
   height: 1.0
   color: [0.8, 0.8, 0.78]
 - start: [-6.75, 3.4]
-  end: [-6, 3.4]
+  end: [-6.0, 3.4]
   thickness: 0.12
   height: 1.0
   color: [0.8, 0.8, 0.78]
-- start: [-6, 3.4]
+- start: [-6.0, 3.4]
   end: [-5.25, 3.4]
   thickness: 0.12
   height: 1.0
   color: [0.8, 0.8, 0.78]
 - start: [-4.35, 3.4]
-  end: [-2, 3.4]
+  end: [-2.0, 3.4]
   thickness: 0.12
   height: 1.0
   color: [0.8, 0.8, 0.78]
-- start: [-6, 3.4]
-  end: [-6, 7.0]
+- start: [-6.0, 3.4]
+  end: [-6.0, 7.0]
   thickness: 0.12
   height: 1.0
   color: [0.8, 0.8, 0.78]
-- start: [-2, 3.4]
+- start: [-2.0, 3.4]
   end: [0.34999999999999964, 3.4]
   thickness: 0.12
   height: 1.0
   color: [0.8, 0.8, 0.78]
 - start: [1.25, 3.4]
-  end: [2, 3.4]
+  end: [2.0, 3.4]
   thickness: 0.12
   height: 1.0
   color: [0.8, 0.8, 0.78]
-- start: [-2, 3.4]
-  end: [-2, 7.0]
+- start: [-2.0, 3.4]
+  end: [-2.0, 7.0]
   thickness: 0.12
   height: 1.0
   color: [0.8, 0.8, 0.78]
-- start: [2, 3.4]
+- start: [2.0, 3.4]
   end: [2.75, 3.4]
   thickness: 0.12
   height: 1.0
   color: [0.8, 0.8, 0.78]
 - start: [3.65, 3.4]
-  end: [6, 3.4]
+  end: [6.0, 3.4]
   thickness: 0.12
   height: 1.0
   color: [0.8, 0.8, 0.78]
-- start: [2, 3.4]
-  end: [2, 7.0]
+- start: [2.0, 3.4]
+  end: [2.0, 7.0]
   thickness: 0.12
   height: 1.0
   color: [0.8, 0.8, 0.78]
-- start: [6, 3.4]
+- start: [6.0, 3.4]
   end: [8.35, 3.4]
   thickness: 0.12
   height: 1.0
   color: [0.8, 0.8, 0.78]
 - start: [9.25, 3.4]
-  end: [10, 3.4]
+  end: [10.0, 3.4]
   thickness: 0.12
   height: 1.0
   color: [0.8, 0.8, 0.78]
-- start: [6, 3.4]
-  end: [6, 7.0]
+- start: [6.0, 3.4]
+  end: [6.0, 7.0]
   thickness: 0.12
   height: 1.0
   color: [0.8, 0.8, 0.78]
-- start: [-10, 2.0]
-  end: [-6, 2.0]
+- start: [-10.0, 2.0]
+  end: [-6.0, 2.0]
   thickness: 0.12
   height: 1.0
   color: [0.8, 0.8, 0.78]
-- start: [-4, 2.0]
-  end: [3, 2.0]
+- start: [-4.0, 2.0]
+  end: [3.0, 2.0]
   thickness: 0.12
   height: 1.0
   color: [0.8, 0.8, 0.78]
-- start: [5, 2.0]
-  end: [10, 2.0]
+- start: [5.0, 2.0]
+  end: [10.0, 2.0]
   thickness: 0.12
   height: 1.0
   color: [0.8, 0.8, 0.78]
