@@ -6,8 +6,10 @@ import pytest
 
 from scenes.spec import Box, Floor, Pose2D, SceneSpec, Wall
 
+ORIGIN = Pose2D()
 
-def open_floor(*obstacles, walls=(), start: Pose2D = Pose2D(), size=(12.0, 12.0)) -> SceneSpec:
+
+def open_floor(*obstacles, walls=(), start: Pose2D = ORIGIN, size=(12.0, 12.0)) -> SceneSpec:
     return SceneSpec(name="test_scene", floor=Floor(size=size), walls=tuple(walls), obstacles=tuple(obstacles),
                      robot_start=start)
 

@@ -33,7 +33,7 @@ def test_observation_is_four_stacked_128x160_float32_depth_frames_in_metres(env)
     obs, _ = env.reset(seed=0)
     assert obs.shape == (4, 128, 160) and obs.dtype == np.float32
     assert env.observation_space.contains(obs)
-    assert 0 < obs[-1][obs[-1] > 0].min() and obs.max() <= 10.0
+    assert obs[-1][obs[-1] > 0].min() > 0 and obs.max() <= 10.0
     np.testing.assert_array_equal(obs[0], obs[3])  # reset fills the stack with the first frame
     obs2, *_ = env.step(V_FAST)
     np.testing.assert_array_equal(obs2[:3], obs[1:])  # the stack shifts by one each step
@@ -73,12 +73,12 @@ def test_collision_gives_minus_10_and_terminates():
 def test_surviving_max_steps_truncates_with_success():
     e = TrackedNavEnv("env1_open")
     e.reset(seed=0)
-    for i in range(500):
+    steps, truncated = 0, False
+    while not truncated and steps < 600:
         _, _, terminated, truncated, info = e.step(TURN_LEFT)  # circles of 0.76 m radius: no contact
         assert not terminated
-        if truncated:
-            break
-    assert i == 499 and truncated and info["success"]
+        steps += 1
+    assert steps == 500 and info["success"]
     e.close()
 
 
@@ -86,7 +86,7 @@ def test_info_reports_pose_collision_clearance_and_success(env):
     _, info = env.reset(seed=0)
     assert set(info) >= {"pose", "collision", "closest_obstacle_distance", "success"}
     _, _, _, _, info = env.step(V_FAST)
-    x, y, yaw = info["pose"]
+    x, y, _ = info["pose"]
     assert x == pytest.approx(0.24, abs=0.01) and abs(y) < 1e-3
     assert info["closest_obstacle_distance"] > 0.5 and info["collision"] is False
 

@@ -67,6 +67,8 @@ class DepthCameraConfig:
     """Render near plane (m); below min_depth so the clipping never shows."""
     far: float = 20.0
     """Render far plane (m); above max_depth."""
+    shader: str = DEPTH_SHADER
+    """SAPIEN camera shader; 'minimal' is the fastest with exact depth (bench/env_step.py compares)."""
 
     def policy_intrinsics(self) -> Intrinsics:
         """The 128x160 policy view: the native view resized, so the field of view is the same."""
@@ -80,7 +82,7 @@ class DepthCamera:
         import sapien
 
         self.intrinsics, self.config = intrinsics, config
-        sapien.render.set_camera_shader_dir(DEPTH_SHADER)
+        sapien.render.set_camera_shader_dir(config.shader)
         cam = sapien.render.RenderCameraComponent(intrinsics.width, intrinsics.height)
         cam.set_perspective_parameters(config.near, config.far, intrinsics.fx, intrinsics.fy,
                                        intrinsics.cx, intrinsics.cy, 0.0)

@@ -28,6 +28,8 @@ class SimConfig:
     """Control rate (Hz): one step() holds a command this long."""
     contact_distance: float = 0.002
     """A robot contact closer than this (m) counts as a collision; PhysX reports contacts a bit early."""
+    solver_position_iterations: int = 4
+    """PhysX position iterations for the robot; the free joints need few, contacts end the episode anyway."""
     head_pan: float = 0.0
     """Initial pan of the camera head (rad)."""
     head_tilt: float = 0.0
@@ -83,6 +85,7 @@ class TwinSim:
         self.spec = spec
         self.world = build_world(spec, cfg.physics_hz, cfg.drive)
         self.robot = self.world.robot
+        self.robot.articulation.set_solver_position_iterations(cfg.solver_position_iterations)
         optical = self.robot.links[OPTICAL_FRAME].entity
         self.cameras: dict[str, DepthCamera] = {}
         if cfg.policy_view:
