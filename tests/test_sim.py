@@ -164,3 +164,11 @@ def test_rebuild_1000_times_does_not_leak_memory_or_vulkan_resources():
     # The first hundred builds warm caches; the next 900 must not add more than a few MB.
     assert growth[1] - growth[0] < 30, f"RSS grew {growth[1] - growth[0]:.1f} MB over 900 rebuilds"
     assert np.isfinite(growth).all()
+
+
+def test_a_start_pose_inside_an_obstacle_is_refused_naming_robot_start():
+    from scenes.spec import SceneSpecError
+
+    with pytest.raises(SceneSpecError) as e:
+        TwinSim(open_floor(Box(center=(0.1, 0.0), size=(0.5, 0.5, 0.5))))
+    assert e.value.path == "robot_start"

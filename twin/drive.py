@@ -105,20 +105,22 @@ def drive(scene: SceneSpec | str, out_dir: Path, steps: int = 100, policy: str =
         write_png(out_dir / "robot.png", robot_portrait(env.sim))
         collisions, distance = 0, 0.0
         bar = tqdm(range(steps), desc=f"drive {env.scene_spec.name}", unit="step", disable=not progress)
-        for i in bar:
-            obs, _reward, terminated, truncated, info = env.step(act(obs, info))
-            distance += info["distance"]
-            picture = env.render()
-            video.add(picture)
-            if png_every and i % png_every == 0:
-                write_png(frames / f"depth_{i:04d}.png", depth_to_mm(obs[-1]))
-                write_png(frames / f"view_{i:04d}.png", picture)
-            if terminated:
-                collisions += 1
-            bar.set_postfix(collisions=collisions, dist=f"{distance:.1f}m")
-            if terminated or truncated:
-                obs, info = env.reset()
-        path = video.close()
+        try:
+            for i in bar:
+                obs, _reward, terminated, truncated, info = env.step(act(obs, info))
+                distance += info["distance"]
+                picture = env.render()
+                video.add(picture)
+                if png_every and i % png_every == 0:
+                    write_png(frames / f"depth_{i:04d}.png", depth_to_mm(obs[-1]))
+                    write_png(frames / f"view_{i:04d}.png", picture)
+                if terminated:
+                    collisions += 1
+                bar.set_postfix(collisions=collisions, dist=f"{distance:.1f}m")
+                if terminated or truncated:
+                    obs, info = env.reset()
+        finally:
+            path = video.close()  # an interrupted drive still leaves a playable video of what it did
         result = DriveResult(steps=steps, collisions=collisions, distance_m=round(distance, 3), video=str(path),
                              frames_dir=str(frames))
         (out_dir / "summary.json").write_text(json.dumps(result.as_dict(), indent=2) + "\n")

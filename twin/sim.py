@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from scenes.geometry import ClearanceMap, robot_footprint
-from scenes.spec import Pose2D, SceneSpec
+from scenes.spec import Pose2D, SceneSpec, SceneSpecError
 from twin.camera import DepthCamera, DepthCameraConfig
 from twin.robot import OPTICAL_FRAME
 from twin.track_drive import TrackDriveConfig
@@ -93,6 +93,8 @@ class TwinSim:
         if cfg.native_view:
             self.cameras["native"] = DepthCamera(optical, cfg.camera.native, cfg.camera)
         self.clearance = ClearanceMap(spec)
+        if self.clearance_distance(spec.robot_start) <= 0.0:
+            raise SceneSpecError(spec.name, "robot_start", "the robot's footprint overlaps a wall or obstacle")
         self.reset()
 
     def close(self) -> None:
