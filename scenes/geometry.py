@@ -12,7 +12,6 @@ import numpy as np
 import shapely
 import shapely.affinity
 import shapely.geometry as sg
-import trimesh
 
 from scenes.spec import Box, Cylinder, Mesh, Obstacle, Pose2D, SceneSpec, Wall
 
@@ -34,6 +33,8 @@ def wall_footprint(wall: Wall) -> sg.Polygon:
 @lru_cache(maxsize=64)
 def _mesh_hull_xy(path: str, scale: float) -> tuple[np.ndarray, float, float]:
     """The file's x-y convex hull (scaled), its lowest z and its height."""
+    import trimesh  # slow to import; only mesh obstacles need it
+
     mesh = trimesh.load(path, force="mesh")
     v = np.asarray(mesh.vertices, dtype=np.float64) * scale
     hull = sg.MultiPoint(v[:, :2]).convex_hull

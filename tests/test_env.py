@@ -170,3 +170,16 @@ def test_parallel_vector_env_in_processes_steps_independently():
         assert rewards.shape == (2,)
     finally:
         envs.close()
+
+
+def test_scripted_wander_policy_turns_away_from_a_wall_ahead():
+    from twin.drive import wander_policy
+
+    e = TrackedNavEnv(open_floor(walls=[wall_ahead(3.0)], size=(20.0, 20.0)))
+    act = wander_policy(e.config.actions)
+    obs, info = e.reset(seed=0)
+    for _ in range(60):
+        obs, _, terminated, _, info = e.step(act(obs, info))
+        assert not terminated
+    assert abs(info["pose"][2]) > 1.0  # it has turned well away from +x
+    e.close()

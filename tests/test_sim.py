@@ -12,6 +12,7 @@ import trimesh
 
 from scenes.spec import Box, Cylinder, Mesh, Pose2D
 from tests.conftest import open_floor, wall_ahead
+from twin.robot import default_urdf, read_geometry
 from twin.sim import SimConfig, TwinSim
 from twin.track_drive import TrackDriveConfig, integrate_planar
 
@@ -45,15 +46,21 @@ def test_arc_follows_the_unicycle_model():
     sim.close()
 
 
-def test_slip_makes_the_robot_veer_towards_the_slipping_track():
-    drive = TrackDriveConfig(slip_left=0.0, slip_right=0.0)
+def test_drive_gauge_comes_from_the_urdf():
+    sim = TwinSim(open_floor())
+    assert sim.robot.drive.gauge == pytest.approx(read_geometry(str(default_urdf())).gauge)
+    sim.close()
+
+
+def test_expected_track_slip_is_compensated_so_the_robot_still_drives_straight():
+    drive = TrackDriveConfig(slip_left=0.2, slip_right=0.05, icr_factor=1.3)
     sim = TwinSim(open_floor(), SimConfig(drive=drive))
-    sim.robot.command(1.0, 0.0)
-    sim.robot.twist = (0.9, 0.6)  # what a 20% left-track slip does (see test_track_drive)
-    for _ in range(20):
-        sim.robot.apply_twist(sim.robot.pose().yaw)
-        sim.world.scene.step()
-    assert sim.robot.pose().y > 0
+    for _ in range(5):
+        sim.step(0.4, 0.0)
+    left, right = sim.robot.belt
+    assert left > right  # the slipping left belt runs faster...
+    pose = sim.robot.pose()
+    assert pose.x == pytest.approx(0.4, abs=2e-3) and abs(pose.yaw) < 1e-3  # ...so the body goes straight
     sim.close()
 
 

@@ -24,7 +24,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     demo = sub.add_parser("demo", help=f"a short drive through {DEMO_SCENE} (the README's main job)",
                           description=f"Check the renderer, then drive {DEMO_SCENE} for a short while and "
                                       "write the video and frames.")
-    _drive_options(demo, steps=60, out="out/demo")
+    _drive_options(demo, steps=150, out="out/demo")
     demo.set_defaults(func=cmd_demo, scene=DEMO_SCENE)
 
     chk = sub.add_parser("check", help="check that SAPIEN can render here (Vulkan device)",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
@@ -80,7 +80,8 @@ class TrackedRobot:
         self._sapien = sapien
         self.urdf = urdf or default_urdf()
         self.geometry = read_geometry(str(self.urdf))
-        self.drive = drive or TrackDriveConfig(gauge=self.geometry.gauge)
+        drive = drive or TrackDriveConfig()
+        self.drive = drive if drive.gauge is not None else replace(drive, gauge=self.geometry.gauge)
         loader = scene.create_urdf_loader()
         loader.fix_root_link = False
         self.articulation = loader.load(str(self.urdf))

@@ -16,8 +16,8 @@ import numpy as np
 class TrackDriveConfig:
     """Track drive parameters."""
 
-    gauge: float = 0.295
-    """Distance between the track centre lines (m); the URDF's value."""
+    gauge: float | None = None
+    """Distance between the track centre lines (m); None = read it from the robot's URDF."""
     slip_left: float = 0.0
     """Longitudinal slip of the left track, in [0, 1): ground speed = belt speed * (1 - slip)."""
     slip_right: float = 0.0
@@ -33,13 +33,19 @@ class TrackDriveConfig:
                 raise ValueError(f"TrackDriveConfig.{name} must be in [0, 1), got {getattr(self, name)}")
         if self.icr_factor < 1.0:
             raise ValueError(f"TrackDriveConfig.icr_factor must be >= 1, got {self.icr_factor}")
-        if self.gauge <= 0 or self.max_track_speed <= 0:
+        if (self.gauge is not None and self.gauge <= 0) or self.max_track_speed <= 0:
             raise ValueError("TrackDriveConfig.gauge and max_track_speed must be > 0")
+
+
+def _gauge(cfg: TrackDriveConfig) -> float:
+    if cfg.gauge is None:
+        raise ValueError("TrackDriveConfig.gauge is unset; TrackedRobot fills it from the URDF")
+    return cfg.gauge
 
 
 def track_speeds(v: float, w: float, cfg: TrackDriveConfig) -> tuple[float, float]:
     """Belt speeds (left, right) in m/s that realise (v, w) on a no-slip ground, speed-limited."""
-    half = cfg.gauge * cfg.icr_factor / 2
+    half = _gauge(cfg) * cfg.icr_factor / 2
     left, right = v - w * half, v + w * half
     # Compensate the expected slip so that the commanded twist is what the robot would do nominally.
     left /= 1.0 - cfg.slip_left
@@ -55,7 +61,7 @@ def body_twist(left: float, right: float, cfg: TrackDriveConfig,
     """The body's (v, w) for belt speeds (left, right); `actual_slip` overrides the config's slip."""
     sl, sr = actual_slip if actual_slip is not None else (cfg.slip_left, cfg.slip_right)
     gl, gr = left * (1.0 - sl), right * (1.0 - sr)
-    return (gr + gl) / 2, (gr - gl) / (cfg.gauge * cfg.icr_factor)
+    return (gr + gl) / 2, (gr - gl) / (_gauge(cfg) * cfg.icr_factor)
 
 
 def integrate_planar(x: float, y: float, yaw: float, v: float, w: float, dt: float) -> tuple[float, float, float]:
