@@ -100,3 +100,12 @@ def test_random_policy_is_reproducible_with_a_seed(tmp_path):
     assert all(r.returncode == 0 for r in runs)
     a, b = (json.loads((tmp_path / str(i) / "summary.json").read_text()) for i in range(2))
     assert a["distance_m"] == b["distance_m"]
+
+
+def test_drive_native_writes_848x480_depth_and_tilt_looks_down(tmp_path):
+    out = twin("drive", "env1_open", "--steps", "1", "--native", "--tilt", "0.5", "--out", str(tmp_path))
+    assert out.returncode == 0, out.stderr
+    native = cv2.imread(str(tmp_path / "frames" / "depth_native_0000.png"), cv2.IMREAD_UNCHANGED)
+    assert native.shape == (480, 848) and native.dtype == np.uint16
+    # Tilted 0.5 rad down from 0.245 m, the image centre sees the floor about half a metre away.
+    assert 350 < native[240, 424] < 650

@@ -7,6 +7,8 @@ import json
 from pathlib import Path
 
 from twin.drive import POLICIES, drive
+from twin.env import EnvConfig
+from twin.sim import SimConfig
 
 DEMO_SCENE = "env1_open"
 
@@ -42,13 +44,18 @@ def _drive_options(p: argparse.ArgumentParser, steps: int, out: str) -> None:
     p.add_argument("--format", choices=("mp4", "gif"), default="mp4", help="video format (default mp4)")
     p.add_argument("--png-every", type=int, default=1, metavar="K",
                    help="write PNG frames every K steps; 0 = none (default 1)")
+    p.add_argument("--native", action="store_true",
+                   help="also write depth PNGs at the camera's native 848x480 (slower)")
+    p.add_argument("--pan", type=float, default=0.0, help="camera head pan in rad, + = left (default 0)")
+    p.add_argument("--tilt", type=float, default=0.0, help="camera head tilt in rad, + = down (default 0)")
 
 
 def cmd_drive(args: argparse.Namespace) -> int:
     if args.steps < 1:
         raise SystemExit("twin: --steps must be >= 1")
+    config = EnvConfig(sim=SimConfig(head_pan=args.pan, head_tilt=args.tilt))
     result = drive(args.scene, args.out, steps=args.steps, policy=args.policy, seed=args.seed,
-                   video_format=args.format, png_every=args.png_every)
+                   video_format=args.format, png_every=args.png_every, config=config, native=args.native)
     print(json.dumps(result.as_dict(), indent=2))
     return 0
 

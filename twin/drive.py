@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -80,12 +80,13 @@ class DriveResult:
 
 def drive(scene: SceneSpec | str, out_dir: Path, steps: int = 100, policy: str = "wander", seed: int = 0,
           video_format: str = "mp4", png_every: int = 1, config: EnvConfig | None = None,
-          progress: bool = True) -> DriveResult:
+          native: bool = False, progress: bool = True) -> DriveResult:
     """Drives for `steps` control steps (resetting after a collision), writes a video and PNG frames.
 
     out_dir/drive.{mp4,gif}: depth beside the top-down view; out_dir/frames/depth_NNNN.png: uint16 mm
     depth at 128x160; out_dir/frames/view_NNNN.png: the combined picture; out_dir/robot.png: a colour
-    picture of the robot at its start; out_dir/summary.json.
+    picture of the robot at its start; out_dir/summary.json. With `native`, also
+    out_dir/frames/depth_native_NNNN.png at the camera's native 848x480.
     """
     if steps < 1:
         raise ValueError("steps must be >= 1")
@@ -93,6 +94,9 @@ def drive(scene: SceneSpec | str, out_dir: Path, steps: int = 100, policy: str =
         raise ValueError("png_every must be >= 0 (0 = no PNG frames)")
     if policy not in POLICIES:
         raise ValueError(f"unknown policy {policy!r}; use one of {sorted(POLICIES)}")
+    config = config or EnvConfig()
+    if native:
+        config = replace(config, sim=replace(config.sim, native_view=True))
     env = TrackedNavEnv(scene, config, render_mode="rgb_array")
     try:
         table = env.config.actions
@@ -114,6 +118,8 @@ def drive(scene: SceneSpec | str, out_dir: Path, steps: int = 100, policy: str =
                 if png_every and i % png_every == 0:
                     write_png(frames / f"depth_{i:04d}.png", depth_to_mm(obs[-1]))
                     write_png(frames / f"view_{i:04d}.png", picture)
+                    if native:
+                        write_png(frames / f"depth_native_{i:04d}.png", depth_to_mm(env.sim.depth("native")))
                 if terminated:
                     collisions += 1
                 bar.set_postfix(collisions=collisions, dist=f"{distance:.1f}m")
