@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope="module")
 def urdf() -> yourdfpy.URDF:
-    return yourdfpy.URDF.load(str(default_urdf()), build_collision_scene_graph=True, load_collision_meshes=True)
+    return yourdfpy.URDF.load(str(default_urdf()))
 
 
 def test_committed_urdf_and_meshes_match_their_generator():

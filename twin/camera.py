@@ -45,9 +45,6 @@ class Intrinsics:
         return (float(np.degrees(2 * np.arctan(self.width / 2 / self.fx))),
                 float(np.degrees(2 * np.arctan(self.height / 2 / self.fy))))
 
-    def matrix(self) -> np.ndarray:
-        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1]], dtype=np.float64)
-
 
 D435_DEPTH = Intrinsics(width=848, height=480, fx=430.0, fy=430.0, cx=424.0, cy=240.0)
 POLICY_SIZE = (128, 160)  # (H, W) of the policy's depth input

@@ -156,6 +156,3 @@ class TrackedRobot:
             self._qpos[idx] = (self._qpos[idx] + speed * dt / self._wheel_radius[idx]) % (2 * math.pi)
         self.articulation.set_qpos(self._qpos)
         self.articulation.set_qvel(np.zeros_like(self._qpos))
-
-    def link_pose(self, name: str):
-        return self.links[name].entity_pose
