@@ -1,0 +1,364 @@
+"""Depth sensor models, pure numpy/OpenCV: turn the twin's exact depth into what a real sensor reports.
+
+- ``clean``: exact depth, range limits only (for ablations).
+- ``realsense``: a parametric RealSense D4xx active-stereo model in the disparity domain.
+- ``kinect``: Kinect v1 structured light, axial noise after Nguyen et al. (2012).
+
+Every model maps a DepthFrame (metres, 0 = invalid) to a new depth image using only the generator it is
+given, so one seed gives one noise sequence. Image x points right, as in the optical frame.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from randomization.params import Uniform, apply, check_ranges
+
+
+@dataclass(frozen=True)
+class DepthFrame:
+    """One exact depth image and what a sensor model may use besides it."""
+
+    depth: np.ndarray
+    """(H, W) float32 metres along the optical axis, 0 = invalid."""
+    fx: float
+    """Focal length x (px) at this resolution."""
+    fy: float
+    """Focal length y (px)."""
+    cx: float
+    """Principal point x (px)."""
+    cy: float
+    """Principal point y (px)."""
+    segmentation: np.ndarray | None = None
+    """(H, W) int entity ids, for per-object reflectivity."""
+    reflectivity: Mapping[int, float] = field(default_factory=dict)
+    """Infrared reflectivity in [0, 1] per entity id; missing ids count as `default_reflectivity`."""
+    default_reflectivity: float = 0.6
+    """Reflectivity of surfaces not in `reflectivity`."""
+
+
+# --- geometry helpers ------------------------------------------------------------------------------
+
+def incidence_cosine(frame: DepthFrame) -> np.ndarray:
+    """|cos| of the angle between each pixel's viewing ray and its surface normal; 1 = head-on.
+
+    With P = z r, r = ((u - cx)/fx, (v - cy)/fy, 1), the normal dP/du x dP/dv is proportional to
+    n = (-fx z_u, -fy z_v, fx z_u r_x + fy z_v r_y + z) and n . r = z, so cos = z / (|n| |r|).
+    This closed form avoids building 3-D point and normal images (about 20x faster).
+    """
+    z = frame.depth.astype(np.float32, copy=False)
+    h, w = z.shape
+    rx = ((np.arange(w, dtype=np.float32) - frame.cx) / frame.fx)[None, :]
+    ry = ((np.arange(h, dtype=np.float32) - frame.cy) / frame.fy)[:, None]
+    # Central differences (ksize=1 Sobel gives z[x+1] - z[x-1]), in C rather than np.gradient.
+    zu = cv2.Sobel(z, cv2.CV_32F, 1, 0, ksize=1, scale=0.5 * frame.fx, borderType=cv2.BORDER_REPLICATE)
+    zv = cv2.Sobel(z, cv2.CV_32F, 0, 1, ksize=1, scale=0.5 * frame.fy, borderType=cv2.BORDER_REPLICATE)
+    nz = zu * rx + zv * ry + z
+    norm_n = np.sqrt(zu * zu + zv * zv + nz * nz)
+    norm_r = np.sqrt(rx * rx + ry * ry + 1.0)
+    return np.divide(np.abs(z), norm_n * norm_r, out=np.zeros_like(z), where=norm_n > 0)
+
+
+def occluded_from(depth: np.ndarray, fx: float, offset_m: float) -> np.ndarray:
+    """Pixels of this view that a second viewpoint `offset_m` along image x cannot see.
+
+    A pixel u with disparity d(u) = fx * |offset| / z lands at u - d(u) in the other view (offset > 0);
+    it is hidden when some pixel v > u lands at or left of it: d(v) - d(u) >= v - u.
+    """
+    if offset_m == 0:
+        return np.zeros(depth.shape, bool)
+    z = depth if offset_m > 0 else depth[:, ::-1]
+    disp = np.where(z > 0, fx * abs(offset_m) / np.maximum(z, 1e-6), 0.0).astype(np.float32)
+    valid = z > 0
+    span = int(np.ceil(disp.max() - disp[valid].min())) if valid.any() else 0
+    hidden = np.zeros(z.shape, bool)
+    for k in range(1, min(span, z.shape[1] - 1) + 1):
+        hidden[:, :-k] |= disp[:, k:] - disp[:, :-k] >= k
+    hidden &= valid
+    return hidden if offset_m > 0 else hidden[:, ::-1]
+
+
+def depth_edges(depth: np.ndarray, relative_jump: float) -> np.ndarray:
+    """Pixels next to a depth discontinuity larger than `relative_jump` of their depth (or next to a hole)."""
+    z = depth.astype(np.float32)
+    big = cv2.dilate(z, np.ones((3, 3), np.uint8))
+    small = cv2.erode(np.where(z > 0, z, np.float32(np.inf)), np.ones((3, 3), np.uint8))
+    return (z > 0) & ((big - small) > relative_jump * z)
+
+
+def reflectivity_map(frame: DepthFrame) -> np.ndarray:
+    """Per-pixel infrared reflectivity from the segmentation and the per-entity table."""
+    if frame.segmentation is None or not frame.reflectivity:
+        return np.full(frame.depth.shape, frame.default_reflectivity, np.float32)
+    ids = np.asarray(list(frame.reflectivity.keys()), dtype=np.int64)
+    vals = np.asarray(list(frame.reflectivity.values()), dtype=np.float32)
+    lut = np.full(max(int(ids.max()), int(frame.segmentation.max())) + 1, frame.default_reflectivity, np.float32)
+    lut[ids] = vals
+    return lut[frame.segmentation]
+
+
+def correlated_field(shape: tuple[int, int], correlation_px: float, rng: np.random.Generator) -> np.ndarray:
+    """Zero-mean, unit-variance noise whose correlation length is about `correlation_px` pixels."""
+    h, w = shape
+    gh, gw = max(2, int(np.ceil(h / correlation_px)) + 1), max(2, int(np.ceil(w / correlation_px)) + 1)
+    coarse = rng.standard_normal((gh, gw), dtype=np.float32)
+    fine = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_CUBIC)
+    return fine / max(float(fine.std()), 1e-6)
+
+
+def _bernoulli(mask: np.ndarray, prob: float | np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Each True pixel of `mask` stays True with probability `prob` (scalar or per pixel).
+
+    Draws only for the masked pixels: far cheaper than a full-frame draw when few pixels qualify.
+    """
+    idx = np.flatnonzero(mask)
+    out = np.zeros(mask.shape, bool)
+    if idx.size:
+        p = prob if np.isscalar(prob) else np.asarray(prob).ravel()[idx]
+        out.ravel()[idx[rng.random(idx.size, dtype=np.float32) < p]] = True
+    return out
+
+
+def _speckle_holes(shape: tuple[int, int], rate: float, size_px: int, rng: np.random.Generator) -> np.ndarray:
+    seeds = (rng.random(shape, dtype=np.float32) < rate).astype(np.uint8)
+    if size_px > 1:
+        seeds = cv2.dilate(seeds, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size_px, size_px)))
+    return seeds.astype(bool)
+
+
+def _flying_pixels(z: np.ndarray, edges: np.ndarray, prob: float, rng: np.random.Generator) -> np.ndarray:
+    """Edge pixels that take a depth between foreground and background (mixed returns)."""
+    fly = _bernoulli(edges, prob, rng)
+    if not fly.any():
+        return z
+    big = cv2.dilate(z, np.ones((3, 3), np.uint8))
+    small = cv2.erode(np.where(z > 0, z, big), np.ones((3, 3), np.uint8))
+    mix = 0.2 + 0.6 * rng.random(int(fly.sum()), dtype=np.float32)
+    out = z.copy()
+    out[fly] = small[fly] + mix * (big[fly] - small[fly])
+    return out
+
+
+def _limit_range(z: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    z[(z < lo) | (z > hi) | ~np.isfinite(z)] = 0.0
+    return z
+
+
+# --- models ------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class CleanParams:
+    """The clean model: exact depth within range."""
+
+    min_depth: float = 0.2
+    """Nearer returns are invalid (m)."""
+    max_depth: float = 10.0
+    """Farther returns are invalid (m)."""
+
+
+class CleanModel:
+    """Exact depth, range limits only."""
+
+    name = "clean"
+    params_type = CleanParams
+    default_ranges: Mapping[str, Uniform] = {}
+
+    def __init__(self, params: CleanParams | None = None):
+        self.params = params or CleanParams()
+
+    def apply(self, frame: DepthFrame, rng: np.random.Generator) -> np.ndarray:
+        return _limit_range(frame.depth.astype(np.float32, copy=True), self.params.min_depth, self.params.max_depth)
+
+
+@dataclass(frozen=True)
+class RealSenseParams:
+    """RealSense D4xx depth (defaults: a D435 at 848x480); disparity-domain quantities refer to that size."""
+
+    baseline_m: float = 0.050
+    """Distance between the left and right IR imagers (m); depth is in the left imager's frame."""
+    reference_focal_px: float = 430.0
+    """Focal length (px) the disparity parameters refer to (D435 depth at 848x480)."""
+    disparity_sigma_px: float = 0.08
+    """Per-frame, per-pixel subpixel matching noise (px RMS); depth sigma = z^2 * this / (f * B)."""
+    correlated_sigma_px: float = 0.03
+    """Spatially correlated disparity noise (px RMS), redrawn every frame."""
+    correlation_px: float = 12.0
+    """Correlation length of that noise (px at the reference size)."""
+    subpixel_step_px: float = 1.0 / 32.0
+    """Disparity quantisation step (px); an assumed 5 fractional bits."""
+    min_depth: float = 0.2
+    """Nearer returns are invalid (m); about a D435's MinZ at 848x480."""
+    max_depth: float = 10.0
+    """Farther returns are invalid (m)."""
+    edge_relative_jump: float = 0.05
+    """A depth step larger than this fraction of the depth is a discontinuity."""
+    edge_hole_prob: float = 0.5
+    """Probability that a pixel at a discontinuity is invalid."""
+    flying_pixel_prob: float = 0.3
+    """Probability that a remaining discontinuity pixel takes a mixed foreground/background depth."""
+    hole_rate: float = 0.002
+    """Rate of random hole seeds per pixel (texture-less patches, specular glints)."""
+    hole_size_px: int = 3
+    """Diameter of those holes (px)."""
+    projector_offset_m: float = 0.025
+    """Projector position along x from the left imager (m); its shadow has no dot pattern."""
+    projector_shadow_dropout: float = 0.6
+    """Probability that a pixel in the projector's shadow is invalid."""
+    dark_reflectivity: float = 0.15
+    """Below this IR reflectivity, dropout rises linearly to `dark_dropout` at reflectivity 0."""
+    dark_dropout: float = 0.9
+    """Dropout probability on a perfectly black surface."""
+    grazing_angle_deg: float = 75.0
+    """Surfaces seen more obliquely than this (from the normal) lose returns..."""
+    grazing_dropout: float = 0.7
+    """...with this probability."""
+
+    def depth_sigma(self, z: np.ndarray | float) -> np.ndarray | float:
+        """Expected depth noise (m) at depth z from the per-frame, correlated and quantisation terms."""
+        var = self.disparity_sigma_px ** 2 + self.correlated_sigma_px ** 2 + self.subpixel_step_px ** 2 / 12
+        return np.square(z) * np.sqrt(var) / (self.reference_focal_px * self.baseline_m)
+
+
+REALSENSE_RANGES: Mapping[str, Uniform] = {
+    "disparity_sigma_px": Uniform(0.05, 0.15),
+    "correlated_sigma_px": Uniform(0.0, 0.06),
+    "hole_rate": Uniform(0.0, 0.008),
+    "edge_hole_prob": Uniform(0.3, 0.8),
+    "flying_pixel_prob": Uniform(0.1, 0.5),
+    "projector_shadow_dropout": Uniform(0.3, 0.9),
+    "dark_reflectivity": Uniform(0.08, 0.25),
+    "grazing_angle_deg": Uniform(70.0, 82.0),
+}
+
+
+class RealSenseModel:
+    """Parametric D4xx active stereo: noise, quantisation and dropouts in the disparity domain."""
+
+    name = "realsense"
+    params_type = RealSenseParams
+    default_ranges = REALSENSE_RANGES
+
+    def __init__(self, params: RealSenseParams | None = None):
+        self.params = params or RealSenseParams()
+
+    def apply(self, frame: DepthFrame, rng: np.random.Generator) -> np.ndarray:
+        p = self.params
+        z = frame.depth.astype(np.float32, copy=True)
+        valid = z > 0
+        scale = frame.fx / p.reference_focal_px  # disparity parameters are given at the reference size
+        fb = frame.fx * p.baseline_m
+        disp = np.where(valid, fb / np.maximum(z, 1e-6), 0.0).astype(np.float32)
+        noise = rng.standard_normal(z.shape, dtype=np.float32) * (p.disparity_sigma_px * scale)
+        if p.correlated_sigma_px > 0:
+            noise += correlated_field(z.shape, p.correlation_px * scale, rng) * (p.correlated_sigma_px * scale)
+        step = p.subpixel_step_px * scale
+        noisy = np.round((disp + noise) / step) * step
+        out = np.where(valid & (noisy > 0), fb / np.maximum(noisy, 1e-6), 0.0).astype(np.float32)
+
+        drop = occluded_from(frame.depth, frame.fx, p.baseline_m)  # the right imager cannot see these
+        shadow = occluded_from(frame.depth, frame.fx, p.projector_offset_m)
+        drop |= _bernoulli(shadow, p.projector_shadow_dropout, rng)
+        refl = reflectivity_map(frame)
+        dark = valid & (refl < p.dark_reflectivity)
+        drop |= _bernoulli(dark, (1.0 - refl / max(p.dark_reflectivity, 1e-6)) * p.dark_dropout, rng)
+        grazing = valid & (incidence_cosine(frame) < np.cos(np.radians(p.grazing_angle_deg)))
+        drop |= _bernoulli(grazing, p.grazing_dropout, rng)
+        drop |= _speckle_holes(z.shape, p.hole_rate, p.hole_size_px, rng)
+        edges = depth_edges(frame.depth, p.edge_relative_jump)
+        drop |= _bernoulli(edges, p.edge_hole_prob, rng)
+        out = _flying_pixels(out, edges & ~drop, p.flying_pixel_prob, rng)
+        out[drop] = 0.0
+        return _limit_range(out, p.min_depth, p.max_depth)
+
+
+@dataclass(frozen=True)
+class KinectParams:
+    """Kinect v1 structured light (Nguyen, Izadi, Lovell 2012)."""
+
+    sigma_a: float = 0.0012
+    """Axial noise constant term (m): sigma_z = a + b (z - z0)^2."""
+    sigma_b: float = 0.0019
+    """Axial noise quadratic term (m^-1)."""
+    sigma_z0: float = 0.4
+    """Depth of least noise (m)."""
+    min_depth: float = 0.5
+    """Nearer returns are invalid (m)."""
+    max_depth: float = 4.5
+    """Farther returns are invalid (m)."""
+    projector_offset_m: float = -0.075
+    """Projector position along image x from the IR camera (m); its shadow is invalid."""
+    edge_relative_jump: float = 0.05
+    """A depth step larger than this fraction of the depth is a discontinuity."""
+    edge_hole_prob: float = 0.6
+    """Probability that a pixel at a discontinuity is invalid."""
+    hole_rate: float = 0.001
+    """Rate of random hole seeds per pixel."""
+    hole_size_px: int = 3
+    """Diameter of those holes (px)."""
+
+    def depth_sigma(self, z: np.ndarray | float) -> np.ndarray | float:
+        return self.sigma_a + self.sigma_b * np.square(np.asarray(z) - self.sigma_z0)
+
+
+KINECT_RANGES: Mapping[str, Uniform] = {
+    "sigma_a": Uniform(0.0008, 0.002),
+    "sigma_b": Uniform(0.0012, 0.0028),
+    "edge_hole_prob": Uniform(0.3, 0.9),
+    "hole_rate": Uniform(0.0, 0.004),
+}
+
+
+class KinectModel:
+    """Kinect v1: axial noise growing with (z - z0)^2, projector shadows, edge holes."""
+
+    name = "kinect"
+    params_type = KinectParams
+    default_ranges = KINECT_RANGES
+
+    def __init__(self, params: KinectParams | None = None):
+        self.params = params or KinectParams()
+
+    def apply(self, frame: DepthFrame, rng: np.random.Generator) -> np.ndarray:
+        p = self.params
+        z = frame.depth.astype(np.float32, copy=True)
+        valid = z > 0
+        out = z + rng.standard_normal(z.shape, dtype=np.float32) * p.depth_sigma(z).astype(np.float32)
+        out[~valid] = 0.0
+        drop = occluded_from(frame.depth, frame.fx, p.projector_offset_m)
+        drop |= _speckle_holes(z.shape, p.hole_rate, p.hole_size_px, rng)
+        drop |= _bernoulli(depth_edges(frame.depth, p.edge_relative_jump), p.edge_hole_prob, rng)
+        out[drop] = 0.0
+        return _limit_range(out, p.min_depth, p.max_depth)
+
+
+MODELS = {m.name: m for m in (CleanModel, RealSenseModel, KinectModel)}
+
+
+class SensorModelError(ValueError):
+    """An unknown model name or bad parameters for it."""
+
+
+def make_model(name: str, overrides: Mapping[str, float] | None = None):
+    """A sensor model by name, with some parameters overridden."""
+    if name not in MODELS:
+        raise SensorModelError(f"unknown sensor model {name!r}; choose one of {sorted(MODELS)} (or 'stereo' in the twin)")
+    cls = MODELS[name]
+    params = cls.params_type()
+    if overrides:
+        known = {f.name for f in dataclasses.fields(cls.params_type)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise SensorModelError(f"sensor model {name!r} has no parameter {unknown[0]!r}; known: {sorted(known)}")
+        params = apply(params, overrides)
+    return cls(params)
+
+
+def randomized(model, ranges: Mapping[str, Uniform], values: Mapping[str, float]):
+    """The same kind of model with drawn values in place of its parameters."""
+    check_ranges(ranges, model.params_type, f"sensor[{model.name}]")
+    return type(model)(apply(model.params, values))
