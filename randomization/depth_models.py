@@ -266,10 +266,11 @@ class RealSenseModel:
         refl = reflectivity_map(frame)
         dark = valid & (refl < p.dark_reflectivity)
         drop |= _bernoulli(dark, (1.0 - refl / max(p.dark_reflectivity, 1e-6)) * p.dark_dropout, rng)
-        grazing = valid & (incidence_cosine(frame) < np.cos(np.radians(p.grazing_angle_deg)))
+        edges = depth_edges(frame.depth, p.edge_relative_jump)
+        # A discontinuity is not a grazing surface: the edge terms handle it.
+        grazing = valid & ~edges & (incidence_cosine(frame) < np.cos(np.radians(p.grazing_angle_deg)))
         drop |= _bernoulli(grazing, p.grazing_dropout, rng)
         drop |= _speckle_holes(z.shape, p.hole_rate, p.hole_size_px, rng)
-        edges = depth_edges(frame.depth, p.edge_relative_jump)
         drop |= _bernoulli(edges, p.edge_hole_prob, rng)
         out = _flying_pixels(out, edges & ~drop, p.flying_pixel_prob, rng)
         out[drop] = 0.0
@@ -346,7 +347,7 @@ class SensorModelError(ValueError):
 def make_model(name: str, overrides: Mapping[str, float] | None = None):
     """A sensor model by name, with some parameters overridden."""
     if name not in MODELS:
-        raise SensorModelError(f"unknown sensor model {name!r}; choose one of {sorted(MODELS)} (or 'stereo' in the twin)")
+        raise SensorModelError(f"unknown sensor model {name!r}; choose one of {sorted(MODELS)}")
     cls = MODELS[name]
     params = cls.params_type()
     if overrides:

@@ -1,0 +1,177 @@
+"""Depth sensor models: noise statistics against their formulas, dropouts, range limits, seeding, errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from randomization.depth_models import (
+    DepthFrame,
+    KinectModel,
+    RealSenseModel,
+    RealSenseParams,
+    SensorModelError,
+    depth_edges,
+    incidence_cosine,
+    make_model,
+    occluded_from,
+)
+from randomization.params import RandomizationConfigError, Uniform, check_ranges, draw
+from tests.conftest import open_floor, wall_ahead
+from twin.sim import TwinSim
+
+NATIVE = dict(fx=430.0, fy=430.0, cx=424.0, cy=240.0)
+QUIET = dict(hole_rate=0.0, edge_hole_prob=0.0, flying_pixel_prob=0.0, projector_shadow_dropout=0.0)
+
+
+def flat(z: float, shape=(480, 848)) -> DepthFrame:
+    return DepthFrame(np.full(shape, z, np.float32), **NATIVE)
+
+
+def box_frame(fg=1.0, bg=3.0) -> DepthFrame:
+    d = np.full((480, 848), bg, np.float32)
+    d[150:330, 350:500] = fg
+    return DepthFrame(d, **NATIVE)
+
+
+@pytest.fixture(scope="module")
+def rendered_walls() -> dict[float, tuple[np.ndarray, object]]:
+    """Exact depth of a flat wall rendered by SAPIEN at several distances (native 848x480)."""
+    from twin.sim import SimConfig
+
+    out = {}
+    for distance in (1.0, 2.0, 3.0, 4.0):
+        sim = TwinSim(open_floor(walls=[wall_ahead(distance + 0.12, height=3.0)], size=(30, 30)),
+                      SimConfig(native_view=True, policy_view=False))
+        sim.render()
+        out[distance] = (sim.depth("native"), sim.cameras["native"].intrinsics)
+        sim.close()
+    return out
+
+
+def test_realsense_noise_on_a_rendered_wall_follows_the_z_squared_law(rendered_walls):
+    model = make_model("realsense", QUIET)
+    zs, sigmas = [], []
+    for distance, (depth, k) in rendered_walls.items():
+        frame = DepthFrame(depth, k.fx, k.fy, k.cx, k.cy)
+        noisy = model.apply(frame, np.random.default_rng(0))
+        region = np.s_[200:280, 380:470]
+        assert np.median(depth[region]) == pytest.approx(distance, abs=1e-3)
+        valid = noisy[region] > 0
+        zs.append(distance)
+        sigmas.append((noisy[region] - depth[region])[valid].std())
+    zs, sigmas = np.array(zs), np.array(sigmas)
+    # Fit sigma = c * z^p: the exponent is 2 and c is the model's own coefficient.
+    p, _ = np.polyfit(np.log(zs), np.log(sigmas), 1)
+    assert p == pytest.approx(2.0, abs=0.1)
+    np.testing.assert_allclose(sigmas, model.params.depth_sigma(zs), rtol=0.1)
+
+
+def test_kinect_noise_follows_nguyen_et_al():
+    model = KinectModel()
+    for z in (0.8, 1.5, 2.5, 3.5):
+        frame = DepthFrame(np.full((240, 320), z, np.float32), 262.5, 262.5, 160, 120)
+        out = model.apply(frame, np.random.default_rng(1))
+        valid = out[out > 0]
+        assert valid.std() == pytest.approx(0.0012 + 0.0019 * (z - 0.4) ** 2, rel=0.05)
+
+
+def test_same_seed_gives_the_same_noise_and_another_seed_does_not():
+    model, frame = RealSenseModel(), box_frame()
+    a = model.apply(frame, np.random.default_rng(3))
+    b = model.apply(frame, np.random.default_rng(3))
+    c = model.apply(frame, np.random.default_rng(4))
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_range_limits_invalidate_near_and_far_returns():
+    model = make_model("realsense", {"min_depth": 0.5, "max_depth": 4.0})
+    rng = np.random.default_rng(0)
+    assert (model.apply(flat(0.3), rng) == 0).all()
+    assert (model.apply(flat(6.0), rng) == 0).all()
+    assert (model.apply(flat(2.0), rng) > 0).mean() > 0.95
+
+
+def test_random_hole_rate_sets_the_invalid_ratio():
+    rates = []
+    for rate in (0.0, 0.002, 0.01):
+        model = make_model("realsense", {**QUIET, "hole_rate": rate, "hole_size_px": 1})
+        rates.append((model.apply(flat(2.0), np.random.default_rng(0)) == 0).mean())
+    assert rates[0] == 0.0
+    assert rates[1] == pytest.approx(0.002, rel=0.15) and rates[2] == pytest.approx(0.01, rel=0.1)
+
+
+def test_stereo_occlusion_leaves_holes_on_the_left_of_a_foreground_box():
+    frame = box_frame()
+    hidden = occluded_from(frame.depth, frame.fx, 0.05)
+    # Band width = f B (1/z_fg - 1/z_bg) = 430 * 0.05 * (1 - 1/3) = 14.3 px, left of the box at column 350.
+    row = hidden[240]
+    assert row[336:350].all() and not row[330:334].any() and not row[350:].any()
+    out = make_model("realsense", QUIET).apply(frame, np.random.default_rng(0))
+    assert (out[240, 337:349] == 0).all() and (out[240, 505:520] > 0).all()
+
+
+def test_edge_dropout_probability_is_as_configured():
+    frame = box_frame()
+    for prob in (0.0, 0.5, 1.0):
+        model = make_model("realsense", {**QUIET, "edge_hole_prob": prob,
+                                          "projector_offset_m": 0.0})
+        out = model.apply(frame, np.random.default_rng(0))
+        right_edge = out[160:320, 499:501]  # the box's right edge: no occlusion there
+        assert (right_edge == 0).mean() == pytest.approx(prob, abs=0.08)
+
+
+def test_flying_pixels_take_depths_between_foreground_and_background():
+    model = make_model("realsense", {**QUIET, "flying_pixel_prob": 1.0, "disparity_sigma_px": 0.0,
+                                      "correlated_sigma_px": 0.0, "projector_offset_m": 0.0})
+    out = model.apply(box_frame(), np.random.default_rng(0))
+    edge = out[200, 498:502]
+    assert ((edge > 1.1) & (edge < 2.9)).any()
+
+
+def test_dark_and_grazing_surfaces_lose_returns():
+    frame = box_frame()
+    seg = np.zeros((480, 848), np.int32)
+    seg[150:330, 350:500] = 7
+    dark = DepthFrame(frame.depth, **NATIVE, segmentation=seg, reflectivity={7: 0.02})
+    out = make_model("realsense", QUIET).apply(dark, np.random.default_rng(0))
+    assert (out[170:310, 370:480] == 0).mean() > 0.7
+    assert (out[20:100, 20:300] == 0).mean() < 0.05  # the bright background keeps its returns
+    # A floor seen at a grazing angle: depth grows steeply along the image rows.
+    v = (np.arange(480, dtype=np.float32) - 240) / 430
+    floor = np.where(v > 0.01, 0.25 / np.maximum(v, 1e-3), 0).astype(np.float32)[:, None].repeat(848, 1)
+    cos = incidence_cosine(DepthFrame(floor, **NATIVE))
+    out = make_model("realsense", {**QUIET, "grazing_dropout": 1.0}).apply(DepthFrame(floor, **NATIVE),
+                                                                           np.random.default_rng(0))
+    # Where the floor's depth jumps more than 5% a row it counts as a discontinuity (edge terms) instead.
+    grazing = (cos < np.cos(np.radians(75))) & (floor > 0) & ~depth_edges(floor, 0.05)
+    assert grazing.sum() > 1000 and (out[grazing] == 0).all()
+    assert (out[(cos > 0.5) & (floor > 0)] > 0).mean() > 0.95
+
+
+def test_ranges_are_drawn_per_tier_from_the_seeded_generator():
+    ranges = {"disparity_sigma_px": Uniform(0.05, 0.15, "reset"), "hole_rate": Uniform(0.0, 0.01, "interval")}
+    check_ranges(ranges, RealSenseParams, "sensor")
+    a = draw(ranges, "reset", np.random.default_rng(0))
+    assert list(a) == ["disparity_sigma_px"] and 0.05 <= a["disparity_sigma_px"] <= 0.15
+    assert a == draw(ranges, "reset", np.random.default_rng(0))
+
+
+def test_a_range_with_min_above_max_is_rejected_naming_it():
+    with pytest.raises(RandomizationConfigError, match=r"sensor.hole_rate: range min 0.5 is above max 0.1"):
+        check_ranges({"hole_rate": Uniform(0.5, 0.1)}, RealSenseParams, "sensor")
+
+
+def test_unknown_parameter_and_unknown_model_are_rejected():
+    with pytest.raises(RandomizationConfigError, match="no such parameter"):
+        check_ranges({"sparkle": Uniform(0, 1)}, RealSenseParams, "sensor")
+    with pytest.raises(SensorModelError, match="unknown sensor model 'lidar'"):
+        make_model("lidar")
+    with pytest.raises(SensorModelError, match="no parameter 'sparkle'"):
+        make_model("realsense", {"sparkle": 1.0})
+
+
+def test_clean_model_only_applies_range_limits():
+    frame = box_frame()
+    np.testing.assert_array_equal(make_model("clean").apply(frame, np.random.default_rng(0)), frame.depth)
