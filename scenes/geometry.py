@@ -13,7 +13,7 @@ import shapely
 import shapely.affinity
 import shapely.geometry as sg
 
-from scenes.spec import Box, Cylinder, Mesh, Obstacle, Pose2D, SceneSpec, Wall
+from scenes.spec import Box, Chair, Cylinder, Mesh, Obstacle, Pose2D, SceneSpec, Table, Wall
 
 
 def rectangle(cx: float, cy: float, length: float, width: float, yaw: float) -> sg.Polygon:
@@ -48,9 +48,37 @@ def mesh_extent(spec: SceneSpec, mesh: Mesh) -> tuple[float, float]:
     return zmin, height
 
 
-def obstacle_footprint(spec: SceneSpec, obstacle: Obstacle) -> sg.Polygon:
+def _local_to_world(cx: float, cy: float, yaw: float, pts: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return [(cx + c * x - s * y, cy + s * x + c * y) for x, y in pts]
+
+
+def leg_positions(obstacle: Table | Chair) -> list[tuple[float, float]]:
+    """World x-y of the four legs of a table (5 cm in from the corners) or a chair (3 cm in)."""
+    if isinstance(obstacle, Table):
+        hx, hy, inset = obstacle.size[0] / 2, obstacle.size[1] / 2, 0.05 + obstacle.leg_radius
+    else:
+        hx, hy, inset = obstacle.seat[0] / 2, obstacle.seat[1] / 2, 0.03 + obstacle.leg_radius
+    corners = [(sx * (hx - inset), sy * (hy - inset)) for sx in (-1, 1) for sy in (-1, 1)]
+    return _local_to_world(*obstacle.center, obstacle.yaw, corners)
+
+
+def obstacle_footprint(spec: SceneSpec, obstacle: Obstacle) -> sg.Polygon | sg.MultiPolygon:
+    """What the robot can hit at its own height: the whole shape, or only the legs of furniture."""
+    if isinstance(obstacle, (Table, Chair)):
+        return shapely.union_all([sg.Point(p).buffer(obstacle.leg_radius, quad_segs=8)
+                                  for p in leg_positions(obstacle)])
+    return obstacle_envelope(spec, obstacle)
+
+
+def obstacle_envelope(spec: SceneSpec, obstacle: Obstacle) -> sg.Polygon:
+    """The whole floor area an obstacle covers (for placement, overlap checks and maps)."""
     if isinstance(obstacle, Box):
         return rectangle(*obstacle.center, obstacle.size[0], obstacle.size[1], obstacle.yaw)
+    if isinstance(obstacle, Table):
+        return rectangle(*obstacle.center, obstacle.size[0], obstacle.size[1], obstacle.yaw)
+    if isinstance(obstacle, Chair):
+        return rectangle(*obstacle.center, obstacle.seat[0], obstacle.seat[1], obstacle.yaw)
     if isinstance(obstacle, Cylinder):
         return sg.Point(obstacle.center).buffer(obstacle.radius, quad_segs=16)
     if isinstance(obstacle, Mesh):

@@ -130,8 +130,95 @@ class Mesh:
             err("path", f"unsupported mesh type {Path(self.path).suffix!r}; use one of {sorted(MESH_SUFFIXES)}")
 
 
+@dataclass(frozen=True)
+class Table:
+    """A table: a top on four legs. The robot fits under a typical top, so only the legs block it."""
+
+    center: Vec2
+    """Centre of the footprint (m)."""
+    size: Vec3
+    """Top length along its x, width along its y, and the table's height (m)."""
+    shape: Literal["table"] = "table"
+    """Discriminator."""
+    yaw: float = 0.0
+    """Rotation about z (rad)."""
+    top_thickness: float = 0.04
+    """Thickness of the top (m)."""
+    leg_radius: float = 0.025
+    """Radius of the legs (m), set in 5 cm from the corners."""
+    color: RGB = (0.55, 0.38, 0.22)
+    """Base colour, linear RGB in [0, 1]."""
+
+    def validate(self, err) -> None:
+        for i, v in enumerate(self.size):
+            _positive(err, f"size[{i}]", v)
+        _positive(err, "top_thickness", self.top_thickness)
+        _positive(err, "leg_radius", self.leg_radius)
+        if self.top_thickness >= self.size[2]:
+            err("top_thickness", "must be less than the table's height")
+        if 2 * (self.leg_radius + 0.05) >= min(self.size[0], self.size[1]):
+            err("leg_radius", "legs do not fit under the top")
+
+
+@dataclass(frozen=True)
+class Chair:
+    """A chair: a seat on four legs with a backrest along its -x edge; it faces +x."""
+
+    center: Vec2
+    """Centre of the seat (m)."""
+    shape: Literal["chair"] = "chair"
+    """Discriminator."""
+    yaw: float = 0.0
+    """Rotation about z (rad); the chair faces its +x."""
+    seat: Vec2 = (0.42, 0.42)
+    """Seat depth and width (m)."""
+    seat_height: float = 0.45
+    """Height of the seat's top (m)."""
+    back_height: float = 0.9
+    """Height of the backrest's top (m)."""
+    leg_radius: float = 0.015
+    """Radius of the legs (m)."""
+    color: RGB = (0.25, 0.35, 0.6)
+    """Base colour, linear RGB in [0, 1]."""
+
+    def validate(self, err) -> None:
+        _positive(err, "seat[0]", self.seat[0])
+        _positive(err, "seat[1]", self.seat[1])
+        _positive(err, "seat_height", self.seat_height)
+        _positive(err, "leg_radius", self.leg_radius)
+        if self.back_height <= self.seat_height:
+            err("back_height", "must be above seat_height")
+
+
 MESH_SUFFIXES = {".obj", ".ply", ".stl", ".glb", ".gltf"}
-Obstacle = Union[Box, Cylinder, Mesh]  # noqa: UP007 (the parser dispatches on the Union's members)
+Obstacle = Union[Box, Cylinder, Mesh, Table, Chair]  # noqa: UP007 (the parser dispatches on the Union's members)
+
+
+@dataclass(frozen=True)
+class Person:
+    """A walking person: waypoints walked in order (looping), or a random walk from `start`."""
+
+    start: Vec2
+    """Where the person stands at the start of an episode (m)."""
+    motion: Literal["waypoints", "random_walk"] = "waypoints"
+    """How the person moves."""
+    waypoints: tuple[Vec2, ...] = ()
+    """Path for 'waypoints' motion, walked from `start`; it loops back to `start` if `loop`."""
+    loop: bool = True
+    """Walk the waypoints over and over (True) or stop at the last one."""
+    speed: float = 1.0
+    """Nominal walking speed (m/s); randomisation draws the actual speed per episode."""
+    height: float = 1.7
+    """Body height (m)."""
+    color: RGB = (0.75, 0.55, 0.45)
+    """Base colour of clothes and skin, linear RGB in [0, 1]."""
+
+    def validate(self, err) -> None:
+        _positive(err, "speed", self.speed)
+        if not 1.0 <= self.height <= 2.2:
+            err("height", f"must be between 1.0 and 2.2 m, got {self.height}")
+        if self.motion == "waypoints" and not self.waypoints:
+            err("waypoints", "'waypoints' motion needs at least one waypoint")
 
 
 @dataclass(frozen=True)
@@ -164,6 +251,8 @@ class SceneSpec:
     """Wall segments."""
     obstacles: tuple[Obstacle, ...] = ()
     """Boxes, cylinders and meshes."""
+    persons: tuple[Person, ...] = ()
+    """Walking persons, moved every control step."""
     robot_start: Pose2D = field(default_factory=Pose2D)
     """The robot's base_link pose at the start of an episode."""
     generator: str = ""
@@ -323,6 +412,7 @@ def save_spec(spec: SceneSpec, path: str | Path) -> None:
 
 
 __all__ = [
-    "RGB", "SCHEMA", "Box", "Cylinder", "Floor", "Mesh", "Obstacle", "Pose2D", "SceneSpec", "SceneSpecError",
+    "RGB", "SCHEMA", "Box", "Chair", "Cylinder", "Floor", "Mesh", "Obstacle", "Person", "Pose2D", "SceneSpec",
+    "SceneSpecError", "Table",
     "Vec2", "Vec3", "Wall", "dump_spec", "load_spec", "save_spec", "spec_from_dict", "spec_to_dict",
 ]

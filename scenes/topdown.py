@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import shapely.geometry as sg
 
-from scenes.geometry import obstacle_footprint, wall_footprint
+from scenes.geometry import obstacle_envelope, obstacle_footprint, wall_footprint
 from scenes.spec import SceneSpec
 
 
@@ -39,6 +39,10 @@ class MapView:
         return np.stack([(xy[:, 0] - self.x0) * self.px_per_m, (self.y1 - xy[:, 1]) * self.px_per_m], 1)
 
 
+PERSON_RADIUS = 0.22  # drawn size of a person on maps (m)
+PERSON_BGR = (60, 60, 200)
+
+
 def bgr(rgb: tuple[float, float, float]) -> tuple[int, int, int]:
     r, g, b = (round(255 * min(max(c, 0.0), 1.0)) for c in rgb)
     return b, g, r
@@ -52,7 +56,18 @@ def draw_map(spec: SceneSpec, view: MapView | None = None) -> tuple[np.ndarray, 
     floor = sg.box(-sx / 2, -sy / 2, sx / 2, sy / 2)
     draw_polygon(img, view, floor, tuple(int(0.5 * c + 127) for c in bgr(spec.floor.color)))
     for obstacle in spec.obstacles:
-        draw_polygon(img, view, obstacle_footprint(spec, obstacle), bgr(obstacle.color))
+        envelope, solid = obstacle_envelope(spec, obstacle), obstacle_footprint(spec, obstacle)
+        color = bgr(obstacle.color)
+        if envelope.equals(solid):
+            draw_polygon(img, view, solid, color)
+        else:  # furniture: a light top over the legs the robot can actually hit
+            draw_polygon(img, view, envelope, tuple(int(0.45 * c + 140) for c in color))
+            for leg in getattr(solid, "geoms", [solid]):
+                draw_polygon(img, view, leg, color)
+    for person in spec.persons:
+        draw_polygon(img, view, sg.Point(person.start).buffer(PERSON_RADIUS), PERSON_BGR)
+        if person.motion == "waypoints":
+            draw_path(img, view, np.asarray([person.start, *person.waypoints]), PERSON_BGR)
     for wall in spec.walls:
         draw_polygon(img, view, wall_footprint(wall), (60, 60, 60))
     draw_pose_arrow(img, view, spec.robot_start.x, spec.robot_start.y, spec.robot_start.yaw, (40, 160, 40))

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scenes.geometry import ClearanceMap, robot_footprint
+from scenes.geometry import robot_footprint
 from scenes.spec import Pose2D, SceneSpec, SceneSpecError
 from twin.camera import DepthCamera, DepthCameraConfig
 from twin.robot import OPTICAL_FRAME
@@ -92,7 +92,9 @@ class TwinSim:
             self.cameras["policy"] = DepthCamera(optical, cfg.camera.policy_intrinsics(), cfg.camera)
         if cfg.native_view:
             self.cameras["native"] = DepthCamera(optical, cfg.camera.native, cfg.camera)
-        self.clearance = ClearanceMap(spec)
+        self.clearance = self.world.clearance
+        self.persons = self.world.persons
+        self.person_entities = {e.per_scene_id: p.index for p in self.persons for e in p.entities}
         if self.clearance_distance(spec.robot_start) <= 0.0:
             raise SceneSpecError(spec.name, "robot_start", "the robot's footprint overlaps a wall or obstacle")
         self.reset()
@@ -103,11 +105,17 @@ class TwinSim:
             self.world.close()
             self.world = None
 
-    def reset(self, start: Pose2D | None = None) -> None:
-        """Puts the robot at `start` (default: the spec's start), stopped, head at its initial pose."""
+    def reset(self, start: Pose2D | None = None, person_speeds: list[float] | None = None,
+              rng: np.random.Generator | None = None) -> None:
+        """Puts the robot at `start` (default: the spec's start), stopped, head at its initial pose, and
+        the persons at their starts walking at `person_speeds` (default: their nominal speeds)."""
         self.robot.set_pose(start or self.spec.robot_start)
         self.robot.set_head(self.config.head_pan, self.config.head_tilt)
         self.robot.command(0.0, 0.0)
+        rng = rng or np.random.default_rng(0)
+        speeds = person_speeds or [p.spec.speed for p in self.persons]
+        for person, speed in zip(self.persons, speeds, strict=True):
+            person.reset(speed, rng)
 
     def step(self, v: float, w: float) -> StepOutcome:
         """Holds (v, w) for one control period; stops at the first collision."""
@@ -118,6 +126,8 @@ class TwinSim:
         pose, travelled, hit, hit_at = start, 0.0, "", -1
         for i in range(self.config.substeps):
             robot.apply_twist(pose.yaw)
+            for person in self.persons:
+                person.advance(dt)
             scene.step()
             new = robot.pose()
             travelled += float(np.hypot(new.x - pose.x, new.y - pose.y))
@@ -157,6 +167,14 @@ class TwinSim:
         return self.cameras[view].segmentation()
 
     def clearance_distance(self, pose: Pose2D | None = None) -> float:
-        """Distance (m) from the robot's footprint to the nearest wall or obstacle."""
+        """Distance (m) from the robot's footprint to the nearest wall, obstacle or person."""
         g = self.robot.geometry
-        return self.clearance.distance(robot_footprint(pose or self.robot.pose(), g.length, g.width))
+        footprint = robot_footprint(pose or self.robot.pose(), g.length, g.width)
+        return min([self.clearance.distance(footprint), *(footprint.distance(p.footprint()) for p in self.persons)])
+
+    def person_labels(self, segmentation: np.ndarray) -> np.ndarray:
+        """(H, W) int16 image: 1 + the person's index where a person is seen, 0 elsewhere."""
+        labels = np.zeros(segmentation.shape, np.int16)
+        for entity_id, index in self.person_entities.items():
+            labels[segmentation == entity_id] = index + 1
+        return labels

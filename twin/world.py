@@ -5,8 +5,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from scenes.geometry import mesh_extent
-from scenes.spec import Box, Cylinder, Mesh, SceneSpec, Wall
+from scenes.geometry import ClearanceMap, leg_positions, mesh_extent
+from scenes.spec import Box, Chair, Cylinder, Mesh, SceneSpec, Table, Wall
+from twin.persons import WalkingPerson
 from twin.rendering import new_scene
 from twin.robot import TrackedRobot, planar_quat
 from twin.track_drive import TrackDriveConfig
@@ -23,7 +24,11 @@ class BuiltWorld:
     scene: object
     robot: TrackedRobot
     names: dict[int, str]
-    """SAPIEN entity id -> 'walls[3]', 'obstacles[0]' (the SceneSpec path), for contacts and masks."""
+    """SAPIEN entity id -> 'walls[3]', 'obstacles[0]', 'persons[1]' (the SceneSpec path), for contacts and masks."""
+    clearance: ClearanceMap
+    """Distances to the static walls and obstacles."""
+    persons: list[WalkingPerson]
+    """The walking persons, in SceneSpec order."""
 
     def close(self) -> None:
         """Releases the scene's PhysX and render resources now rather than at garbage collection."""
@@ -68,6 +73,12 @@ def _add_obstacle(scene, spec: SceneSpec, obstacle, name: str):
         b.add_cylinder_visual(pose=upright, radius=obstacle.radius, half_length=obstacle.height / 2,
                               material=material)
         z, yaw = obstacle.height / 2, 0.0
+    elif isinstance(obstacle, (Table, Chair)):
+        _add_furniture(b, obstacle, material)
+        z, yaw = 0.0, 0.0  # parts are placed in world x-y already
+        actor = b.build_static(name=name)
+        actor.set_pose(sapien.Pose([0.0, 0.0, z], planar_quat(yaw)))
+        return actor
     elif isinstance(obstacle, Mesh):
         path, scale = str(spec.resolve(obstacle)), [obstacle.scale] * 3
         b.add_nonconvex_collision_from_file(path, scale=scale)
@@ -78,6 +89,34 @@ def _add_obstacle(scene, spec: SceneSpec, obstacle, name: str):
     actor = b.build_static(name=name)
     actor.set_pose(sapien.Pose([obstacle.center[0], obstacle.center[1], z], planar_quat(yaw)))
     return actor
+
+
+def _add_furniture(b, obstacle: Table | Chair, material) -> None:
+    """Legs as upright cylinders, a top (or seat) box, and a chair's backrest, in world x-y."""
+    import sapien
+
+    if isinstance(obstacle, Table):
+        length, width, height = obstacle.size
+        top_z, top_t = height - obstacle.top_thickness / 2, obstacle.top_thickness
+    else:
+        (length, width), height = obstacle.seat, obstacle.seat_height
+        top_z, top_t = height - 0.02, 0.04
+    leg_len = top_z - top_t / 2
+    upright = sapien.Pose([0, 0, 0], list(UPRIGHT))
+    for x, y in leg_positions(obstacle):
+        pose = sapien.Pose([x, y, leg_len / 2]) * upright
+        b.add_cylinder_collision(pose=pose, radius=obstacle.leg_radius, half_length=leg_len / 2)
+        b.add_cylinder_visual(pose=pose, radius=obstacle.leg_radius, half_length=leg_len / 2, material=material)
+    parts = [((0.0, 0.0), (length / 2, width / 2, top_t / 2), top_z)]
+    if isinstance(obstacle, Chair):
+        back_h = obstacle.back_height - obstacle.seat_height
+        parts.append(((-length / 2 + 0.015, 0.0), (0.015, width / 2, back_h / 2), obstacle.seat_height + back_h / 2))
+    c, s = math.cos(obstacle.yaw), math.sin(obstacle.yaw)
+    for (lx, ly), half, z in parts:
+        cx, cy = obstacle.center
+        pose = sapien.Pose([cx + c * lx - s * ly, cy + s * lx + c * ly, z], planar_quat(obstacle.yaw))
+        b.add_box_collision(pose=pose, half_size=list(half))
+        b.add_box_visual(pose=pose, half_size=list(half), material=material)
 
 
 def build_world(spec: SceneSpec, physics_hz: float = 100.0, drive: TrackDriveConfig | None = None) -> BuiltWorld:
@@ -101,8 +140,13 @@ def build_world(spec: SceneSpec, physics_hz: float = 100.0, drive: TrackDriveCon
         names[_add_wall(scene, wall, f"walls[{i}]").per_scene_id] = f"walls[{i}]"
     for i, obstacle in enumerate(spec.obstacles):
         names[_add_obstacle(scene, spec, obstacle, f"obstacles[{i}]").per_scene_id] = f"obstacles[{i}]"
+    clearance = ClearanceMap(spec)
+    persons = [WalkingPerson(scene, person, i, clearance) for i, person in enumerate(spec.persons)]
+    for person in persons:
+        for entity in person.entities:
+            names[entity.per_scene_id] = f"persons[{person.index}]"
     robot = TrackedRobot(scene, drive)
     robot.set_pose(spec.robot_start)
     for entity_id in robot.entity_ids:
         names[entity_id] = "robot"
-    return BuiltWorld(spec=spec, scene=scene, robot=robot, names=names)
+    return BuiltWorld(spec=spec, scene=scene, robot=robot, names=names, clearance=clearance, persons=persons)

@@ -166,6 +166,7 @@ obstacles:
   shape: box
   yaw: 0.0
   color: [0.5, 0.5, 0.52]
+persons: []
 robot_start: {x: -8.5, y: 2.7, yaw: 0.0}
 generator: ''
 seed: null

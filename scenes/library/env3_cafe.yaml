@@ -151,6 +151,7 @@ obstacles:
   shape: box
   yaw: 4.588790204786391
   color: [0.25, 0.35, 0.6]
+persons: []
 robot_start: {x: -5.0, y: -4.0, yaw: 0.6}
 generator: ''
 seed: null

@@ -61,6 +61,7 @@ obstacles:
   height: 1.1
   shape: cylinder
   color: [0.4, 0.5, 0.6]
+persons: []
 robot_start: {x: -2.4, y: 0.0, yaw: 0.0}
 generator: ''
 seed: null

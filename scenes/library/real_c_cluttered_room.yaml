@@ -71,6 +71,7 @@ obstacles:
   shape: box
   yaw: 0.0
   color: [0.55, 0.38, 0.22]
+persons: []
 robot_start: {x: -1.9, y: 0.3, yaw: 0.0}
 generator: ''
 seed: null

@@ -36,6 +36,7 @@ obstacles:
   shape: box
   yaw: 0.0
   color: [0.7, 0.55, 0.35]
+persons: []
 robot_start: {x: -1.5, y: 0.0, yaw: 0.0}
 generator: ''
 seed: null
