@@ -6,16 +6,18 @@ import argparse
 from pathlib import Path
 
 import cv2
+from tqdm import tqdm
 
 from scenes.catalog import builtin_names, resolve_scene
-from scenes.spec import Box, Cylinder, Mesh
-from scenes.topdown import MapView, draw_map
+from scenes.generate import FAMILIES, GeneratorConfig, GeneratorError, generate_one
+from scenes.spec import Box, Chair, Cylinder, Mesh, Table, save_spec
+from scenes.topdown import MapView, contact_sheet, draw_map
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("scenes", help="list and inspect scene specs",
                        description="Built-in scenes ship with tracktwin; any SceneSpec YAML file works too.")
-    ssub = p.add_subparsers(dest="scenes_command", required=True, metavar="{list,show}")
+    ssub = p.add_subparsers(dest="scenes_command", required=True, metavar="{list,show,generate}")
     ls = ssub.add_parser("list", help="list the built-in scenes", description="List the built-in scenes.")
     ls.set_defaults(func=cmd_list)
     show = ssub.add_parser("show", help="print a scene's details and write its top-down map PNG",
@@ -25,6 +27,18 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                       help="PNG path for the map (default: ./<name>_map.png)")
     show.add_argument("--size", type=int, default=800, help="map size in pixels (default 800)")
     show.set_defaults(func=cmd_show)
+    gen = ssub.add_parser(
+        "generate", help="write N seeded, validated random scenes of a family, plus a contact sheet",
+        description="Generate SceneSpec YAML files. Scene i depends only on (family, seed, i): the same "
+                    "arguments give byte-identical files. Invalid draws are redrawn, never written.")
+    family_help = "; ".join(f"{k}: {(f.__doc__ or '').strip().rstrip('.')}" for k, f in sorted(FAMILIES.items()))
+    gen.add_argument("--family", required=True, choices=sorted(FAMILIES), help=family_help)
+    gen.add_argument("--count", type=int, default=10, help="how many scenes (default 10)")
+    gen.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    gen.add_argument("--out", type=Path, required=True, help="output folder")
+    gen.add_argument("--mesh", action="append", default=[], metavar="FILE",
+                     help="a user mesh (OBJ, PLY, STL, GLB) the families may place; repeat for more")
+    gen.set_defaults(func=cmd_generate)
 
 
 def cmd_list(args: argparse.Namespace) -> int:
@@ -37,9 +51,9 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 def cmd_show(args: argparse.Namespace) -> int:
     spec = resolve_scene(args.scene)
-    kinds = {"box": 0, "cylinder": 0, "mesh": 0}
+    kinds = {"box": 0, "cylinder": 0, "table": 0, "chair": 0, "mesh": 0}
     for o in spec.obstacles:
-        kinds[{Box: "box", Cylinder: "cylinder", Mesh: "mesh"}[type(o)]] += 1
+        kinds[{Box: "box", Cylinder: "cylinder", Table: "table", Chair: "chair", Mesh: "mesh"}[type(o)]] += 1
     s = spec.robot_start
     print(f"name:        {spec.name}")
     print(f"description: {spec.description}")
@@ -47,14 +61,38 @@ def cmd_show(args: argparse.Namespace) -> int:
     print(f"floor:       {spec.floor.size[0]:g} x {spec.floor.size[1]:g} m")
     print(f"walls:       {len(spec.walls)}")
     print(f"obstacles:   {len(spec.obstacles)} ({', '.join(f'{v} {k}' for k, v in kinds.items() if v)})")
+    print(f"persons:     {len(spec.persons)}")
     print(f"robot start: x={s.x:g} m, y={s.y:g} m, yaw={s.yaw:g} rad")
     if spec.generator:
         print(f"generator:   {spec.generator} (seed {spec.seed})")
     img, _ = draw_map(spec, MapView.fit(spec, args.size))
     out = args.out or Path(f"{spec.name}_map.png")
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp.png")
-    cv2.imwrite(str(tmp), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
-    tmp.replace(out)
+    write_rgb_png(out, img)
     print(f"map:         {out}")
     return 0
+
+
+def cmd_generate(args: argparse.Namespace) -> int:
+    if args.count < 1:
+        raise GeneratorError("--count must be >= 1")
+    config = GeneratorConfig(meshes=tuple(args.mesh))
+    config.check()
+    args.out.mkdir(parents=True, exist_ok=True)
+    specs = []
+    for i in tqdm(range(args.count), desc=f"generate {args.family}", unit="scene"):
+        spec = generate_one(args.family, args.seed, i, config)
+        save_spec(spec, args.out / f"{spec.name}.yaml")
+        specs.append(spec)
+    sheet = args.out / "contact_sheet.png"
+    write_rgb_png(sheet, contact_sheet(specs))
+    print(f"wrote {len(specs)} scenes to {args.out} and {sheet}")
+    return 0
+
+
+def write_rgb_png(path: Path, rgb) -> None:
+    """Atomic PNG write: a reader never sees half an image."""
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    if not cv2.imwrite(str(tmp), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
+        raise OSError(f"{path}: could not write PNG")
+    tmp.replace(path)

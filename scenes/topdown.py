@@ -95,3 +95,19 @@ def draw_path(img: np.ndarray, view: MapView, xy: np.ndarray, color: tuple[int, 
         return
     pts = np.round(view.to_px(xy) * 16).astype(np.int32)
     cv2.polylines(img, [pts], False, color, 1, cv2.LINE_AA, shift=4)
+
+
+def contact_sheet(specs: list[SceneSpec], tile_px: int = 256, columns: int = 6) -> np.ndarray:
+    """RGB grid of the scenes' top-down maps, each labelled with its name."""
+    columns = max(1, min(columns, len(specs)))
+    rows = -(-len(specs) // columns)
+    sheet = np.full((rows * (tile_px + 20), columns * tile_px, 3), 255, np.uint8)
+    for i, spec in enumerate(specs):
+        img, _ = draw_map(spec, MapView.fit(spec, tile_px - 8))
+        r, c = divmod(i, columns)
+        y, x = r * (tile_px + 20), c * tile_px
+        h, w = img.shape[:2]
+        sheet[y + 4: y + 4 + h, x + 4: x + 4 + w] = img
+        cv2.putText(sheet, spec.name, (x + 4, y + tile_px + 12), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (20, 20, 20), 1,
+                    cv2.LINE_AA)
+    return sheet

@@ -8,6 +8,8 @@ from collections.abc import Sequence
 
 import scenes.commands
 import twin.commands
+from randomization.params import RandomizationConfigError
+from scenes.generate import GeneratorError
 from scenes.spec import SceneSpecError
 from twin.rendering import NoRenderDeviceError
 
@@ -32,6 +34,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except SceneSpecError as e:
         print(f"twin: invalid scene: {e}", file=sys.stderr)
+        return 2
+    except (GeneratorError, RandomizationConfigError) as e:
+        print(f"twin: {e}", file=sys.stderr)
         return 2
     except NoRenderDeviceError as e:
         print(f"twin: {e}", file=sys.stderr)
