@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -44,6 +45,14 @@ class DepthFrame:
 
 # --- geometry helpers ------------------------------------------------------------------------------
 
+@lru_cache(maxsize=8)
+def _rays(h: int, w: int, fx: float, fy: float, cx: float, cy: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Normalised image coordinates (r_x row, r_y column) and |r| of the rays r = (r_x, r_y, 1)."""
+    rx = ((np.arange(w, dtype=np.float32) - cx) / fx)[None, :]
+    ry = ((np.arange(h, dtype=np.float32) - cy) / fy)[:, None]
+    return rx, ry, np.sqrt(rx * rx + ry * ry + 1.0)
+
+
 def incidence_cosine(frame: DepthFrame) -> np.ndarray:
     """|cos| of the angle between each pixel's viewing ray and its surface normal; 1 = head-on.
 
@@ -52,15 +61,12 @@ def incidence_cosine(frame: DepthFrame) -> np.ndarray:
     This closed form avoids building 3-D point and normal images (about 20x faster).
     """
     z = frame.depth.astype(np.float32, copy=False)
-    h, w = z.shape
-    rx = ((np.arange(w, dtype=np.float32) - frame.cx) / frame.fx)[None, :]
-    ry = ((np.arange(h, dtype=np.float32) - frame.cy) / frame.fy)[:, None]
+    rx, ry, norm_r = _rays(*z.shape, float(frame.fx), float(frame.fy), float(frame.cx), float(frame.cy))
     # Central differences (ksize=1 Sobel gives z[x+1] - z[x-1]), in C rather than np.gradient.
     zu = cv2.Sobel(z, cv2.CV_32F, 1, 0, ksize=1, scale=0.5 * frame.fx, borderType=cv2.BORDER_REPLICATE)
     zv = cv2.Sobel(z, cv2.CV_32F, 0, 1, ksize=1, scale=0.5 * frame.fy, borderType=cv2.BORDER_REPLICATE)
     nz = zu * rx + zv * ry + z
     norm_n = np.sqrt(zu * zu + zv * zv + nz * nz)
-    norm_r = np.sqrt(rx * rx + ry * ry + 1.0)
     return np.divide(np.abs(z), norm_n * norm_r, out=np.zeros_like(z), where=norm_n > 0)
 
 
@@ -68,17 +74,18 @@ def occluded_from(depth: np.ndarray, fx: float, offset_m: float) -> np.ndarray:
     """Pixels of this view that a second viewpoint `offset_m` along image x cannot see.
 
     A pixel u with disparity d(u) = fx * |offset| / z lands at u - d(u) in the other view (offset > 0);
-    it is hidden when some pixel v > u lands at or left of it: d(v) - d(u) >= v - u.
+    it is hidden when some pixel v > u lands at or left of it: d(v) - v >= d(u) - u. So one reverse
+    running maximum of d(v) - v per row answers every pixel at once.
     """
     if offset_m == 0:
         return np.zeros(depth.shape, bool)
     z = depth if offset_m > 0 else depth[:, ::-1]
-    disp = np.where(z > 0, fx * abs(offset_m) / np.maximum(z, 1e-6), 0.0).astype(np.float32)
     valid = z > 0
-    span = int(np.ceil(disp.max() - disp[valid].min())) if valid.any() else 0
+    disp = np.where(valid, fx * abs(offset_m) / np.maximum(z, 1e-6), 0.0).astype(np.float32)
+    key = disp - np.arange(z.shape[1], dtype=np.float32)[None, :]
+    right_max = np.maximum.accumulate(key[:, ::-1], axis=1)[:, ::-1]
     hidden = np.zeros(z.shape, bool)
-    for k in range(1, min(span, z.shape[1] - 1) + 1):
-        hidden[:, :-k] |= disp[:, k:] - disp[:, :-k] >= k
+    hidden[:, :-1] = right_max[:, 1:] >= key[:, :-1]
     hidden &= valid
     return hidden if offset_m > 0 else hidden[:, ::-1]
 

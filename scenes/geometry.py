@@ -98,12 +98,41 @@ def robot_footprint(pose: Pose2D, length: float, width: float) -> sg.Polygon:
 
 
 class ClearanceMap:
-    """Distance from a robot footprint to the nearest wall or obstacle, in one C call per query."""
+    """Distance from a robot footprint to the nearest wall or obstacle, in one C call per query;
+    and, for many cheap point queries (walking persons), a distance grid looked up in O(1)."""
+
+    GRID_M = 0.04
+    """Cell size of the point-distance grid (m)."""
 
     def __init__(self, spec: SceneSpec):
         shapes = footprints(spec)
         self._all = shapely.union_all(shapes) if shapes else sg.GeometryCollection()
         shapely.prepare(self._all)
+        self._spec = spec
+        self._grid: np.ndarray | None = None
+
+    def point_distance(self, x: float, y: float) -> float:
+        """Approximate distance (m, +-GRID_M) from a point to the nearest wall or obstacle; 0 inside one."""
+        if self._grid is None:
+            self._grid = self._distance_grid()
+        sx, sy = self._spec.floor.size
+        i = int((y + sy / 2 + 1.0) / self.GRID_M)
+        j = int((x + sx / 2 + 1.0) / self.GRID_M)
+        if not (0 <= i < self._grid.shape[0] and 0 <= j < self._grid.shape[1]):
+            return 0.0
+        return float(self._grid[i, j])
+
+    def _distance_grid(self) -> np.ndarray:
+        import cv2
+
+        sx, sy = self._spec.floor.size
+        ny, nx = int((sy + 2.0) / self.GRID_M) + 1, int((sx + 2.0) / self.GRID_M) + 1
+        ys = (np.arange(ny) + 0.5) * self.GRID_M - sy / 2 - 1.0
+        xs = (np.arange(nx) + 0.5) * self.GRID_M - sx / 2 - 1.0
+        gx, gy = np.meshgrid(xs, ys)
+        inside = shapely.contains_xy(self._all, gx, gy) if not self._all.is_empty else np.zeros(gx.shape, bool)
+        free = (~inside).astype(np.uint8)
+        return cv2.distanceTransform(free, cv2.DIST_L2, 5).astype(np.float32) * self.GRID_M
 
     def distance(self, footprint: sg.Polygon) -> float:
         """0 when touching or overlapping; inf in an empty scene."""

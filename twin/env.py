@@ -10,16 +10,20 @@ Episodes are truncated after max_steps; an episode that reaches it without colli
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 
+from randomization.domain import DomainRandomization, apply_drawn, draw_values, fresh_state
 from scenes.catalog import resolve_scene
 from scenes.spec import Pose2D, SceneSpec
 from twin.actions import ActionTable
+from twin.appearance import apply_lighting, apply_materials
 from twin.preprocess import preprocess_depth
+from twin.sensors import make_sensor
 from twin.sim import SimConfig, TwinSim
 from twin.view import TopDownPainter, colorize_depth, side_by_side
 
@@ -61,6 +65,12 @@ class EnvConfig:
     """Uniform jitter of the start heading per episode (rad)."""
     min_start_clearance: float = 0.15
     """A jittered start closer than this to an obstacle is redrawn (m)."""
+    sensor: str = "clean"
+    """Depth sensor model: clean, realsense, kinect (randomization.depth_models) or stereo (twin.stereo)."""
+    sensor_params: Mapping[str, float] = field(default_factory=dict)
+    """Overrides of the sensor model's parameters (names as in its params dataclass)."""
+    randomization: DomainRandomization | None = None
+    """Ranges and tiers of everything randomised; None = no randomisation (defaults everywhere)."""
 
 
 class TrackedNavEnv(gym.Env):
@@ -77,6 +87,17 @@ class TrackedNavEnv(gym.Env):
         self.scene_spec = scene if isinstance(scene, SceneSpec) else resolve_scene(scene)
         self.config = replace(self.config, sim=replace(self.config.sim, policy_view=True))
         self.sim = TwinSim(self.scene_spec, self.config.sim)
+        self.sensor = make_sensor(self.config.sensor, self.config.sensor_params, self.sim)
+        self.randomization = self.config.randomization
+        if self.randomization is not None:
+            self.randomization.check(getattr(self.sensor.model, "params_type", None))
+        self._sensor_ranges = (self.randomization.sensor if self.randomization and self.randomization.sensor
+                               is not None else getattr(self.sensor.model, "default_ranges", {}))
+        self._n_objects = len(self.scene_spec.walls) + len(self.scene_spec.obstacles)
+        self._world = fresh_state(self._n_objects, len(self.scene_spec.persons))
+        self._reflectivity: dict[int, float] = {}
+        self._startup_drawn: dict | None = None
+        self.episode_metadata: dict[str, Any] = {}
         cam = self.config.sim.camera
         h, w = cam.policy_intrinsics().height, cam.policy_intrinsics().width
         self.max_depth = cam.max_depth
@@ -91,9 +112,13 @@ class TrackedNavEnv(gym.Env):
 
     # --- gymnasium API --------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """`options={"randomization": metadata["randomization"]}` replays a recorded episode's draws."""
         super().reset(seed=seed)
+        replay = (options or {}).get("randomization")
+        drawn = self._randomize_episode(new_seed=seed is not None, replay=replay)
         start = self._draw_start()
-        self.sim.reset(start)
+        speeds = [p.speed for p in self._world.persons] if self.randomization else None
+        self.sim.reset(start, person_speeds=speeds, rng=self.np_random)
         self._v, self._w = self.config.actions.initial_v, self.config.actions.initial_w
         self._steps = 0
         frame = self._observe()
@@ -104,12 +129,16 @@ class TrackedNavEnv(gym.Env):
         self._path = [(pose.x, pose.y)]
         info = self._info(pose, collided=False, hit="", success=False)
         info["start"] = (start.x, start.y, start.yaw)
+        info["randomization"] = drawn
+        self.episode_metadata = {"scene": self.scene_spec.name, "seed": seed, "sensor": self.sensor.name,
+                                 "randomization": drawn, "start": info["start"]}
         return self._stack(), info
 
     def step(self, action):
         if not self.action_space.contains(action):
             raise ValueError(f"action must be an int in [0, {self.action_space.n}), got {action!r}")
         self._v, self._w = self.config.actions.apply(int(action), self._v, self._w)
+        interval = self._randomize("interval") if self.randomization else {}
         outcome = self.sim.step(self._v, self._w)
         self._steps += 1
         self._frames.append(self._observe())
@@ -119,6 +148,8 @@ class TrackedNavEnv(gym.Env):
         reward = self.config.reward.collision if terminated else self.config.reward.step_reward(self._v, self._w)
         info = self._info(outcome.pose, outcome.collided, outcome.collided_with, success=truncated)
         info["distance"] = outcome.distance
+        if interval:
+            info["randomization"] = interval
         return self._stack(), reward, terminated, truncated, info
 
     def render(self):
@@ -140,10 +171,40 @@ class TrackedNavEnv(gym.Env):
     def close(self):
         self.sim.close()
 
+    # --- randomisation --------------------------------------------------------------------------
+    def _randomize(self, tier: str, replay: dict | None = None) -> dict:
+        """Draws (or replays) one tier and applies it to the world; returns what was drawn."""
+        drawn = replay if replay is not None else draw_values(
+            self.randomization, self._sensor_ranges, tier, self._n_objects, len(self.scene_spec.persons),
+            self.np_random)
+        apply_drawn(self._world, drawn)
+        world = self.sim.world
+        if "lighting" in drawn:
+            apply_lighting(world, self._world.lighting)
+        if "materials" in drawn:
+            self._reflectivity = apply_materials(world, self._world.materials)
+        if "drive" in drawn:
+            d = self._world.drive
+            self.sim.robot.set_ground(d.slip_left, d.slip_right, d.icr_factor)
+        if "sensor" in drawn:
+            self.sensor.set_params(self._world.sensor)
+        return drawn
+
+    def _randomize_episode(self, new_seed: bool, replay: dict | None) -> dict:
+        """Startup draws on the first reset and on every reset with a seed; reset draws every episode."""
+        if self.randomization is None:
+            return {}
+        if replay is not None:
+            self._startup_drawn = self._randomize("startup", replay.get("startup", {}))
+            return {"startup": self._startup_drawn, "reset": self._randomize("reset", replay.get("reset", {}))}
+        if new_seed or self._startup_drawn is None:
+            self._startup_drawn = self._randomize("startup")
+        return {"startup": self._startup_drawn, "reset": self._randomize("reset")}
+
     # --- helpers --------------------------------------------------------------------------------
     def _observe(self) -> np.ndarray:
         self.sim.render()
-        return preprocess_depth(self.sim.depth("policy"), self.max_depth)
+        return preprocess_depth(self.sensor.measure(self._reflectivity, self.np_random), self.max_depth)
 
     def _stack(self) -> np.ndarray:
         return np.stack(self._frames, axis=0)

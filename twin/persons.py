@@ -55,6 +55,7 @@ class WalkingPerson:
         leg = [("box", sapien.Pose([0, 0, -self.leg_len / 2]), [0.06, 0.07, self.leg_len / 2], material)]
         self.legs = (part("left_leg", leg), part("right_leg", leg))
         self.entities = [self.body, *self.legs]
+        self._bodies = [e.find_component_by_type(sapien.physx.PhysxRigidDynamicComponent) for e in self.entities]
         self.reset(spec.speed, np.random.default_rng(0))
 
     # --- state ----------------------------------------------------------------------------------
@@ -94,7 +95,7 @@ class WalkingPerson:
         return points[self.target % len(points)]
 
     def _free(self, x: float, y: float) -> bool:
-        return self.clearance.distance(sg.Point(x, y).buffer(BODY_RADIUS, quad_segs=8)) > 0.02
+        return self.clearance.point_distance(x, y) > BODY_RADIUS + 0.03
 
     def _walk_waypoints(self, dt: float) -> None:
         tx, ty = self._target_point()
@@ -141,9 +142,8 @@ class WalkingPerson:
             hip = [self.x - s * side, self.y + c * side, self.hip_z]
             pitch = sapien.Pose([0, 0, 0], [math.cos(sign * swing / 2), 0, math.sin(sign * swing / 2), 0])
             poses.append(sapien.Pose(hip, q) * pitch)
-        for entity, pose in zip(self.entities, poses, strict=True):
-            component = entity.find_component_by_type(sapien.physx.PhysxRigidDynamicComponent)
+        for entity, body, pose in zip(self.entities, self._bodies, poses, strict=True):
             if teleport:
                 entity.set_pose(pose)
             else:
-                component.set_kinematic_target(pose)
+                body.set_kinematic_target(pose)

@@ -82,6 +82,7 @@ class TrackedRobot:
         self.geometry = read_geometry(str(self.urdf))
         drive = drive or TrackDriveConfig()
         self.drive = drive if drive.gauge is not None else replace(drive, gauge=self.geometry.gauge)
+        self.ground = self.drive  # how the tracks really grip; differs from `drive` under unmodelled slip
         loader = scene.create_urdf_loader()
         loader.fix_root_link = False
         self.articulation = loader.load(str(self.urdf))
@@ -141,7 +142,11 @@ class TrackedRobot:
     def command(self, v: float, w: float) -> None:
         """Sets the commanded twist; the belt speeds and the resulting body twist follow the drive model."""
         self.belt = track_speeds(v, w, self.drive)
-        self.twist = body_twist(*self.belt, self.drive)
+        self.twist = body_twist(*self.belt, self.ground)
+
+    def set_ground(self, slip_left: float, slip_right: float, icr_factor: float) -> None:
+        """The slip the tracks actually have (the drive still compensates only its configured slip)."""
+        self.ground = replace(self.drive, slip_left=slip_left, slip_right=slip_right, icr_factor=icr_factor)
 
     def apply_twist(self, yaw: float) -> None:
         """Called every physics substep: the body-frame twist expressed in the world at heading yaw."""

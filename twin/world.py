@@ -29,6 +29,10 @@ class BuiltWorld:
     """Distances to the static walls and obstacles."""
     persons: list[WalkingPerson]
     """The walking persons, in SceneSpec order."""
+    objects: list[tuple[int, object, tuple[float, float, float]]]
+    """(entity id, render material, spec colour) of each wall then obstacle, in SceneSpec order."""
+    lights: dict[str, object]
+    """The directional, point and spot light components, by kind."""
 
     def close(self) -> None:
         """Releases the scene's PhysX and render resources now rather than at garbage collection."""
@@ -43,25 +47,24 @@ def _material(rgb):
     return sapien.render.RenderMaterial(base_color=[*rgb, 1.0], roughness=0.8)
 
 
-def _add_wall(scene, wall: Wall, name: str):
+def _add_wall(scene, wall: Wall, name: str, material):
     import sapien
 
     (x0, y0), (x1, y1) = wall.start, wall.end
     half = [math.hypot(x1 - x0, y1 - y0) / 2, wall.thickness / 2, wall.height / 2]
     b = scene.create_actor_builder()
     b.add_box_collision(half_size=half)
-    b.add_box_visual(half_size=half, material=_material(wall.color))
+    b.add_box_visual(half_size=half, material=material)
     actor = b.build_static(name=name)
     actor.set_pose(sapien.Pose([(x0 + x1) / 2, (y0 + y1) / 2, wall.height / 2],
                                planar_quat(math.atan2(y1 - y0, x1 - x0))))
     return actor
 
 
-def _add_obstacle(scene, spec: SceneSpec, obstacle, name: str):
+def _add_obstacle(scene, spec: SceneSpec, obstacle, name: str, material):
     import sapien
 
     b = scene.create_actor_builder()
-    material = _material(obstacle.color)
     if isinstance(obstacle, Box):
         half = [s / 2 for s in obstacle.size]
         b.add_box_collision(half_size=half)
@@ -124,9 +127,11 @@ def build_world(spec: SceneSpec, physics_hz: float = 100.0, drive: TrackDriveCon
     import sapien
 
     scene = new_scene(1.0 / physics_hz)
+    # Default lights; twin.appearance sets their randomised values.
+    lights = {"directional": scene.add_directional_light([0.3, 0.5, -1.0], [0.9, 0.9, 0.85]),
+              "point": scene.add_point_light([0.0, 0.0, 2.5], [2.0, 2.0, 2.0]),
+              "spot": scene.add_spot_light([0.0, 0.0, 2.8], [0.0, 0.0, -1.0], 0.5, 0.6, [0.0, 0.0, 0.0])}
     scene.set_ambient_light([0.35, 0.35, 0.35])
-    scene.add_directional_light([0.3, 0.5, -1.0], [0.9, 0.9, 0.85])
-    scene.add_point_light([0.0, 0.0, 2.5], [2.0, 2.0, 2.0])
 
     # The floor is visual only: the track model handles ground contact (see TrackedRobot).
     b = scene.create_actor_builder()
@@ -136,10 +141,17 @@ def build_world(spec: SceneSpec, physics_hz: float = 100.0, drive: TrackDriveCon
     floor.set_pose(sapien.Pose([0, 0, -0.005]))
 
     names = {floor.per_scene_id: "floor"}
+    objects = []
     for i, wall in enumerate(spec.walls):
-        names[_add_wall(scene, wall, f"walls[{i}]").per_scene_id] = f"walls[{i}]"
+        material = _material(wall.color)
+        actor = _add_wall(scene, wall, f"walls[{i}]", material)
+        names[actor.per_scene_id] = f"walls[{i}]"
+        objects.append((actor.per_scene_id, material, wall.color))
     for i, obstacle in enumerate(spec.obstacles):
-        names[_add_obstacle(scene, spec, obstacle, f"obstacles[{i}]").per_scene_id] = f"obstacles[{i}]"
+        material = _material(obstacle.color)
+        actor = _add_obstacle(scene, spec, obstacle, f"obstacles[{i}]", material)
+        names[actor.per_scene_id] = f"obstacles[{i}]"
+        objects.append((actor.per_scene_id, material, obstacle.color))
     clearance = ClearanceMap(spec)
     persons = [WalkingPerson(scene, person, i, clearance) for i, person in enumerate(spec.persons)]
     for person in persons:
@@ -149,4 +161,5 @@ def build_world(spec: SceneSpec, physics_hz: float = 100.0, drive: TrackDriveCon
     robot.set_pose(spec.robot_start)
     for entity_id in robot.entity_ids:
         names[entity_id] = "robot"
-    return BuiltWorld(spec=spec, scene=scene, robot=robot, names=names, clearance=clearance, persons=persons)
+    return BuiltWorld(spec=spec, scene=scene, robot=robot, names=names, clearance=clearance, persons=persons,
+                      objects=objects, lights=lights)
