@@ -112,13 +112,18 @@ class TrackedNavEnv(gym.Env):
 
     # --- gymnasium API --------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """`options={"randomization": metadata["randomization"]}` replays a recorded episode's draws."""
+        """`options={"randomization": env.episode_metadata["randomization"]}` replays a recorded episode:
+        the same world, start and walks. Sensor noise comes from the seed, so pass the seed too for
+        identical noisy frames."""
         super().reset(seed=seed)
         replay = (options or {}).get("randomization")
         drawn = self._randomize_episode(new_seed=seed is not None, replay=replay)
-        start = self._draw_start()
+        # The random walks get their own recorded seed, so a replay needs only the metadata.
+        drawn["walk_seed"] = int(replay["walk_seed"]) if replay else int(self.np_random.integers(2**31))
+        start = Pose2D(*replay["start"]) if replay else self._draw_start()
+        drawn["start"] = [start.x, start.y, start.yaw]
         speeds = [p.speed for p in self._world.persons] if self.randomization else None
-        self.sim.reset(start, person_speeds=speeds, rng=self.np_random)
+        self.sim.reset(start, person_speeds=speeds, rng=np.random.default_rng(drawn["walk_seed"]))
         self._v, self._w = self.config.actions.initial_v, self.config.actions.initial_w
         self._steps = 0
         frame = self._observe()
