@@ -91,11 +91,15 @@ def occluded_from(depth: np.ndarray, fx: float, offset_m: float) -> np.ndarray:
 
 
 def depth_edges(depth: np.ndarray, relative_jump: float) -> np.ndarray:
-    """Pixels next to a depth discontinuity larger than `relative_jump` of their depth (or next to a hole)."""
+    """Valid pixels beside a depth discontinuity: where the second difference of depth (along x or y)
+    exceeds `relative_jump` of the depth. A steep but continuous surface (a floor far ahead) changes
+    depth quickly yet smoothly, so its second difference stays small and it is not an edge."""
     z = depth.astype(np.float32)
-    big = cv2.dilate(z, np.ones((3, 3), np.uint8))
-    small = cv2.erode(np.where(z > 0, z, np.float32(np.inf)), np.ones((3, 3), np.uint8))
-    return (z > 0) & ((big - small) > relative_jump * z)
+    kx = np.array([[1.0, -2.0, 1.0]], np.float32)
+    d2x = cv2.filter2D(z, -1, kx, borderType=cv2.BORDER_REPLICATE)
+    d2y = cv2.filter2D(z, -1, kx.T, borderType=cv2.BORDER_REPLICATE)
+    jump = (np.maximum(np.abs(d2x), np.abs(d2y)) > relative_jump * np.maximum(z, 1e-3)).astype(np.uint8)
+    return (z > 0) & (cv2.dilate(jump, np.ones((3, 3), np.uint8)) > 0)
 
 
 def reflectivity_map(frame: DepthFrame) -> np.ndarray:
@@ -211,7 +215,7 @@ class RealSenseParams:
     hole_rate: float = 0.002
     """Rate of random hole seeds per pixel (texture-less patches, specular glints)."""
     hole_size_px: int = 3
-    """Diameter of those holes (px)."""
+    """Diameter of those holes (px at the reference size; at least 1 px at any size)."""
     projector_offset_m: float = 0.025
     """Projector position along x from the left imager (m); its shadow has no dot pattern."""
     projector_shadow_dropout: float = 0.6
@@ -220,9 +224,9 @@ class RealSenseParams:
     """Below this IR reflectivity, dropout rises linearly to `dark_dropout` at reflectivity 0."""
     dark_dropout: float = 0.9
     """Dropout probability on a perfectly black surface."""
-    grazing_angle_deg: float = 75.0
+    grazing_angle_deg: float = 80.0
     """Surfaces seen more obliquely than this (from the normal) lose returns..."""
-    grazing_dropout: float = 0.7
+    grazing_dropout: float = 0.3
     """...with this probability."""
 
     def depth_sigma(self, z: np.ndarray | float) -> np.ndarray | float:
@@ -239,7 +243,8 @@ REALSENSE_RANGES: Mapping[str, Uniform] = {
     "flying_pixel_prob": Uniform(0.1, 0.5),
     "projector_shadow_dropout": Uniform(0.3, 0.9),
     "dark_reflectivity": Uniform(0.08, 0.25),
-    "grazing_angle_deg": Uniform(70.0, 82.0),
+    "grazing_angle_deg": Uniform(75.0, 85.0),
+    "grazing_dropout": Uniform(0.1, 0.6),
 }
 
 
@@ -277,7 +282,7 @@ class RealSenseModel:
         # A discontinuity is not a grazing surface: the edge terms handle it.
         grazing = valid & ~edges & (incidence_cosine(frame) < np.cos(np.radians(p.grazing_angle_deg)))
         drop |= _bernoulli(grazing, p.grazing_dropout, rng)
-        drop |= _speckle_holes(z.shape, p.hole_rate, p.hole_size_px, rng)
+        drop |= _speckle_holes(z.shape, p.hole_rate, max(1, round(p.hole_size_px * scale)), rng)
         drop |= _bernoulli(edges, p.edge_hole_prob, rng)
         out = _flying_pixels(out, edges & ~drop, p.flying_pixel_prob, rng)
         out[drop] = 0.0

@@ -145,7 +145,7 @@ def test_dark_and_grazing_surfaces_lose_returns():
     out = make_model("realsense", {**QUIET, "grazing_dropout": 1.0}).apply(DepthFrame(floor, **NATIVE),
                                                                            np.random.default_rng(0))
     # Where the floor's depth jumps more than 5% a row it counts as a discontinuity (edge terms) instead.
-    grazing = (cos < np.cos(np.radians(75))) & (floor > 0) & ~depth_edges(floor, 0.05)
+    grazing = (cos < np.cos(np.radians(RealSenseParams().grazing_angle_deg))) & (floor > 0) & ~depth_edges(floor, 0.05)
     assert grazing.sum() > 1000 and (out[grazing] == 0).all()
     assert (out[(cos > 0.5) & (floor > 0)] > 0).mean() > 0.95
 

@@ -6,11 +6,15 @@ import argparse
 import json
 from pathlib import Path
 
+from randomization.depth_models import MODELS
+from randomization.domain import DomainRandomization
+from scenes.generate import generate_one
+from scenes.spec import save_spec
 from twin.drive import POLICIES, drive
 from twin.env import EnvConfig
 from twin.sim import SimConfig
 
-DEMO_SCENE = "env1_open"
+DEMO_FAMILY = "cafe"
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -23,11 +27,13 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     _drive_options(d, steps=150, out="out/drive")
     d.set_defaults(func=cmd_drive)
 
-    demo = sub.add_parser("demo", help=f"a short drive through {DEMO_SCENE} (the README's main job)",
-                          description=f"Check the renderer, then drive {DEMO_SCENE} for a short while and "
-                                      "write the video and frames.")
-    _drive_options(demo, steps=150, out="out/demo")
-    demo.set_defaults(func=cmd_demo, scene=DEMO_SCENE)
+    demo = sub.add_parser(
+        "demo", help=f"generate a random {DEMO_FAMILY} scene and drive it with a noisy RealSense (the main job)",
+        description=f"Check the renderer, generate a randomised {DEMO_FAMILY} scene (walking persons included), "
+                    "then drive it with randomised lighting, materials and slip, seen through the parametric "
+                    "RealSense noise model. Writes the scene YAML, the video and frames.")
+    _drive_options(demo, steps=150, out="out/demo", sensor="realsense", randomize=True)
+    demo.set_defaults(func=cmd_demo)
 
     chk = sub.add_parser("check", help="check that SAPIEN can render here (Vulkan device)",
                          description="Create a SAPIEN scene and print the render device; explains what "
@@ -35,7 +41,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     chk.set_defaults(func=cmd_check)
 
 
-def _drive_options(p: argparse.ArgumentParser, steps: int, out: str) -> None:
+def _drive_options(p: argparse.ArgumentParser, steps: int, out: str, sensor: str = "clean",
+                   randomize: bool = False) -> None:
     p.add_argument("--steps", type=int, default=steps, help=f"control steps at 5 Hz (default {steps})")
     p.add_argument("--policy", choices=POLICIES, default="wander",
                    help="wander: reactive, turns away from close depth (default); random: uniform actions")
@@ -48,12 +55,18 @@ def _drive_options(p: argparse.ArgumentParser, steps: int, out: str) -> None:
                    help="also write depth PNGs at the camera's native 848x480 (slower)")
     p.add_argument("--pan", type=float, default=0.0, help="camera head pan in rad, + = left (default 0)")
     p.add_argument("--tilt", type=float, default=0.0, help="camera head tilt in rad, + = down (default 0)")
+    p.add_argument("--sensor", choices=(*sorted(MODELS), "stereo"), default=sensor,
+                   help=f"depth sensor model (default {sensor}); stereo renders and matches an IR pair (slow)")
+    p.add_argument("--randomize", action=argparse.BooleanOptionalAction, default=randomize,
+                   help="randomise lighting, materials, track slip, person speeds and sensor parameters "
+                        f"(default {'on' if randomize else 'off'})")
 
 
 def cmd_drive(args: argparse.Namespace) -> int:
     if args.steps < 1:
         raise SystemExit("twin: --steps must be >= 1")
-    config = EnvConfig(sim=SimConfig(head_pan=args.pan, head_tilt=args.tilt))
+    config = EnvConfig(sim=SimConfig(head_pan=args.pan, head_tilt=args.tilt), sensor=args.sensor,
+                       randomization=DomainRandomization() if args.randomize else None)
     result = drive(args.scene, args.out, steps=args.steps, policy=args.policy, seed=args.seed,
                    video_format=args.format, png_every=args.png_every, config=config, native=args.native)
     print(json.dumps(result.as_dict(), indent=2))
@@ -62,6 +75,11 @@ def cmd_drive(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     print(f"render device: {_device()}")
+    spec = generate_one(DEMO_FAMILY, args.seed, 0)
+    args.out.mkdir(parents=True, exist_ok=True)
+    save_spec(spec, args.out / "scene.yaml")
+    print(f"scene: {args.out / 'scene.yaml'} ({len(spec.obstacles)} obstacles, {len(spec.persons)} persons)")
+    args.scene = spec
     return cmd_drive(args)
 
 
