@@ -10,7 +10,7 @@ import math
 import sys
 from pathlib import Path
 
-from scenes.spec import Box, Cylinder, Floor, Pose2D, SceneSpec, Wall, save_spec
+from scenes.spec import Box, Chair, Cylinder, Floor, Person, Pose2D, SceneSpec, Table, Wall, save_spec
 
 OUT = Path(__file__).resolve().parent.parent / "scenes" / "library"
 WOOD, GREY, BLUE, CARTON = (0.55, 0.38, 0.22), (0.5, 0.5, 0.52), (0.25, 0.35, 0.6), (0.7, 0.55, 0.35)
@@ -81,17 +81,23 @@ def env2_office() -> SceneSpec:
 
 
 def env3_cafe() -> SceneSpec:
-    """A 12 x 10 m cafe: a counter, round tables with chairs. Its walking persons come with randomisation."""
+    """A 12 x 10 m cafe: a counter, tables with chairs, and three walking persons."""
     obstacles: list = [Box(center=(0.0, 4.2), size=(5.0, 0.7, 1.1), color=WOOD)]
     for tx, ty in [(-4.0, 1.5), (-1.0, 1.0), (2.5, 1.5), (-3.5, -2.0), (0.5, -2.5), (4.0, -1.8)]:
-        obstacles.append(Cylinder(center=(tx, ty), radius=0.4, height=0.75, color=WOOD))
+        obstacles.append(Table(center=(tx, ty), size=(0.8, 0.8, 0.75), color=WOOD))
         for k in range(3):
             a = 2 * math.pi * k / 3 + 0.4
-            obstacles.append(Box(center=(tx + 0.75 * math.cos(a), ty + 0.75 * math.sin(a)), size=(0.42, 0.42, 0.9),
-                                 yaw=a, color=BLUE))
-    return SceneSpec(name="env3_cafe", description="Paper env 3: a cafe with tables, chairs and a counter",
+            obstacles.append(Chair(center=(tx + 0.75 * math.cos(a), ty + 0.75 * math.sin(a)), yaw=a + math.pi,
+                                   color=BLUE))
+    persons = (
+        Person(start=(-5.0, -0.4), waypoints=((5.0, -0.4),), speed=1.0),  # along the aisle and back
+        Person(start=(5.3, -4.0), waypoints=((5.3, 3.0),), speed=0.8, color=(0.3, 0.45, 0.35)),
+        Person(start=(0.0, 3.2), motion="random_walk", speed=0.7, color=(0.55, 0.3, 0.3)),
+    )
+    return SceneSpec(name="env3_cafe",
+                     description="Paper env 3: a cafe with tables, chairs, a counter and walking persons",
                      floor=Floor(size=(12.4, 10.4)), walls=perimeter(12, 10), obstacles=tuple(obstacles),
-                     robot_start=Pose2D(-5.0, -4.0, 0.6))
+                     persons=persons, robot_start=Pose2D(-5.0, -4.0, 0.6))
 
 
 def real_a() -> SceneSpec:
@@ -137,6 +143,7 @@ def real_d() -> SceneSpec:
         floor=Floor(size=(4.4, 4.4)), walls=perimeter(4, 4, h=0.8),
         obstacles=(Box(center=(0.0, 0.8), size=(0.5, 0.4, 0.45), color=CARTON),
                    Box(center=(0.6, -0.9), size=(0.5, 0.4, 0.45), color=CARTON)),
+        persons=(Person(start=(1.3, -1.6), waypoints=((1.3, 1.6),), speed=1.0),),
         robot_start=Pose2D(-1.5, 0.0, 0.0))
 
 

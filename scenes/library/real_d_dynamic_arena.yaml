@@ -36,7 +36,15 @@ obstacles:
   shape: box
   yaw: 0.0
   color: [0.7, 0.55, 0.35]
-persons: []
+persons:
+- start: [1.3, -1.6]
+  motion: waypoints
+  waypoints:
+  - [1.3, 1.6]
+  loop: true
+  speed: 1.0
+  height: 1.7
+  color: [0.75, 0.55, 0.45]
 robot_start: {x: -1.5, y: 0.0, yaw: 0.0}
 generator: ''
 seed: null
