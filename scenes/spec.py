@@ -389,7 +389,7 @@ def spec_to_dict(spec: SceneSpec) -> dict[str, Any]:
     def conv(v: Any) -> Any:
         if dataclasses.is_dataclass(v):
             return {f.name: conv(getattr(v, f.name)) for f in dataclasses.fields(v) if f.metadata.get("yaml", True)}
-        if isinstance(v, tuple):
+        if isinstance(v, (tuple, list)):
             return [conv(x) for x in v]
         return v
 

@@ -10,29 +10,11 @@ import math
 import sys
 from pathlib import Path
 
+from scenes.generate import perimeter, wall_with_door
 from scenes.spec import Box, Chair, Cylinder, Floor, Person, Pose2D, SceneSpec, Table, Wall, save_spec
 
 OUT = Path(__file__).resolve().parent.parent / "scenes" / "library"
 WOOD, GREY, BLUE, CARTON = (0.55, 0.38, 0.22), (0.5, 0.5, 0.52), (0.25, 0.35, 0.6), (0.7, 0.55, 0.35)
-
-
-def perimeter(sx: float, sy: float, t: float = 0.15, h: float = 1.2) -> tuple[Wall, ...]:
-    """Four walls whose inner faces bound an sx x sy area centred on the origin."""
-    x, y = sx / 2 + t / 2, sy / 2 + t / 2
-    corners = [(-x, -y), (x, -y), (x, y), (-x, y)]
-    return tuple(Wall(start=corners[i], end=corners[(i + 1) % 4], thickness=t, height=h) for i in range(4))
-
-
-def wall_with_door(a: tuple[float, float], b: tuple[float, float], door_at: float, door: float = 0.9,
-                   t: float = 0.12) -> tuple[Wall, ...]:
-    """A wall from a to b with a door gap of width `door` centred at fraction `door_at` along it."""
-    ax, ay = a
-    bx, by = b
-    length = math.hypot(bx - ax, by - ay)
-    ux, uy = (bx - ax) / length, (by - ay) / length
-    d0, d1 = door_at * length - door / 2, door_at * length + door / 2
-    return (Wall(start=a, end=(ax + ux * d0, ay + uy * d0), thickness=t),
-            Wall(start=(ax + ux * d1, ay + uy * d1), end=b, thickness=t))
 
 
 def env1_open() -> SceneSpec:

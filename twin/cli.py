@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
 import scenes.commands
 import twin.commands
-from randomization.params import RandomizationConfigError
-from scenes.generate import GeneratorError
 from scenes.spec import SceneSpecError
 from twin.rendering import NoRenderDeviceError
 
@@ -32,17 +31,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except SceneSpecError as e:
-        print(f"twin: invalid scene: {e}", file=sys.stderr)
-        return 2
-    except (GeneratorError, RandomizationConfigError) as e:
-        print(f"twin: {e}", file=sys.stderr)
-        return 2
     except NoRenderDeviceError as e:
         print(f"twin: {e}", file=sys.stderr)
-        return 3
+        sys.stdout.flush()
+        sys.stderr.flush()
+        # SAPIEN's half-initialised renderer can segfault in its exit-time destructors; nothing is left
+        # to clean up here, so leave without running them.
+        os._exit(3)
     except (ValueError, OSError) as e:
-        print(f"twin: {e}", file=sys.stderr)
+        # Bad input of every kind (SceneSpecError, GeneratorError, RandomizationConfigError, ... are
+        # ValueErrors): one line naming the file and field, exit 2, no traceback.
+        kind = "invalid scene: " if isinstance(e, SceneSpecError) else ""
+        print(f"twin: {kind}{e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("twin: interrupted", file=sys.stderr)
