@@ -128,3 +128,17 @@ def test_unknown_sensor_model_is_rejected():
 
     with pytest.raises(SensorModelError, match="unknown sensor model"):
         TrackedNavEnv("env1_open", EnvConfig(sensor="sonar"))
+
+
+def test_lighting_and_material_draws_change_the_colour_image_but_not_the_depth(cafe):
+    from twin.snapshot import robot_portrait
+
+    env = TrackedNavEnv(cafe, EnvConfig(randomization=DR))
+    obs_a, _ = env.reset(seed=1)
+    rgb_a = robot_portrait(env.sim).astype(float)
+    obs_b, _ = env.reset(seed=2)
+    rgb_b = robot_portrait(env.sim).astype(float)
+    assert np.abs(rgb_a - rgb_b).mean() > 5.0
+    # Same start, persons at their starts: the exact depth does not see lights or colours.
+    np.testing.assert_array_equal(obs_a, obs_b)
+    env.close()
