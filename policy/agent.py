@@ -1,0 +1,184 @@
+"""One value-based agent for DQN, DDQN, D3QN and LND3QN, switched by config (not four copies).
+
+Per DESIGN.md: MSE to y = r + gamma * Q_target(s', a*) (y = r at termination), with a* = argmax of the
+online net (double) or of the target net (plain DQN); Adam at 1e-4; gamma 0.99; a soft target update
+with tau 0.001 after every learning step. LND3QN explores through NoisyNet noise, resampled for every
+action and every learning batch; the baselines use epsilon-greedy from 0.1 down to 0.001.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from policy.networks import NetworkConfig, QNetwork
+from policy.replay import Batch
+
+Algo = Literal["dqn", "ddqn", "d3qn", "lnd3qn"]
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """Learning hyper-parameters; `preset` fills in what distinguishes the four algorithms."""
+
+    algo: Algo = "lnd3qn"
+    """Which algorithm."""
+    double: bool = True
+    """Double-DQN target (online argmax, target evaluation)."""
+    epsilon_greedy: bool = False
+    """Epsilon-greedy exploration (the baselines); LND3QN relies on its noisy layers."""
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    """Network architecture."""
+    lr: float = 1e-4
+    """Adam learning rate."""
+    gamma: float = 0.99
+    """Discount."""
+    tau: float = 0.001
+    """Soft target update factor, every learning step."""
+    batch_size: int = 32
+    """Learning batch size (the paper gives none; Xie et al. used 8)."""
+    epsilon_start: float = 0.1
+    """Initial epsilon (baselines)."""
+    epsilon_end: float = 0.001
+    """Final epsilon (baselines)."""
+    epsilon_decay_steps: int = 50_000
+    """Steps over which epsilon decays linearly."""
+    grad_clip: float = 0.0
+    """Gradient norm clip; 0 = none, as in the paper."""
+
+
+def preset(algo: Algo, **overrides) -> AgentConfig:
+    """The paper's algorithm: what each baseline drops from LND3QN."""
+    table = {
+        "dqn": dict(double=False, epsilon_greedy=True, dueling=False, noisy=False, layer_norm=False),
+        "ddqn": dict(double=True, epsilon_greedy=True, dueling=False, noisy=False, layer_norm=False),
+        "d3qn": dict(double=True, epsilon_greedy=True, dueling=True, noisy=False, layer_norm=False),
+        "lnd3qn": dict(double=True, epsilon_greedy=False, dueling=True, noisy=True, layer_norm=True),
+    }
+    if algo not in table:
+        raise ValueError(f"unknown algorithm {algo!r}; choose one of {sorted(table)}")
+    spec = table[algo]
+    network = NetworkConfig(dueling=spec["dueling"], noisy=spec["noisy"], layer_norm=spec["layer_norm"],
+                            leaky_aggregation=algo == "lnd3qn")
+    base = AgentConfig(algo=algo, double=spec["double"], epsilon_greedy=spec["epsilon_greedy"], network=network)
+    return dataclasses.replace(base, **overrides)
+
+
+def default_device() -> torch.device:
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+class Agent:
+    """Online and target networks, the optimiser, acting and learning."""
+
+    def __init__(self, config: AgentConfig, n_actions: int, seed: int = 0, device: torch.device | None = None,
+                 frames: int = 4, image_hw: tuple[int, int] = (128, 160)):
+        self.config, self.n_actions = config, n_actions
+        self.device = device or default_device()
+        torch.manual_seed(seed)
+        self.noise_gen = torch.Generator(device=self.device).manual_seed(seed + 1)
+        self.rng = np.random.default_rng(seed + 2)
+        # channels-last convolutions are faster with oneDNN on CPU and with cuDNN.
+        cl = torch.channels_last
+        self.online = QNetwork(n_actions, config.network, frames, image_hw).to(self.device, memory_format=cl)
+        self.target = QNetwork(n_actions, config.network, frames, image_hw).to(self.device, memory_format=cl)
+        self.target.load_state_dict(self.online.state_dict())
+        self.target.train()  # its noise is resampled for each batch too (NoisyNet DQN)
+        # Fused Adam (one kernel for all parameters) on CPU and CUDA alike; half the naive update's time
+        # was Adam's per-parameter loop.
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr, fused=True)
+        self.steps = 0  # environment steps taken (for epsilon)
+        self.updates = 0
+
+    # --- acting -----------------------------------------------------------------------------------
+    def epsilon(self) -> float:
+        if not self.config.epsilon_greedy:
+            return 0.0
+        c = self.config
+        frac = min(1.0, self.steps / max(1, c.epsilon_decay_steps))
+        return c.epsilon_start + frac * (c.epsilon_end - c.epsilon_start)
+
+    def _to_tensor(self, states: np.ndarray) -> torch.Tensor:
+        """uint16 mm (replay) or float metres (env) -> float32 metres on the device, channels-last."""
+        t = torch.from_numpy(np.ascontiguousarray(states)).to(self.device)
+        t = t.float().mul_(1e-3) if t.dtype != torch.float32 else t
+        return t.contiguous(memory_format=torch.channels_last)
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, explore: bool = True) -> int:
+        """Action for one (frames, H, W) observation; explore=False is the deterministic evaluation policy."""
+        if explore:
+            self.steps += 1
+            if self.config.epsilon_greedy and self.rng.random() < self.epsilon():
+                return int(self.rng.integers(self.n_actions))
+        self.online.train(explore and self.config.network.noisy)
+        if explore and self.config.network.noisy:
+            self.online.reset_noise(self.noise_gen)
+        q = self.online(self._to_tensor(obs[None]))
+        return int(q.argmax(dim=1).item())
+
+    @torch.no_grad()
+    def q_values(self, obs: np.ndarray) -> np.ndarray:
+        """Evaluation-mode Q-values (noise off) for a batch of observations."""
+        self.online.eval()
+        return self.online(self._to_tensor(obs)).cpu().numpy()
+
+    # --- learning ---------------------------------------------------------------------------------
+    def targets(self, batch: Batch) -> torch.Tensor:
+        """y = r + gamma (1 - terminal) Q_target(s', a*)."""
+        c = self.config
+        next_states = self._to_tensor(batch.next_states)
+        with torch.no_grad():
+            q_next_target = self.target(next_states)
+            if c.double:
+                a_star = self.online(next_states).argmax(dim=1, keepdim=True)
+            else:
+                a_star = q_next_target.argmax(dim=1, keepdim=True)
+            bootstrap = q_next_target.gather(1, a_star).squeeze(1)
+        rewards = torch.from_numpy(batch.rewards).to(self.device)
+        terminals = torch.from_numpy(batch.terminals).to(self.device)
+        return rewards + c.gamma * (1.0 - terminals) * bootstrap
+
+    def update(self, batch: Batch) -> float:
+        """One learning step on `batch`; returns the loss."""
+        self.online.train()
+        if self.config.network.noisy:
+            self.online.reset_noise(self.noise_gen)
+            self.target.reset_noise(self.noise_gen)
+        y = self.targets(batch)
+        q = self.online(self._to_tensor(batch.states))
+        q_taken = q.gather(1, torch.from_numpy(batch.actions).to(self.device)[:, None]).squeeze(1)
+        loss = F.mse_loss(q_taken, y)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if self.config.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(self.online.parameters(), self.config.grad_clip, foreach=True)
+        self.optimizer.step()
+        self.soft_update()
+        self.updates += 1
+        return float(loss.item())
+
+    @torch.no_grad()
+    def soft_update(self) -> None:
+        tau = self.config.tau
+        torch._foreach_lerp_(list(self.target.parameters()), list(self.online.parameters()), tau)
+
+    # --- checkpoints ------------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        return {"online": self.online.state_dict(), "target": self.target.state_dict(),
+                "optimizer": self.optimizer.state_dict(), "steps": self.steps, "updates": self.updates,
+                "noise_gen": self.noise_gen.get_state(), "rng": self.rng.bit_generator.state,
+                "config": dataclasses.asdict(self.config)}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.online.load_state_dict(state["online"])
+        self.target.load_state_dict(state["target"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.steps, self.updates = int(state["steps"]), int(state["updates"])
+        self.noise_gen.set_state(state["noise_gen"])
+        self.rng.bit_generator.state = state["rng"]

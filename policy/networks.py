@@ -1,0 +1,168 @@
+"""The LND3QN network and its baselines' networks, after Ejaz et al. (2021) as summarised in DESIGN.md.
+
+Input: (B, 4, 128, 160) depth in metres. Trunk: [LayerNorm] conv1 32@10x14/8 -> 16x20, [LN] ReLU,
+conv2 64@4x4/2 -> 8x10, [LN] ReLU, conv3 64@3x3/1 -> 8x10, ReLU, flatten 5120. Gradients flowing back
+into the trunk are scaled by `conv_grad_scale` (1/2). Head: dueling (value 512 -> 1, advantage 512 -> N,
+Q = V + A - mean A, through a LeakyReLU for LND3QN) or a plain 512 -> N head; fully connected layers
+are NoisyLinear (factorised Gaussian) for LND3QN.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """What distinguishes the four networks; the algorithm presets live in policy.agent."""
+
+    dueling: bool = True
+    """Separate value and advantage streams."""
+    noisy: bool = True
+    """NoisyLinear fully connected layers (exploration without epsilon)."""
+    layer_norm: bool = True
+    """Layer normalisation on the input and after conv1 and conv2."""
+    leaky_aggregation: bool = True
+    """Q = LeakyReLU(V + A - mean A) rather than the plain sum."""
+    hidden: int = 512
+    """Width of the fully connected layers."""
+    sigma0: float = 0.4
+    """NoisyLinear initial sigma = sigma0 / sqrt(fan_in)."""
+    conv_grad_scale: float = 0.5
+    """Factor on the gradients entering the convolutional trunk."""
+    max_depth: float = 10.0
+    """Input depths are divided by this (metres to [0, 1])."""
+
+
+def _scale_noise(size: int, generator: torch.Generator | None, device) -> torch.Tensor:
+    x = torch.randn(size, generator=generator, device=device)
+    return x.sign() * x.abs().sqrt()
+
+
+class NoisyLinear(nn.Module):
+    """Factorised Gaussian NoisyNet layer (Fortunato et al. 2018).
+
+    W = mu_W + sigma_W * (f(eps_out) f(eps_in)^T), b = mu_b + sigma_b * f(eps_out), f(x) = sgn(x) sqrt|x|.
+    The noise lives in buffers, not parameters. Small batches (acting) never build the noisy weight
+    matrix: y = x mu_W^T + ((x * eps_in) sigma_W^T) * eps_out + b costs two matrix-vector products.
+    Learning batches build W once: one matrix product forward and two backward beat the four that the
+    factorised form needs (bench/learner.py measures both). Noise is on in training mode, off in eval.
+    """
+
+    FACTORISED_MAX_BATCH = 4
+    """Up to this many rows the factorised form is cheaper than building W."""
+
+    def __init__(self, in_features: int, out_features: int, sigma0: float = 0.4):
+        super().__init__()
+        self.in_features, self.out_features = in_features, out_features
+        bound = 1.0 / math.sqrt(in_features)
+        self.weight_mu = nn.Parameter(torch.empty(out_features, in_features).uniform_(-bound, bound))
+        self.weight_sigma = nn.Parameter(torch.full((out_features, in_features), sigma0 * bound))
+        self.bias_mu = nn.Parameter(torch.empty(out_features).uniform_(-bound, bound))
+        self.bias_sigma = nn.Parameter(torch.full((out_features,), sigma0 * bound))
+        self.register_buffer("eps_in", torch.zeros(in_features))
+        self.register_buffer("eps_out", torch.zeros(out_features))
+        self.reset_noise()
+
+    def reset_noise(self, generator: torch.Generator | None = None) -> None:
+        self.eps_in.copy_(_scale_noise(self.in_features, generator, self.eps_in.device))
+        self.eps_out.copy_(_scale_noise(self.out_features, generator, self.eps_out.device))
+
+    def weight_noise(self) -> torch.Tensor:
+        """The current weight perturbation sigma_W * eps_out eps_in^T (rank one by construction)."""
+        return self.weight_sigma * torch.outer(self.eps_out, self.eps_in)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.training:
+            return F.linear(x, self.weight_mu, self.bias_mu)
+        bias = self.bias_mu + self.bias_sigma * self.eps_out
+        if x.shape[0] <= self.FACTORISED_MAX_BATCH:
+            return F.linear(x, self.weight_mu, bias) + F.linear(x * self.eps_in, self.weight_sigma) * self.eps_out
+        return F.linear(x, self.weight_mu + self.weight_noise(), bias)
+
+
+class _GradScale(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, x: torch.Tensor, scale: float) -> torch.Tensor:
+        ctx.scale = scale
+        return x.view_as(x)
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor):
+        return grad * ctx.scale, None
+
+
+def grad_scale(x: torch.Tensor, scale: float) -> torch.Tensor:
+    """Identity forward; multiplies the gradient by `scale` backward."""
+    return _GradScale.apply(x, scale)
+
+
+def _same_pad(size: tuple[int, int], kernel: tuple[int, int], stride: int) -> tuple[int, int, int, int]:
+    """(left, right, top, bottom) padding so that out = ceil(in / stride), as TensorFlow's 'same'."""
+    pads = []
+    for n, k in zip(size, kernel, strict=True):
+        out = math.ceil(n / stride)
+        total = max((out - 1) * stride + k - n, 0)
+        pads.append((total // 2, total - total // 2))
+    (top, bottom), (left, right) = pads
+    return left, right, top, bottom
+
+
+class QNetwork(nn.Module):
+    """Depth stack in, one Q-value per action out."""
+
+    def __init__(self, n_actions: int, config: NetworkConfig | None = None, frames: int = 4,
+                 image_hw: tuple[int, int] = (128, 160)):
+        super().__init__()
+        self.config = cfg = config or NetworkConfig()
+        h, w = image_hw
+        self.pad1 = _same_pad((h, w), (10, 14), 8)
+        h1, w1 = math.ceil(h / 8), math.ceil(w / 8)
+        self.pad2 = _same_pad((h1, w1), (4, 4), 2)
+        h2, w2 = math.ceil(h1 / 2), math.ceil(w1 / 2)
+        self.conv1 = nn.Conv2d(frames, 32, (10, 14), stride=8)
+        self.conv2 = nn.Conv2d(32, 64, 4, stride=2)
+        self.conv3 = nn.Conv2d(64, 64, 3, stride=1, padding=1)
+        # LayerNorm with an identity initial affine: normalise each sample over all its values.
+        self.ln_in = nn.LayerNorm([frames, h, w]) if cfg.layer_norm else nn.Identity()
+        self.ln1 = nn.LayerNorm([32, h1, w1]) if cfg.layer_norm else nn.Identity()
+        self.ln2 = nn.LayerNorm([64, h2, w2]) if cfg.layer_norm else nn.Identity()
+        self.features = 64 * h2 * w2
+
+        def linear(i: int, o: int) -> nn.Module:
+            return NoisyLinear(i, o, cfg.sigma0) if cfg.noisy else nn.Linear(i, o)
+
+        if cfg.dueling:
+            self.value = nn.Sequential(linear(self.features, cfg.hidden), nn.ReLU(), linear(cfg.hidden, 1))
+            self.advantage = nn.Sequential(linear(self.features, cfg.hidden), nn.ReLU(),
+                                           linear(cfg.hidden, n_actions))
+        else:
+            self.q = nn.Sequential(linear(self.features, cfg.hidden), nn.ReLU(), linear(cfg.hidden, n_actions))
+        self.n_actions = n_actions
+
+    def trunk(self, x: torch.Tensor) -> torch.Tensor:
+        x = self.ln_in(x / self.config.max_depth)
+        x = F.relu(self.ln1(self.conv1(F.pad(x, self.pad1))))
+        x = F.relu(self.ln2(self.conv2(F.pad(x, self.pad2))))
+        x = F.relu(self.conv3(x))
+        return x.flatten(1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        features = grad_scale(self.trunk(x), self.config.conv_grad_scale)
+        if not self.config.dueling:
+            return self.q(features)
+        v, a = self.value(features), self.advantage(features)
+        q = v + a - a.mean(dim=1, keepdim=True)
+        return F.leaky_relu(q) if self.config.leaky_aggregation else q
+
+    def noisy_layers(self) -> list[NoisyLinear]:
+        return [m for m in self.modules() if isinstance(m, NoisyLinear)]
+
+    def reset_noise(self, generator: torch.Generator | None = None) -> None:
+        for layer in self.noisy_layers():
+            layer.reset_noise(generator)

@@ -1,0 +1,123 @@
+"""Frame replay: each depth frame is stored once (uint16 millimetres) and 4-frame stacks are rebuilt
+when sampling, as in the DQN Nature code and Stable-Baselines3's memory-optimised buffer.
+
+An episode is written as add_first(frame0), then add(action, reward, terminated, frame) per step.
+Entry k holds frame k and the transition that left it; a stack never reaches back across its
+episode's first frame (the frame is repeated instead, exactly as the env fills its stack at reset).
+Gymnasium's autoreset step is never a transition: the trainer calls add_first with the reset frame.
+Truncation is not termination: a truncated transition still bootstraps from its next state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class ReplayMemoryError(MemoryError):
+    """The requested capacity does not fit in the available RAM."""
+
+
+def available_ram_bytes() -> int:
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 1 << 62  # unknown: do not refuse
+
+
+@dataclass
+class Batch:
+    """A sampled batch; states are uint16 millimetres (convert on the device)."""
+
+    states: np.ndarray
+    """(B, frames, H, W) uint16 mm."""
+    actions: np.ndarray
+    """(B,) int64."""
+    rewards: np.ndarray
+    """(B,) float32."""
+    next_states: np.ndarray
+    """(B, frames, H, W) uint16 mm."""
+    terminals: np.ndarray
+    """(B,) float32: 1 where the episode terminated (no bootstrap); truncation stays 0."""
+
+
+class FrameReplay:
+    """Circular, frame-deduplicated replay buffer."""
+
+    def __init__(self, capacity: int = 50_000, frame_shape: tuple[int, int] = (128, 160), frames: int = 4,
+                 ram_fraction: float = 0.8):
+        need = capacity * (frame_shape[0] * frame_shape[1] * 2 + 16)
+        available = available_ram_bytes()
+        if need > ram_fraction * available:
+            raise ReplayMemoryError(
+                f"replay capacity {capacity} needs {need / 2**30:.1f} GiB but only {available / 2**30:.1f} GiB "
+                f"of RAM is available; lower the capacity (e.g. --replay-capacity "
+                f"{int(ram_fraction * available / (need / capacity))})")
+        self.capacity, self.frames = capacity, frames
+        self._frame = np.zeros((capacity, *frame_shape), np.uint16)
+        self._action = np.zeros(capacity, np.int64)
+        self._reward = np.zeros(capacity, np.float32)
+        self._terminal = np.zeros(capacity, bool)
+        self._has_next = np.zeros(capacity, bool)  # entry k starts a stored transition (k+1 is its next)
+        self._episode_start = np.zeros(capacity, np.int64)  # absolute index of the episode's first frame
+        self.total = 0  # absolute index of the next entry
+        self._current_start = -1
+
+    def __len__(self) -> int:
+        """Transitions that can be sampled now."""
+        return int(self._has_next[: min(self.total, self.capacity)].sum())
+
+    @staticmethod
+    def to_mm(frame_m: np.ndarray) -> np.ndarray:
+        return np.clip(np.round(np.asarray(frame_m) * 1000.0), 0, 65535).astype(np.uint16)
+
+    def _write(self, frame_m: np.ndarray) -> int:
+        k = self.total % self.capacity
+        self._frame[k] = self.to_mm(frame_m)
+        self._has_next[k] = False
+        self._episode_start[k] = self._current_start
+        self.total += 1
+        return k
+
+    def add_first(self, frame_m: np.ndarray) -> None:
+        """The first frame of an episode (after reset or autoreset)."""
+        self._current_start = self.total
+        self._write(frame_m)
+
+    def add(self, action: int, reward: float, terminated: bool, next_frame_m: np.ndarray) -> None:
+        """One step from the last written frame. A truncated step is added like any other (it bootstraps);
+        only `terminated` stops the bootstrap."""
+        if self._current_start < 0:
+            raise RuntimeError("FrameReplay.add before add_first: start each episode with its first frame")
+        prev = (self.total - 1) % self.capacity
+        self._action[prev], self._reward[prev], self._terminal[prev] = action, reward, terminated
+        self._write(next_frame_m)
+        self._has_next[prev] = True
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
+        valid = np.flatnonzero(self._has_next[: min(self.total, self.capacity)])
+        if valid.size == 0:
+            raise ValueError("replay is empty")
+        slots = valid[rng.integers(0, valid.size, batch_size)]
+        # Absolute index of each slot: the most recent write that landed there.
+        base = (self.total - 1) // self.capacity * self.capacity
+        absolute = base + slots
+        absolute[absolute >= self.total] -= self.capacity
+        # Stacks must not reach back into frames that were overwritten.
+        oldest = max(0, self.total - self.capacity)
+        starts = np.maximum(self._episode_start[slots], oldest)
+        states = self._stack_from(absolute, starts)
+        next_states = self._stack_from(absolute + 1, starts)
+        return Batch(states=states, actions=self._action[slots], rewards=self._reward[slots],
+                     next_states=next_states, terminals=self._terminal[slots].astype(np.float32))
+
+    def _stack_from(self, absolute: np.ndarray, starts: np.ndarray) -> np.ndarray:
+        """(B, frames, H, W) stacks ending at absolute entries, repeating the first frame before `starts`."""
+        offsets = np.arange(-(self.frames - 1), 1)
+        idx = np.maximum(absolute[:, None] + offsets[None, :], starts[:, None])
+        return self._frame[idx % self.capacity]

@@ -1,0 +1,215 @@
+"""LND3QN and baselines: noisy layers, dueling head, double-DQN targets, gradient scale, replay, seeding."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from torch.nn import functional as F
+
+from policy.agent import Agent, preset
+from policy.networks import NetworkConfig, NoisyLinear, QNetwork
+from policy.replay import Batch, FrameReplay, ReplayMemoryError
+
+N_ACTIONS = 7
+
+
+def obs_batch(n: int, seed: int = 0) -> torch.Tensor:
+    return torch.from_numpy(np.random.default_rng(seed).uniform(0, 10, (n, 4, 128, 160)).astype(np.float32))
+
+
+def test_noisy_weight_perturbation_is_rank_one():
+    layer = NoisyLinear(64, 32)
+    for _ in range(3):
+        layer.reset_noise()
+        noise = layer.weight_noise() / layer.weight_sigma
+        s = torch.linalg.svdvals(noise)
+        assert s[0] > 0 and (s[1:] < 1e-5 * s[0]).all()
+
+
+@pytest.mark.parametrize("rows", [1, 4, 5, 32])
+def test_both_noisy_forward_forms_equal_the_explicit_noisy_weights(rows):
+    layer = NoisyLinear(64, 32)
+    x = torch.randn(rows, 64)
+    w = layer.weight_mu + layer.weight_sigma * (layer.eps_out[:, None] * layer.eps_in[None, :])
+    b = layer.bias_mu + layer.bias_sigma * layer.eps_out
+    torch.testing.assert_close(layer(x), F.linear(x, w, b))
+
+
+def test_noise_lives_in_buffers_not_parameters_and_init_follows_the_paper():
+    layer = NoisyLinear(100, 10, sigma0=0.4)
+    names = {n for n, _ in layer.named_parameters()}
+    assert names == {"weight_mu", "weight_sigma", "bias_mu", "bias_sigma"}
+    assert {n for n, _ in layer.named_buffers()} == {"eps_in", "eps_out"}
+    assert layer.weight_mu.abs().max() <= 0.1 and torch.allclose(layer.weight_sigma, torch.tensor(0.04))
+
+
+def test_evaluation_mode_switches_noise_off_and_is_deterministic():
+    net = QNetwork(N_ACTIONS, NetworkConfig())
+    x = obs_batch(2)
+    net.eval()
+    a = net(x)
+    net.reset_noise()
+    torch.testing.assert_close(net(x), a)
+    net.train()
+    assert not torch.allclose(net(x), a)
+
+
+def test_trunk_has_the_papers_feature_size():
+    net = QNetwork(N_ACTIONS)
+    x = F.pad(obs_batch(1) / 10.0, net.pad1)
+    assert net.conv1(x).shape[-2:] == (16, 20)
+    assert net.features == 5120
+    assert net(obs_batch(3)).shape == (3, N_ACTIONS)
+
+
+def test_dueling_aggregation_is_leaky_relu_of_value_plus_centred_advantage():
+    net = QNetwork(N_ACTIONS, NetworkConfig(noisy=False))
+    net.eval()
+    x = obs_batch(4)
+    feats = net.trunk(x)
+    v, a = net.value(feats), net.advantage(feats)
+    torch.testing.assert_close(net(x), F.leaky_relu(v + a - a.mean(1, keepdim=True)))
+    plain = QNetwork(N_ACTIONS, NetworkConfig(noisy=False, leaky_aggregation=False))
+    plain.load_state_dict(net.state_dict())
+    plain.eval()
+    v, a = plain.value(plain.trunk(x)), plain.advantage(plain.trunk(x))
+    torch.testing.assert_close(plain(x), v + a - a.mean(1, keepdim=True))
+
+
+def test_gradients_into_the_conv_trunk_are_halved():
+    torch.manual_seed(0)
+    net = QNetwork(N_ACTIONS, NetworkConfig(noisy=False))
+    ref = QNetwork(N_ACTIONS, NetworkConfig(noisy=False, conv_grad_scale=1.0))
+    ref.load_state_dict(net.state_dict())
+    x = obs_batch(2)
+    for model in (net, ref):
+        model(x).sum().backward()
+    torch.testing.assert_close(net.conv1.weight.grad, 0.5 * ref.conv1.weight.grad)
+    torch.testing.assert_close(net.value[0].weight.grad, ref.value[0].weight.grad)  # heads are not scaled
+
+
+def random_batch(n: int = 6, seed: int = 0) -> Batch:
+    rng = np.random.default_rng(seed)
+    return Batch(states=rng.integers(0, 9000, (n, 4, 128, 160)).astype(np.uint16),
+                 actions=rng.integers(0, N_ACTIONS, n), rewards=rng.normal(0, 1, n).astype(np.float32),
+                 next_states=rng.integers(0, 9000, (n, 4, 128, 160)).astype(np.uint16),
+                 terminals=np.array([0, 1, 0, 0, 1, 0], np.float32))
+
+
+@pytest.mark.parametrize("algo", ["dqn", "ddqn", "d3qn", "lnd3qn"])
+def test_targets_match_a_brute_force_computation(algo):
+    agent = Agent(preset(algo), N_ACTIONS, seed=0, device=torch.device("cpu"))
+    with torch.no_grad():  # make the target net differ from the online net
+        for p in agent.target.parameters():
+            p.add_(0.01 * torch.randn_like(p))
+    batch = random_batch()
+    agent.online.eval()
+    agent.target.eval()
+    y = agent.targets(batch).numpy()
+    nxt = torch.from_numpy(batch.next_states.astype(np.float32) / 1000.0)
+    expected = []
+    for i in range(len(batch.rewards)):
+        q_t = agent.target(nxt[i:i + 1])[0]
+        chooser = agent.online if agent.config.double else agent.target
+        a_star = int(chooser(nxt[i:i + 1])[0].argmax())
+        bootstrap = 0.0 if batch.terminals[i] else 0.99 * float(q_t[a_star])
+        expected.append(batch.rewards[i] + bootstrap)
+    np.testing.assert_allclose(y, expected, rtol=1e-5, atol=1e-5)
+    assert y[1] == pytest.approx(batch.rewards[1]) and y[4] == pytest.approx(batch.rewards[4])
+
+
+def test_presets_differ_only_where_the_paper_says():
+    cfg = {a: preset(a) for a in ("dqn", "ddqn", "d3qn", "lnd3qn")}
+    assert not cfg["dqn"].double and cfg["ddqn"].double
+    assert not cfg["ddqn"].network.dueling and cfg["d3qn"].network.dueling
+    assert not cfg["d3qn"].network.noisy and cfg["lnd3qn"].network.noisy and cfg["lnd3qn"].network.layer_norm
+    assert all(c.epsilon_greedy for a, c in cfg.items() if a != "lnd3qn") and not cfg["lnd3qn"].epsilon_greedy
+    assert {(c.lr, c.gamma, c.tau) for c in cfg.values()} == {(1e-4, 0.99, 0.001)}
+    with pytest.raises(ValueError, match="unknown algorithm"):
+        preset("ppo")
+
+
+def test_epsilon_decays_from_0_1_to_0_001_for_baselines():
+    agent = Agent(preset("d3qn", epsilon_decay_steps=100), N_ACTIONS, device=torch.device("cpu"))
+    assert agent.epsilon() == pytest.approx(0.1)
+    agent.steps = 50
+    assert agent.epsilon() == pytest.approx(0.0505)
+    agent.steps = 1000
+    assert agent.epsilon() == pytest.approx(0.001)
+    assert Agent(preset("lnd3qn"), N_ACTIONS, device=torch.device("cpu")).epsilon() == 0.0
+
+
+def test_soft_update_moves_the_target_by_tau():
+    agent = Agent(preset("d3qn"), N_ACTIONS, device=torch.device("cpu"))
+    with torch.no_grad():
+        for p in agent.online.parameters():
+            p.add_(1.0)
+    before = [p.clone() for p in agent.target.parameters()]
+    agent.soft_update()
+    for b, t, o in zip(before, agent.target.parameters(), agent.online.parameters(), strict=True):
+        torch.testing.assert_close(t, b + 0.001 * (o - b))
+
+
+def frame(value_mm: int) -> np.ndarray:
+    return np.full((128, 160), value_mm / 1000.0, np.float32)
+
+
+def test_replay_stacks_repeat_the_first_frame_at_episode_start_and_never_cross_episodes():
+    replay = FrameReplay(capacity=100)
+    replay.add_first(frame(100))
+    replay.add(1, 0.5, False, frame(101))
+    replay.add(2, 0.5, True, frame(102))  # terminal: the env autoresets next
+    replay.add_first(frame(200))  # the autoreset frame starts a new episode; no transition into it
+    replay.add(3, 1.0, False, frame(201))
+    assert len(replay) == 3
+    seen = {}
+    for _ in range(50):
+        b = replay.sample(8, np.random.default_rng(len(seen)))
+        for i in range(8):
+            seen[int(b.states[i, -1, 0, 0])] = (b.states[i, :, 0, 0].tolist(), b.next_states[i, :, 0, 0].tolist(),
+                                                int(b.actions[i]), float(b.terminals[i]))
+    assert seen[100] == ([100, 100, 100, 100], [100, 100, 100, 101], 1, 0.0)
+    assert seen[101] == ([100, 100, 100, 101], [100, 100, 101, 102], 2, 1.0)
+    assert seen[200] == ([200, 200, 200, 200], [200, 200, 200, 201], 3, 0.0)
+    assert 102 not in seen  # the terminal frame starts no transition (the autoreset step is dropped)
+
+
+def test_truncated_steps_still_bootstrap():
+    replay = FrameReplay(capacity=10)
+    replay.add_first(frame(1))
+    replay.add(0, 1.0, False, frame(2))  # a truncation is stored as not terminal
+    assert replay.sample(4, np.random.default_rng(0)).terminals.tolist() == [0.0] * 4
+
+
+def test_replay_wraps_without_stacking_overwritten_frames():
+    replay = FrameReplay(capacity=5)
+    replay.add_first(frame(10))
+    for k in range(11, 20):
+        replay.add(0, 0.0, False, frame(k))
+    b = replay.sample(64, np.random.default_rng(0))
+    oldest = 20 - 5
+    assert b.states[:, :, 0, 0].min() >= oldest
+    for s, n in zip(b.states[:, :, 0, 0], b.next_states[:, :, 0, 0], strict=True):
+        assert n[-1] == s[-1] + 1
+
+
+def test_replay_refuses_a_capacity_that_does_not_fit_in_ram():
+    with pytest.raises(ReplayMemoryError, match="lower the capacity"):
+        FrameReplay(capacity=10**9)
+
+
+def test_replay_stores_frames_as_uint16_millimetres():
+    replay = FrameReplay(capacity=10)
+    replay.add_first(frame(1234))
+    replay.add(0, 0.0, False, frame(0))
+    b = replay.sample(1, np.random.default_rng(0))
+    assert b.states.dtype == np.uint16 and b.states[0, -1, 5, 5] == 1234
+
+
+def test_two_agents_with_one_seed_learn_identically():
+    losses = []
+    for _ in range(2):
+        agent = Agent(preset("lnd3qn"), N_ACTIONS, seed=3, device=torch.device("cpu"))
+        losses.append([agent.update(random_batch(6, seed=i)) for i in range(5)])
+    assert losses[0] == losses[1]
