@@ -7,12 +7,15 @@ import os
 import sys
 from collections.abc import Sequence
 
+import policy.commands
 import scenes.commands
 import twin.commands
 from scenes.spec import SceneSpecError
 from twin.rendering import NoRenderDeviceError
 
-COMMAND_MODULES = (twin.commands, scenes.commands)
+# The CLI sits on top of every package (DESIGN.md's "and the CLI on top"); it lives in twin/ only
+# because the console script is called twin.
+COMMAND_MODULES = (twin.commands, scenes.commands, policy.commands)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,52 @@
+"""`twin train`: train DQN / DDQN / D3QN / LND3QN in the twin."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "train", help="train a navigation policy in the twin (LND3QN or a DQN baseline)",
+        description="Train in the twin. The run folder gets config.json, versions.json, episodes.csv, "
+                    "TensorBoard events (tb/) and checkpoint.pt (atomic). --resume RUN_DIR continues a run: "
+                    "the agent and counters come back from the checkpoint, every logged episode is kept, "
+                    "the replay memory is refilled.")
+    p.add_argument("--algo", choices=("dqn", "ddqn", "d3qn", "lnd3qn"), default="lnd3qn",
+                   help="algorithm (default lnd3qn)")
+    p.add_argument("--scenes", default="env1_open",
+                   help="built-in scene, SceneSpec file, folder of scenes, or a generator family (default env1_open)")
+    budget = p.add_mutually_exclusive_group()
+    budget.add_argument("--episodes", type=int, default=0, help="stop after N episodes")
+    budget.add_argument("--steps", type=int, default=0, help="stop after N env steps (default 10000)")
+    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    p.add_argument("--init-from", default="", metavar="CHECKPOINT",
+                   help="start from these network weights (env 1 -> env 2 -> env 3 transfer)")
+    p.add_argument("--sensor", default="clean", help="depth sensor model for training (default clean)")
+    p.add_argument("--randomize", action="store_true", help="domain randomisation on")
+    p.add_argument("--learning-starts", type=int, default=1000, help="steps before learning (default 1000)")
+    p.add_argument("--replay-capacity", type=int, default=50_000, help="replay frames (default 50000)")
+    p.add_argument("--max-steps", type=int, default=500, help="episode length limit (default 500)")
+    p.add_argument("--out", type=Path, default=Path("out/train"), help="run folder (default out/train)")
+    p.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR", help="continue this run")
+    p.set_defaults(func=cmd_train)
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from policy.train import make_config, resume, train  # torch loads only when training
+
+    if args.resume is not None:
+        budget = {k: v for k, v in (("episodes", args.episodes), ("steps", args.steps)) if v}
+        ckpt = resume(args.resume, **budget)
+    else:
+        if args.init_from and not Path(args.init_from).is_file():
+            raise FileNotFoundError(f"{args.init_from}: --init-from checkpoint not found")
+        config = make_config(algo=args.algo, scenes=args.scenes, episodes=args.episodes,
+                             steps=args.steps or (0 if args.episodes else 10_000), seed=args.seed,
+                             init_from=args.init_from, sensor=args.sensor, randomize=args.randomize,
+                             learning_starts=args.learning_starts, replay_capacity=args.replay_capacity,
+                             max_steps=args.max_steps)
+        ckpt = train(config, args.out)
+    print(f"checkpoint: {ckpt}")
+    return 0

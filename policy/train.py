@@ -1,0 +1,283 @@
+"""Training in the twin: episodes over a set of scenes, replay, learning, logs, checkpoints and resume.
+
+A run folder holds: config.json (the full TrainConfig), versions.json (libraries, git commit),
+episodes.csv (one row per completed episode), tb/ (TensorBoard events), checkpoint.pt (atomic).
+
+Resume (`resume(run_dir)`) restores the agent (networks, optimiser, its generators and step counts)
+and the trainer's generator and counters from checkpoint.pt, and keeps every logged episode: episodes
+completed after the last checkpoint stay in the log and numbering continues after them. It does not
+restore the replay memory (it is refilled: learning restarts after `learning_starts` new steps) nor the
+learning those last few episodes did, so a resumed run is a faithful continuation, not a bit-identical
+one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses
+import json
+import os
+import platform
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from policy.agent import Agent, AgentConfig, preset
+from policy.replay import FrameReplay
+from randomization.domain import DomainRandomization
+from scenes.catalog import builtin_names, resolve_scene
+from scenes.generate import FAMILIES, generate_one
+from scenes.spec import SceneSpec, SceneSpecError, load_spec
+from twin.env import EnvConfig, TrackedNavEnv
+
+EPISODE_FIELDS = ["episode", "env_steps", "scene", "reward", "length", "collision", "success", "distance_m",
+                  "seconds"]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run."""
+
+    algo: str = "lnd3qn"
+    """dqn, ddqn, d3qn or lnd3qn."""
+    scenes: str = "env1_open"
+    """A built-in scene, a SceneSpec file, a folder of them, or a generator family (scenes drawn on the fly)."""
+    family_count: int = 20
+    """How many scenes to generate when `scenes` is a family."""
+    episodes: int = 0
+    """Stop after this many episodes (0 = use `steps`)."""
+    steps: int = 10_000
+    """Stop after this many environment steps (when `episodes` is 0)."""
+    seed: int = 0
+    """Seeds the scenes order, the envs, the agent and the replay sampling."""
+    max_steps: int = 500
+    """Episode length limit (success = surviving it)."""
+    learning_starts: int = 1000
+    """Environment steps collected before learning begins."""
+    train_every: int = 1
+    """One learning step every this many environment steps."""
+    replay_capacity: int = 50_000
+    """Replay size in frames."""
+    checkpoint_every: int = 20
+    """Write a checkpoint every this many episodes (and at the end)."""
+    sensor: str = "clean"
+    """Depth sensor model for training."""
+    randomize: bool = False
+    """Domain randomisation (lighting, materials, slip, persons, sensor)."""
+    init_from: str = ""
+    """A checkpoint whose network weights start this run (env 1 -> env 2 -> env 3 transfer)."""
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    """Learning hyper-parameters (filled from `algo` by make_config)."""
+
+
+def make_config(**kwargs) -> TrainConfig:
+    """A TrainConfig whose agent section is the algorithm's preset (with any agent overrides)."""
+    agent_overrides = kwargs.pop("agent_overrides", {})
+    cfg = TrainConfig(**kwargs)
+    return dataclasses.replace(cfg, agent=preset(cfg.algo, **agent_overrides))
+
+
+def load_scenes(arg: str, seed: int, count: int) -> list[SceneSpec]:
+    """Scenes from a built-in name, a file, a folder of YAML files, or a family (generated, seeded)."""
+    if arg in FAMILIES:
+        return [generate_one(arg, seed, i) for i in range(count)]
+    path = Path(arg)
+    if arg not in builtin_names() and path.is_dir():
+        files = sorted(path.glob("*.yaml")) + sorted(path.glob("*.yml"))
+        if not files:
+            raise SceneSpecError(arg, "", "folder holds no .yaml scene files")
+        return [load_spec(f) for f in files]
+    return [resolve_scene(arg)]
+
+
+def library_versions() -> dict:
+    import gymnasium
+    import sapien
+
+    commit = ""
+    with contextlib.suppress(OSError, subprocess.SubprocessError):
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10,
+                                cwd=Path(__file__).resolve().parent.parent).stdout.strip()
+    return {"python": platform.python_version(), "torch": torch.__version__, "numpy": np.__version__,
+            "sapien": sapien.__version__, "gymnasium": gymnasium.__version__, "git_commit": commit}
+
+
+def _atomic_json(path: Path, data) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=str) + "\n")
+    tmp.replace(path)
+
+
+def save_checkpoint(path: Path, state: dict) -> None:
+    """torch.save to a temporary file, then an atomic rename: a crash never leaves half a checkpoint."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+
+
+class Trainer:
+    """Runs episodes, fills the replay, learns, logs; one instance per run folder."""
+
+    def __init__(self, config: TrainConfig, run_dir: Path, progress: bool = True):
+        self.config, self.run_dir, self.progress = config, Path(run_dir), progress
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.scenes = load_scenes(config.scenes, config.seed, config.family_count)
+        self.env_config = EnvConfig(max_steps=config.max_steps, sensor=config.sensor,
+                                    randomization=DomainRandomization() if config.randomize else None)
+        self._envs: dict[int, TrackedNavEnv] = {}
+        first = self._env(0)
+        self.agent = Agent(config.agent, first.action_space.n, seed=config.seed,
+                           frames=first.observation_space.shape[0], image_hw=first.observation_space.shape[1:])
+        self.replay = FrameReplay(config.replay_capacity, first.observation_space.shape[1:],
+                                  first.observation_space.shape[0])
+        self.rng = np.random.default_rng([config.seed, 1])
+        self.episode = 0
+        self.env_steps = 0
+        self.losses: list[float] = []
+        if config.init_from:
+            state = torch.load(config.init_from, map_location=self.agent.device, weights_only=False)
+            self.agent.online.load_state_dict(state["agent"]["online"])
+            self.agent.target.load_state_dict(state["agent"]["online"])
+
+    def _env(self, index: int) -> TrackedNavEnv:
+        if index not in self._envs:
+            self._envs[index] = TrackedNavEnv(self.scenes[index], self.env_config)
+        return self._envs[index]
+
+    # --- state ------------------------------------------------------------------------------------
+    def state(self) -> dict:
+        return {"agent": self.agent.state_dict(), "episode": self.episode, "env_steps": self.env_steps,
+                "rng": self.rng.bit_generator.state, "config": dataclasses.asdict(self.config)}
+
+    def restore(self, state: dict) -> None:
+        self.agent.load_state_dict(state["agent"])
+        self.episode, self.env_steps = int(state["episode"]), int(state["env_steps"])
+        self.rng.bit_generator.state = state["rng"]
+
+    def write_metadata(self) -> None:
+        _atomic_json(self.run_dir / "config.json", dataclasses.asdict(self.config))
+        _atomic_json(self.run_dir / "versions.json", library_versions())
+
+    # --- loop -------------------------------------------------------------------------------------
+    def done(self) -> bool:
+        c = self.config
+        return self.episode >= c.episodes if c.episodes > 0 else self.env_steps >= c.steps
+
+    def run_episode(self) -> dict:
+        """One episode: act, store, learn; returns its log row."""
+        c = self.config
+        scene_index = int(self.rng.integers(len(self.scenes)))
+        env = self._env(scene_index)
+        episode_seed = int(self.rng.integers(2**31))
+        obs, info = env.reset(seed=episode_seed)
+        self.replay.add_first(obs[-1])
+        total, length, distance, t0 = 0.0, 0, 0.0, time.perf_counter()
+        terminated = truncated = False
+        while not (terminated or truncated):
+            action = self.agent.act(obs)
+            obs, reward, terminated, truncated, info = env.step(action)
+            self.replay.add(action, reward, terminated, obs[-1])
+            total += reward
+            length += 1
+            distance += info["distance"]
+            self.env_steps += 1
+            if self.env_steps >= c.learning_starts and self.env_steps % c.train_every == 0:
+                batch = self.replay.sample(c.agent.batch_size, self.rng)
+                self.losses.append(self.agent.update(batch))
+            if c.episodes == 0 and self.env_steps >= c.steps:
+                break  # the step budget ends mid-episode; the partial episode is still logged
+        self.episode += 1
+        return {"episode": self.episode, "env_steps": self.env_steps, "scene": env.scene_spec.name,
+                "reward": round(total, 4), "length": length, "collision": int(terminated),
+                "success": int(truncated and not terminated), "distance_m": round(distance, 3),
+                "seconds": round(time.perf_counter() - t0, 3)}
+
+    def train(self) -> Path:
+        """Runs until the budget is spent; returns the final checkpoint path."""
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.write_metadata()
+        csv_path = self.run_dir / "episodes.csv"
+        new_file = not csv_path.exists()
+        writer = SummaryWriter(str(self.run_dir / "tb"), purge_step=self.episode + 1 if self.episode else None)
+        total = self.config.episodes or self.config.steps
+        bar = tqdm(total=total, initial=self.episode if self.config.episodes else self.env_steps,
+                   unit="ep" if self.config.episodes else "step", desc=f"train {self.config.algo}",
+                   disable=not self.progress)
+        recent: list[dict] = []
+        ckpt = self.run_dir / "checkpoint.pt"
+        t_start, steps_start = time.perf_counter(), self.env_steps
+        with open(csv_path, "a", newline="") as f:
+            log = csv.DictWriter(f, fieldnames=EPISODE_FIELDS)
+            if new_file:
+                log.writeheader()
+            while not self.done():
+                before = self.env_steps
+                row = self.run_episode()
+                log.writerow(row)
+                f.flush()  # a crash loses no completed episode
+                recent = ([*recent, row])[-20:]
+                for key in ("reward", "length", "success", "distance_m"):
+                    writer.add_scalar(f"episode/{key}", row[key], row["episode"])
+                if self.losses:
+                    writer.add_scalar("learn/loss", float(np.mean(self.losses[-100:])), row["episode"])
+                sps = (self.env_steps - steps_start) / max(time.perf_counter() - t_start, 1e-9)
+                writer.add_scalar("speed/env_steps_per_s", sps, row["episode"])
+                bar.update(1 if self.config.episodes else self.env_steps - before)
+                bar.set_postfix(ep=self.episode, reward=f"{np.mean([r['reward'] for r in recent]):.1f}",
+                                success=f"{np.mean([r['success'] for r in recent]):.0%}", sps=f"{sps:.0f}")
+                if self.episode % self.config.checkpoint_every == 0:
+                    save_checkpoint(ckpt, self.state())
+        save_checkpoint(ckpt, self.state())
+        writer.close()
+        bar.close()
+        for env in self._envs.values():
+            env.close()
+        return ckpt
+
+
+def train(config: TrainConfig, run_dir: Path, progress: bool = True) -> Path:
+    return Trainer(config, run_dir, progress).train()
+
+
+def resume(run_dir: Path, progress: bool = True, **budget) -> Path:
+    """Continues a run from its checkpoint; `budget` may raise `episodes` or `steps`."""
+    run_dir = Path(run_dir)
+    ckpt = run_dir / "checkpoint.pt"
+    if not ckpt.exists():
+        raise FileNotFoundError(f"{ckpt}: no checkpoint to resume from")
+    state = torch.load(ckpt, map_location="cpu", weights_only=False)
+    config = config_from_dict(state["config"])
+    if budget:
+        config = dataclasses.replace(config, **budget)
+    trainer = Trainer(config, run_dir, progress)
+    trainer.restore(state)
+    # Episodes completed after the checkpoint stay in the log; numbering and step counts go on from the
+    # last logged one, so nothing is lost or counted twice.
+    last = _last_logged(run_dir / "episodes.csv")
+    if last is not None and last[0] > trainer.episode:
+        trainer.episode, trainer.env_steps = last
+    return trainer.train()
+
+
+def _last_logged(path: Path) -> tuple[int, int] | None:
+    """(episode, env_steps) of the last complete row of an episode log."""
+    if not path.exists():
+        return None
+    with open(path, newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r.get("seconds")]
+    return (int(rows[-1]["episode"]), int(rows[-1]["env_steps"])) if rows else None
+
+
+def config_from_dict(d: dict) -> TrainConfig:
+    from policy.networks import NetworkConfig
+
+    agent = dict(d["agent"])
+    agent["network"] = NetworkConfig(**agent["network"])
+    return TrainConfig(**{**d, "agent": AgentConfig(**agent)})

@@ -1,0 +1,86 @@
+"""Training runs: logs, checkpoints, same-seed reproducibility, resume without gaps, the CLI."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from policy.train import Trainer, make_config, resume, train
+
+SMALL = dict(scenes="real_a_two_boxes_wall", learning_starts=40, replay_capacity=1000, checkpoint_every=2,
+             max_steps=60)
+
+
+def rows(run_dir):
+    with open(run_dir / "episodes.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_two_same_seed_runs_of_200_steps_give_identical_losses(tmp_path):
+    losses = []
+    for i in range(2):
+        trainer = Trainer(make_config(algo="lnd3qn", steps=200, seed=5, **SMALL), tmp_path / str(i), progress=False)
+        trainer.train()
+        losses.append(trainer.losses)
+    assert len(losses[0]) >= 150 and losses[0] == losses[1]
+    assert [r["reward"] for r in rows(tmp_path / "0")] == [r["reward"] for r in rows(tmp_path / "1")]
+
+
+def test_run_folder_holds_config_versions_log_tensorboard_and_checkpoint(tmp_path):
+    ckpt = train(make_config(algo="d3qn", episodes=3, **SMALL), tmp_path, progress=False)
+    assert json.loads((tmp_path / "config.json").read_text())["agent"]["algo"] == "d3qn"
+    versions = json.loads((tmp_path / "versions.json").read_text())
+    assert {"torch", "sapien", "gymnasium", "git_commit"} <= set(versions)
+    assert [int(r["episode"]) for r in rows(tmp_path)] == [1, 2, 3]
+    assert list((tmp_path / "tb").glob("events.out.tfevents.*"))
+    state = torch.load(ckpt, weights_only=False)
+    assert state["episode"] == 3 and not list(tmp_path.glob(".*tmp"))
+
+
+def test_resume_continues_the_log_without_gaps_or_duplicates(tmp_path):
+    train(make_config(algo="lnd3qn", episodes=4, **SMALL), tmp_path, progress=False)
+    shutil.copy(tmp_path / "checkpoint.pt", tmp_path / "at4.pt")
+    resume(tmp_path, progress=False, episodes=6)
+    assert [int(r["episode"]) for r in rows(tmp_path)] == [1, 2, 3, 4, 5, 6]
+    # A crash after episode 6 was logged but before its checkpoint: the log keeps 5 and 6.
+    shutil.copy(tmp_path / "at4.pt", tmp_path / "checkpoint.pt")
+    resume(tmp_path, progress=False, episodes=8)
+    log = rows(tmp_path)
+    assert [int(r["episode"]) for r in log] == list(range(1, 9))
+    steps = [int(r["env_steps"]) for r in log]
+    assert steps == sorted(steps) and len(set(steps)) == len(steps)
+
+
+def test_init_from_copies_the_network_weights(tmp_path):
+    first = train(make_config(algo="lnd3qn", episodes=1, **SMALL), tmp_path / "a", progress=False)
+    trainer = Trainer(make_config(algo="lnd3qn", episodes=1, init_from=str(first), **SMALL), tmp_path / "b",
+                      progress=False)
+    saved = torch.load(first, weights_only=False)["agent"]["online"]
+    for name, value in trainer.agent.online.state_dict().items():
+        torch.testing.assert_close(value, saved[name])
+
+
+def test_twin_train_cli_smoke_run(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "twin.cli", "train", "--algo", "dqn", "--scenes", "arena",
+                          "--steps", "120", "--learning-starts", "60", "--replay-capacity", "500", "--max-steps",
+                          "50", "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert (tmp_path / "checkpoint.pt").exists() and rows(tmp_path)
+    assert "sps=" in out.stderr  # the progress bar reports steps per second
+
+
+def test_unknown_scenes_argument_is_a_clear_error(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "twin.cli", "train", "--scenes", "moon_base", "--steps", "5",
+                          "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 2 and "moon_base" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_resume_without_a_checkpoint_is_a_clear_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        resume(tmp_path)
