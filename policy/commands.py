@@ -32,6 +32,33 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR", help="continue this run")
     p.set_defaults(func=cmd_train)
 
+    e = sub.add_parser(
+        "eval", help="evaluate a checkpoint on held-out scenes, with any sensor model",
+        description="Deterministic evaluation (noise off, no epsilon). Reports success rate, mean and SD "
+                    "reward, collisions per 100 m and mean speed; writes OUT/eval.json and, with --video, "
+                    "OUT/episode.mp4 of the first episode. Use a different --sensor (e.g. stereo) for the "
+                    "zero-shot transfer test.")
+    e.add_argument("checkpoint", help="checkpoint.pt of a run, or 'random' for the random-policy baseline")
+    e.add_argument("--scenes", default="open_few",
+                   help="scene, file, folder or family (default open_few, generated with --scene-seed)")
+    e.add_argument("--scene-seed", type=int, default=1000, help="seed for family scenes (default 1000: held out)")
+    e.add_argument("--episodes", type=int, default=20, help="episodes (default 20)")
+    e.add_argument("--sensor", default="clean", help="clean, realsense, kinect or stereo (default clean)")
+    e.add_argument("--randomize", action="store_true", help="domain randomisation on")
+    e.add_argument("--max-steps", type=int, default=500, help="episode length limit (default 500)")
+    e.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+    e.add_argument("--video", action="store_true", help="also write OUT/episode.mp4")
+    e.add_argument("--out", type=Path, default=Path("out/eval"), help="output folder (default out/eval)")
+    e.set_defaults(func=cmd_eval)
+
+    r = sub.add_parser(
+        "report", help="the paper's figures and tables for a set of training runs",
+        description="Reward panels (per episode, EMA 0.99, 10-episode average and variance), boxplots per "
+                    "algorithm, success over training, and a mean/SD/IQR table: PNG, CSV and one HTML page.")
+    r.add_argument("runs", nargs="+", type=Path, help="run folders written by `twin train`")
+    r.add_argument("--out", type=Path, default=Path("out/report"), help="output folder (default out/report)")
+    r.set_defaults(func=cmd_report)
+
 
 def cmd_train(args: argparse.Namespace) -> int:
     from policy.train import make_config, resume, train  # torch loads only when training
@@ -49,4 +76,29 @@ def cmd_train(args: argparse.Namespace) -> int:
                              max_steps=args.max_steps)
         ckpt = train(config, args.out)
     print(f"checkpoint: {ckpt}")
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    import json
+
+    from policy.evaluate import EvalConfig, evaluate, write_summary
+
+    if args.episodes < 1:
+        raise ValueError("--episodes must be >= 1")
+    config = EvalConfig(scenes=args.scenes, scene_seed=args.scene_seed, episodes=args.episodes,
+                        sensor=args.sensor, randomize=args.randomize, max_steps=args.max_steps, seed=args.seed)
+    args.out.mkdir(parents=True, exist_ok=True)
+    checkpoint = None if args.checkpoint == "random" else args.checkpoint
+    summary = evaluate(checkpoint, config, video_path=args.out / "episode.mp4" if args.video else None)
+    write_summary(summary, args.out / "eval.json")
+    print(json.dumps({k: v for k, v in summary.items() if k not in ("per_episode", "config")}, indent=2))
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from policy.report import report
+
+    page = report(args.runs, args.out)
+    print(f"report: {page}")
     return 0

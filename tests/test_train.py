@@ -84,3 +84,43 @@ def test_unknown_scenes_argument_is_a_clear_error(tmp_path):
 def test_resume_without_a_checkpoint_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="no checkpoint"):
         resume(tmp_path)
+
+
+def test_eval_reports_success_reward_collision_rate_and_speed(tmp_path):
+    from policy.evaluate import EvalConfig, evaluate
+
+    ckpt = train(make_config(algo="lnd3qn", episodes=2, **SMALL), tmp_path / "run", progress=False)
+    config = EvalConfig(scenes="arena", episodes=3, max_steps=40)
+    a, b = evaluate(ckpt, config, progress=False), evaluate(ckpt, config, progress=False)
+    assert a["per_episode"] == b["per_episode"]  # evaluation is deterministic
+    assert {"success_rate", "reward_mean", "reward_sd", "collisions_per_100m", "mean_speed_mps"} <= set(a)
+    assert 0.0 <= a["success_rate"] <= 1.0 and 0.0 < a["mean_speed_mps"] <= 1.21
+    collisions = sum(e["collision"] for e in a["per_episode"])
+    distance = sum(e["distance_m"] for e in a["per_episode"])
+    assert a["collisions_per_100m"] == pytest.approx(100 * collisions / distance)
+    random = evaluate(None, config, progress=False)
+    assert random["checkpoint"] == "random" and random["episodes"] == 3
+
+
+def test_eval_and_report_cli_write_json_video_png_csv_and_html(tmp_path):
+    run = tmp_path / "run"
+    train(make_config(algo="d3qn", episodes=3, **SMALL), run, progress=False)
+    ev = subprocess.run([sys.executable, "-m", "twin.cli", "eval", str(run / "checkpoint.pt"), "--scenes",
+                         "real_a_two_boxes_wall", "--episodes", "1", "--max-steps", "20", "--sensor", "realsense",
+                         "--video", "--out", str(tmp_path / "eval")], capture_output=True, text=True, timeout=300)
+    assert ev.returncode == 0, ev.stderr
+    summary = json.loads((tmp_path / "eval" / "eval.json").read_text())
+    assert summary["config"]["sensor"] == "realsense" and (tmp_path / "eval" / "episode.mp4").stat().st_size > 0
+    rep = subprocess.run([sys.executable, "-m", "twin.cli", "report", str(run), "--out", str(tmp_path / "rep")],
+                         capture_output=True, text=True, timeout=300)
+    assert rep.returncode == 0, rep.stderr
+    for name in ("rewards.png", "boxplot.png", "success.png", "summary.csv", "report.html"):
+        assert (tmp_path / "rep" / name).stat().st_size > 50
+    page = (tmp_path / "rep" / "report.html").read_text()
+    assert "data:image/png;base64," in page and "reward_iqr" in page
+
+
+def test_eval_of_a_missing_checkpoint_is_a_clear_error(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "twin.cli", "eval", str(tmp_path / "nope.pt"), "--out",
+                          str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 2 and "checkpoint not found" in out.stderr and "Traceback" not in out.stderr
