@@ -89,9 +89,12 @@ def test_drive_writes_video_png_frames_portrait_and_summary(tmp_path, fmt):
 
 
 def test_demo_runs_on_its_built_in_default(tmp_path):
-    out = twin("demo", "--steps", "3", "--out", str(tmp_path))
+    out = twin("demo", "--steps", "3", "--train-steps", "60", "--out", str(tmp_path))
     assert out.returncode == 0, out.stderr
     assert "render device" in out.stdout and (tmp_path / "drive.mp4").stat().st_size > 0
+    assert (tmp_path / "scene.yaml").exists() and (tmp_path / "train" / "checkpoint.pt").exists()
+    assert json.loads((tmp_path / "eval.json").read_text())["episodes"] == 2
+    assert (tmp_path / "report" / "report.html").exists()
 
 
 def test_random_policy_is_reproducible_with_a_seed(tmp_path):

@@ -33,6 +33,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "then drive it with randomised lighting, materials and slip, seen through the parametric "
                     "RealSense noise model. Writes the scene YAML, the video and frames.")
     _drive_options(demo, steps=150, out="out/demo", sensor="realsense", randomize=True)
+    demo.add_argument("--train-steps", type=int, default=400,
+                      help="then train LND3QN briefly in such scenes for this many steps and evaluate it "
+                           "(default 400; 0 skips)")
     demo.set_defaults(func=cmd_demo)
 
     chk = sub.add_parser("check", help="check that SAPIEN can render here (Vulkan device)",
@@ -80,7 +83,32 @@ def cmd_demo(args: argparse.Namespace) -> int:
     save_spec(spec, args.out / "scene.yaml")
     print(f"scene: {args.out / 'scene.yaml'} ({len(spec.obstacles)} obstacles, {len(spec.persons)} persons)")
     args.scene = spec
-    return cmd_drive(args)
+    cmd_drive(args)
+    if args.train_steps > 0:
+        _demo_train_and_eval(args)
+    return 0
+
+
+def _demo_train_and_eval(args: argparse.Namespace) -> None:
+    """A taste of the training pipeline: a short LND3QN run, then a held-out evaluation and a report."""
+    import json
+
+    from policy.evaluate import EvalConfig, evaluate, write_summary
+    from policy.report import report
+    from policy.train import make_config, train
+
+    run = args.out / "train"
+    config = make_config(algo="lnd3qn", scenes=DEMO_FAMILY, family_count=4, steps=args.train_steps,
+                         seed=args.seed, learning_starts=min(200, args.train_steps // 2), replay_capacity=5000,
+                         max_steps=200, sensor=args.sensor, randomize=args.randomize)
+    checkpoint = train(config, run)
+    summary = evaluate(checkpoint, EvalConfig(scenes=DEMO_FAMILY, family_count=2, episodes=2, max_steps=200,
+                                              sensor=args.sensor))
+    write_summary(summary, args.out / "eval.json")
+    report([run], args.out / "report")
+    print(json.dumps({k: summary[k] for k in ("success_rate", "reward_mean", "collisions_per_100m",
+                                              "mean_speed_mps")}, indent=2))
+    print(f"training run: {run}  evaluation: {args.out / 'eval.json'}  report: {args.out / 'report' / 'report.html'}")
 
 
 def cmd_check(args: argparse.Namespace) -> int:

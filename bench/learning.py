@@ -1,0 +1,50 @@
+"""Proof of learning: train LND3QN and D3QN on a simple scene family, then evaluate both and a random
+policy on 20 held-out scenes of that family. A benchmark (about 30 minutes on 2 cores), not a test.
+
+Prints one JSON object (and writes it to OUT/learning.json) with each policy's success rate, mean
+distance driven per episode, collisions per 100 m and mean reward; `twin report OUT/lnd3qn OUT/d3qn`
+draws the curves. Usage: python bench/learning.py [--steps 15000] [--out out/bench_learning]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from policy.evaluate import EvalConfig, evaluate, write_summary
+from policy.report import report
+from policy.train import make_config, train
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--family", default="open_few", help="scene family (default open_few)")
+    p.add_argument("--steps", type=int, default=15000, help="env steps per algorithm (default 15000)")
+    p.add_argument("--train-every", type=int, default=2, help="env steps per learning step (default 2)")
+    p.add_argument("--eval-episodes", type=int, default=20, help="held-out evaluation episodes (default 20)")
+    p.add_argument("--out", type=Path, default=Path("out/bench_learning"), help="output folder")
+    a = p.parse_args()
+    results: dict = {"bench": "learning", "family": a.family, "steps": a.steps, "train_every": a.train_every}
+    evaluation = EvalConfig(scenes=a.family, scene_seed=1000, episodes=a.eval_episodes)
+    for algo in ("lnd3qn", "d3qn"):
+        t = time.perf_counter()
+        config = make_config(algo=algo, scenes=a.family, steps=a.steps, seed=0, learning_starts=2000,
+                             train_every=a.train_every, replay_capacity=30_000, checkpoint_every=50)
+        ckpt = train(config, a.out / algo)
+        results[f"{algo}_train_minutes"] = round((time.perf_counter() - t) / 60, 1)
+        summary = evaluate(ckpt, evaluation)
+        write_summary(summary, a.out / algo / "eval.json")
+        results[algo] = {k: summary[k] for k in ("success_rate", "mean_distance_before_end_m",
+                                                 "collisions_per_100m", "reward_mean", "reward_sd")}
+    summary = evaluate(None, evaluation)
+    results["random"] = {k: summary[k] for k in ("success_rate", "mean_distance_before_end_m",
+                                                 "collisions_per_100m", "reward_mean", "reward_sd")}
+    report([a.out / "lnd3qn", a.out / "d3qn"], a.out / "report")
+    write_summary(results, a.out / "learning.json")
+    print(json.dumps(results, indent=2))
+
+
+if __name__ == "__main__":
+    main()
