@@ -12,10 +12,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import time
 
 import numpy as np
 import torch
+from timing import per_call
 from torch.nn import functional as F
 
 from policy.agent import Agent, preset
@@ -56,15 +56,6 @@ def filled_replay(frames: int = 5000) -> FrameReplay:
     for i in range(frames - 1):
         replay.add(int(rng.integers(N_ACTIONS)), 0.1, i % 300 == 299, rng.uniform(0, 10, (128, 160)))
     return replay
-
-
-def per_call(fn, n: int, warmup: int = 3) -> float:
-    for _ in range(warmup):
-        fn()
-    t = time.perf_counter()
-    for _ in range(n):
-        fn()
-    return (time.perf_counter() - t) / n
 
 
 def main() -> None:

@@ -14,6 +14,7 @@ import os
 import time
 
 import numpy as np
+from timing import per_call
 
 from randomization.depth_models import DepthFrame, make_model
 from scenes.catalog import resolve_scene
@@ -21,15 +22,6 @@ from scenes.generate import FAMILIES, generate_one
 from twin.env import EnvConfig, TrackedNavEnv
 from twin.sim import SimConfig, TwinSim
 from twin.stereo import StereoSensor
-
-
-def per_call(fn, n: int) -> float:
-    for _ in range(min(10, n)):
-        fn()
-    t = time.perf_counter()
-    for _ in range(n):
-        fn()
-    return (time.perf_counter() - t) / n
 
 
 def main() -> None:
