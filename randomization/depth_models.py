@@ -74,20 +74,22 @@ def occluded_from(depth: np.ndarray, fx: float, offset_m: float) -> np.ndarray:
     """Pixels of this view that a second viewpoint `offset_m` along image x cannot see.
 
     A pixel u with disparity d(u) = fx * |offset| / z lands at u - d(u) in the other view (offset > 0);
-    it is hidden when some pixel v > u lands at or left of it: d(v) - v >= d(u) - u. So one reverse
-    running maximum of d(v) - v per row answers every pixel at once.
+    it is hidden when some pixel v > u lands at or left of it: d(v) - v >= d(u) - u. So one running
+    maximum of d(v) - v per row, taken from the far side, answers every pixel at once.
     """
     if offset_m == 0:
         return np.zeros(depth.shape, bool)
-    z = depth if offset_m > 0 else depth[:, ::-1]
-    valid = z > 0
-    disp = np.where(valid, fx * abs(offset_m) / np.maximum(z, 1e-6), 0.0).astype(np.float32)
-    key = disp - np.arange(z.shape[1], dtype=np.float32)[None, :]
-    right_max = np.maximum.accumulate(key[:, ::-1], axis=1)[:, ::-1]
-    hidden = np.zeros(z.shape, bool)
-    hidden[:, :-1] = right_max[:, 1:] >= key[:, :-1]
-    hidden &= valid
-    return hidden if offset_m > 0 else hidden[:, ::-1]
+    valid = depth > 0
+    disp = np.divide(fx * abs(offset_m), depth, out=np.zeros(depth.shape, np.float32), where=valid)
+    cols = np.arange(depth.shape[1], dtype=np.float32)
+    # Work in the direction the occluders lie, on a contiguous copy (a reversed view is slow to scan).
+    key = np.ascontiguousarray((disp - cols)[:, ::-1]) if offset_m > 0 else disp + cols
+    running = np.maximum.accumulate(key, axis=1)
+    hidden = np.zeros(depth.shape, bool)
+    hidden[:, 1:] = running[:, :-1] >= key[:, 1:]
+    if offset_m > 0:
+        hidden = hidden[:, ::-1]
+    return hidden & valid
 
 
 def depth_edges(depth: np.ndarray, relative_jump: float) -> np.ndarray:
@@ -113,13 +115,26 @@ def reflectivity_map(frame: DepthFrame) -> np.ndarray:
     return lut[frame.segmentation]
 
 
+def _coarse_grid(shape: tuple[int, int], correlation_px: float) -> tuple[int, int]:
+    h, w = shape
+    return max(2, int(np.ceil(h / correlation_px)) + 1), max(2, int(np.ceil(w / correlation_px)) + 1)
+
+
+@lru_cache(maxsize=16)
+def _field_gain(shape: tuple[int, int], correlation_px: float) -> float:
+    """1 / the standard deviation bicubic upsampling leaves; measured once on a fixed sample."""
+    gh, gw = _coarse_grid(shape, correlation_px)
+    sample = np.random.default_rng(0).standard_normal((64, gh, gw)).astype(np.float32)
+    fine = np.stack([cv2.resize(c, (shape[1], shape[0]), interpolation=cv2.INTER_CUBIC) for c in sample])
+    return 1.0 / max(float(fine.std()), 1e-6)
+
+
 def correlated_field(shape: tuple[int, int], correlation_px: float, rng: np.random.Generator) -> np.ndarray:
     """Zero-mean, unit-variance noise whose correlation length is about `correlation_px` pixels."""
-    h, w = shape
-    gh, gw = max(2, int(np.ceil(h / correlation_px)) + 1), max(2, int(np.ceil(w / correlation_px)) + 1)
-    coarse = rng.standard_normal((gh, gw), dtype=np.float32)
-    fine = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_CUBIC)
-    return fine / max(float(fine.std()), 1e-6)
+    coarse = rng.standard_normal(_coarse_grid(shape, correlation_px), dtype=np.float32)
+    fine = cv2.resize(coarse, (shape[1], shape[0]), interpolation=cv2.INTER_CUBIC)
+    fine *= _field_gain(shape, correlation_px)
+    return fine
 
 
 def _bernoulli(mask: np.ndarray, prob: float | np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -260,24 +275,30 @@ class RealSenseModel:
 
     def apply(self, frame: DepthFrame, rng: np.random.Generator) -> np.ndarray:
         p = self.params
-        z = frame.depth.astype(np.float32, copy=True)
+        z = frame.depth.astype(np.float32, copy=False)
         valid = z > 0
         scale = frame.fx / p.reference_focal_px  # disparity parameters are given at the reference size
-        fb = frame.fx * p.baseline_m
-        disp = np.where(valid, fb / np.maximum(z, 1e-6), 0.0).astype(np.float32)
-        noise = rng.standard_normal(z.shape, dtype=np.float32) * (p.disparity_sigma_px * scale)
+        fb = np.float32(frame.fx * p.baseline_m)
+        # In-place arithmetic on float32 buffers: this runs on every training frame.
+        disp = np.divide(fb, z, out=np.zeros(z.shape, np.float32), where=valid)
+        noisy = rng.standard_normal(z.shape, dtype=np.float32)
+        noisy *= p.disparity_sigma_px * scale
         if p.correlated_sigma_px > 0:
-            noise += correlated_field(z.shape, p.correlation_px * scale, rng) * (p.correlated_sigma_px * scale)
-        step = p.subpixel_step_px * scale
-        noisy = np.round((disp + noise) / step) * step
-        out = np.where(valid & (noisy > 0), fb / np.maximum(noisy, 1e-6), 0.0).astype(np.float32)
+            noisy += correlated_field(z.shape, p.correlation_px * scale, rng) * (p.correlated_sigma_px * scale)
+        noisy += disp
+        step = np.float32(p.subpixel_step_px * scale)
+        noisy /= step
+        np.rint(noisy, out=noisy)
+        noisy *= step
+        out = np.divide(fb, noisy, out=np.zeros(z.shape, np.float32), where=valid & (noisy > 0))
 
-        drop = occluded_from(frame.depth, frame.fx, p.baseline_m)  # the right imager cannot see these
-        shadow = occluded_from(frame.depth, frame.fx, p.projector_offset_m)
+        drop = occluded_from(z, frame.fx, p.baseline_m)  # the right imager cannot see these
+        shadow = occluded_from(z, frame.fx, p.projector_offset_m)
         drop |= _bernoulli(shadow, p.projector_shadow_dropout, rng)
-        refl = reflectivity_map(frame)
-        dark = valid & (refl < p.dark_reflectivity)
-        drop |= _bernoulli(dark, (1.0 - refl / max(p.dark_reflectivity, 1e-6)) * p.dark_dropout, rng)
+        if frame.segmentation is not None or frame.default_reflectivity < p.dark_reflectivity:
+            refl = reflectivity_map(frame)
+            dark = valid & (refl < p.dark_reflectivity)
+            drop |= _bernoulli(dark, (1.0 - refl / max(p.dark_reflectivity, 1e-6)) * p.dark_dropout, rng)
         edges = depth_edges(frame.depth, p.edge_relative_jump)
         # A discontinuity is not a grazing surface: the edge terms handle it.
         grazing = valid & ~edges & (incidence_cosine(frame) < np.cos(np.radians(p.grazing_angle_deg)))

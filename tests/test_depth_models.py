@@ -175,3 +175,20 @@ def test_unknown_parameter_and_unknown_model_are_rejected():
 def test_clean_model_only_applies_range_limits():
     frame = box_frame()
     np.testing.assert_array_equal(make_model("clean").apply(frame, np.random.default_rng(0)), frame.depth)
+
+
+@pytest.mark.parametrize("offset", [0.05, -0.075])
+def test_occlusion_matches_a_brute_force_visibility_check(offset):
+    rng = np.random.default_rng(0)
+    fx = 100.0
+    for _ in range(10):
+        d = rng.uniform(0.5, 5, (6, 40)).astype(np.float32)
+        d[rng.random(d.shape) < 0.1] = 0
+        z = d if offset > 0 else d[:, ::-1]
+        disp = np.where(z > 0, fx * abs(offset) / np.maximum(z, 1e-6), 0)
+        expected = np.zeros(z.shape, bool)
+        for r in range(z.shape[0]):
+            for u in range(z.shape[1]):
+                expected[r, u] = z[r, u] > 0 and any(disp[r, v] - disp[r, u] >= v - u for v in range(u + 1, z.shape[1]))
+        expected = expected if offset > 0 else expected[:, ::-1]
+        np.testing.assert_array_equal(occluded_from(d, fx, offset), expected)

@@ -4,10 +4,15 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+import cv2
 import numpy as np
 
 from randomization.depth_models import DepthFrame, RealSenseModel, make_model
 from randomization.params import apply
+
+# OpenCV's worker threads would compete with lavapipe's render threads for the same cores, and the
+# images here are too small to gain from them (bench/sensors.py: 0.65 -> 0.54 of an env step).
+cv2.setNumThreads(1)
 
 
 class TwinSensor:
