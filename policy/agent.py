@@ -69,6 +69,11 @@ def preset(algo: Algo, **overrides) -> AgentConfig:
     return dataclasses.replace(base, **overrides)
 
 
+def agent_config_from_dict(d: dict) -> AgentConfig:
+    """The inverse of dataclasses.asdict for AgentConfig (as stored in checkpoints and config.json)."""
+    return AgentConfig(**{**d, "network": NetworkConfig(**d["network"])})
+
+
 def default_device() -> torch.device:
     return torch.device("cuda" if torch.cuda.is_available() else "cpu")
 
@@ -121,12 +126,6 @@ class Agent:
             self.online.reset_noise(self.noise_gen)
         q = self.online(self._to_tensor(obs[None]))
         return int(q.argmax(dim=1).item())
-
-    @torch.no_grad()
-    def q_values(self, obs: np.ndarray) -> np.ndarray:
-        """Evaluation-mode Q-values (noise off) for a batch of observations."""
-        self.online.eval()
-        return self.online(self._to_tensor(obs)).cpu().numpy()
 
     # --- learning ---------------------------------------------------------------------------------
     def targets(self, batch: Batch) -> torch.Tensor:

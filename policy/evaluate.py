@@ -8,7 +8,6 @@ off, no epsilon). Sensor and scenes can differ from training: that is the zero-s
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,9 +15,8 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from policy.agent import Agent, AgentConfig
-from policy.networks import NetworkConfig
-from policy.train import load_scenes
+from policy.agent import Agent, agent_config_from_dict
+from policy.train import load_scenes, write_json_atomic
 from randomization.domain import DomainRandomization
 from twin.env import EnvConfig, TrackedNavEnv
 
@@ -50,10 +48,8 @@ def load_agent(checkpoint: str | Path, device: torch.device | None = None) -> Ag
     if not path.is_file():
         raise FileNotFoundError(f"{path}: checkpoint not found")
     state = torch.load(path, map_location="cpu", weights_only=False)
-    agent_cfg = dict(state["agent"]["config"])
-    agent_cfg["network"] = NetworkConfig(**agent_cfg["network"])
     online = state["agent"]["online"]
-    agent = Agent(AgentConfig(**agent_cfg), _n_actions(online), device=device)
+    agent = Agent(agent_config_from_dict(state["agent"]["config"]), _n_actions(online), device=device)
     agent.online.load_state_dict(online)
     agent.online.eval()
     return agent
@@ -118,6 +114,4 @@ def evaluate(checkpoint: str | Path | None, config: EvalConfig, progress: bool =
 
 def write_summary(summary: dict, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(summary, indent=2) + "\n")
-    tmp.replace(path)
+    write_json_atomic(path, summary)

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from policy.agent import Agent, AgentConfig, preset
+from policy.agent import Agent, AgentConfig, agent_config_from_dict, preset
 from policy.replay import FrameReplay
 from randomization.domain import DomainRandomization
 from scenes.catalog import builtin_names, resolve_scene
@@ -108,7 +108,8 @@ def library_versions() -> dict:
             "sapien": sapien.__version__, "gymnasium": gymnasium.__version__, "git_commit": commit}
 
 
-def _atomic_json(path: Path, data) -> None:
+def write_json_atomic(path: Path, data) -> None:
+    """JSON written to a temporary file, then renamed: a reader never sees half a file."""
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(json.dumps(data, indent=2, default=str) + "\n")
     tmp.replace(path)
@@ -161,8 +162,8 @@ class Trainer:
         self.rng.bit_generator.state = state["rng"]
 
     def write_metadata(self) -> None:
-        _atomic_json(self.run_dir / "config.json", dataclasses.asdict(self.config))
-        _atomic_json(self.run_dir / "versions.json", library_versions())
+        write_json_atomic(self.run_dir / "config.json", dataclasses.asdict(self.config))
+        write_json_atomic(self.run_dir / "versions.json", library_versions())
 
     # --- loop -------------------------------------------------------------------------------------
     def done(self) -> bool:
@@ -276,8 +277,4 @@ def _last_logged(path: Path) -> tuple[int, int] | None:
 
 
 def config_from_dict(d: dict) -> TrainConfig:
-    from policy.networks import NetworkConfig
-
-    agent = dict(d["agent"])
-    agent["network"] = NetworkConfig(**agent["network"])
-    return TrainConfig(**{**d, "agent": AgentConfig(**agent)})
+    return TrainConfig(**{**d, "agent": agent_config_from_dict(d["agent"])})

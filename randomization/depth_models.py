@@ -18,7 +18,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from randomization.params import Uniform, apply, check_ranges
+from randomization.params import Uniform, apply
 
 
 @dataclass(frozen=True)
@@ -377,22 +377,18 @@ class SensorModelError(ValueError):
     """An unknown model name or bad parameters for it."""
 
 
+def params_with_overrides(name: str, params_type: type, overrides: Mapping[str, float] | None):
+    """The model's default parameters with `overrides` put in; an unknown name is a SensorModelError."""
+    known = {f.name for f in dataclasses.fields(params_type)}
+    unknown = sorted(set(overrides or {}) - known)
+    if unknown:
+        raise SensorModelError(f"sensor model {name!r} has no parameter {unknown[0]!r}; known: {sorted(known)}")
+    return apply(params_type(), overrides or {})
+
+
 def make_model(name: str, overrides: Mapping[str, float] | None = None):
     """A sensor model by name, with some parameters overridden."""
     if name not in MODELS:
         raise SensorModelError(f"unknown sensor model {name!r}; choose one of {sorted(MODELS)}")
     cls = MODELS[name]
-    params = cls.params_type()
-    if overrides:
-        known = {f.name for f in dataclasses.fields(cls.params_type)}
-        unknown = sorted(set(overrides) - known)
-        if unknown:
-            raise SensorModelError(f"sensor model {name!r} has no parameter {unknown[0]!r}; known: {sorted(known)}")
-        params = apply(params, overrides)
-    return cls(params)
-
-
-def randomized(model, ranges: Mapping[str, Uniform], values: Mapping[str, float]):
-    """The same kind of model with drawn values in place of its parameters."""
-    check_ranges(ranges, model.params_type, f"sensor[{model.name}]")
-    return type(model)(apply(model.params, values))
+    return cls(params_with_overrides(name, cls.params_type, overrides))

@@ -11,7 +11,7 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Literal, TypeVar
+from typing import Literal, TypeVar
 
 import numpy as np
 
@@ -67,8 +67,3 @@ def draw(ranges: Mapping[str, Uniform], tier: Tier, rng: np.random.Generator) ->
 def apply(params: P, values: Mapping[str, float]) -> P:
     """`params` with the drawn values put in."""
     return dataclasses.replace(params, **dict(values)) if values else params
-
-
-def describe(params: Any) -> dict[str, float]:
-    """A flat dict of a params dataclass, for logs and `info`."""
-    return {f.name: getattr(params, f.name) for f in dataclasses.fields(params)}

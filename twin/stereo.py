@@ -8,11 +8,11 @@ the high-fidelity mode for validation.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping
 
 import numpy as np
 
+from randomization.depth_models import params_with_overrides
 from randomization.params import apply
 from randomization.stereo_matching import StereoParams, dot_pattern, match, to_ir8
 from twin.camera import OPTICAL_TO_SAPIEN_CAMERA, Intrinsics
@@ -31,13 +31,7 @@ class StereoSensor:
         import sapien
 
         self.sim = sim
-        known = {f.name for f in dataclasses.fields(StereoParams)}
-        unknown = sorted(set(overrides) - known)
-        if unknown:
-            from randomization.depth_models import SensorModelError
-
-            raise SensorModelError(f"sensor model 'stereo' has no parameter {unknown[0]!r}; known: {sorted(known)}")
-        self._base = apply(StereoParams(), overrides)
+        self._base = params_with_overrides(self.name, StereoParams, overrides)
         self.model = self  # the env reads params_type / default_ranges from `model`
         self.params = self._base
         native = sim.config.camera.native
