@@ -1,21 +1,24 @@
 """Benchmark: LND3QN learner speed on this machine, against a naive baseline measured in the same run.
 
-- update: one learning step at batch 32 (fast noisy layers, foreach Adam);
-- naive update: the same step with the noisy weight matrices built explicitly and plain (for-loop) Adam;
+- update: one learning step at batch 32 (factorised noisy layers, fused Adam, bfloat16 mixed precision);
+- naive update: the same step with the noisy weight matrices built explicitly, plain (for-loop) Adam and
+  float32 throughout (no bfloat16);
+  the two take turns over several rounds and each reports its median (the machine is noisy);
 - replay sampling of a batch of 32 stacks from a 5,000-frame buffer;
 - act: one forward pass at batch 1.
-Prints one JSON object. Usage: python bench/learner.py [--iters 30]
+Prints one JSON object. Usage: python bench/learner.py [--iters 10] [--rounds 5]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 
 import numpy as np
 import torch
-from timing import per_call
+from timing import interleaved, per_call
 from torch.nn import functional as F
 
 from policy.agent import Agent, preset
@@ -38,14 +41,14 @@ class NaiveNoisyLinear(NoisyLinear):
 
 
 def naive_agent(seed: int) -> Agent:
-    """Naive layers, plain for-loop Adam, contiguous (not channels-last) tensors."""
-    agent = Agent(preset("lnd3qn"), N_ACTIONS, seed=seed, device=torch.device("cpu"))
+    """Naive noisy layers, plain (for-loop) Adam, float32 throughout; otherwise the real agent."""
+    config = preset("lnd3qn")
+    config = dataclasses.replace(config, network=dataclasses.replace(config.network, bfloat16=False))
+    agent = Agent(config, N_ACTIONS, seed=seed, device=torch.device("cpu"))
     for net in (agent.online, agent.target):
-        net.to(memory_format=torch.contiguous_format)
         for layer in net.noisy_layers():
             layer.__class__ = NaiveNoisyLinear
     agent.optimizer = torch.optim.Adam(agent.online.parameters(), lr=1e-4, foreach=False, fused=False)
-    agent._to_tensor = lambda states: torch.from_numpy(states.astype(np.float32) * 1e-3)
     return agent
 
 
@@ -60,7 +63,8 @@ def filled_replay(frames: int = 5000) -> FrameReplay:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--iters", type=int, default=30, help="timed updates per variant (default 30)")
+    p.add_argument("--iters", type=int, default=10, help="timed updates per variant and round (default 10)")
+    p.add_argument("--rounds", type=int, default=5, help="rounds, the variants taking turns (default 5)")
     a = p.parse_args()
     replay = filled_replay()
     rng = np.random.default_rng(1)
@@ -68,8 +72,8 @@ def main() -> None:
     batch = replay.sample(32, rng)
     fast = Agent(preset("lnd3qn"), N_ACTIONS, seed=0, device=torch.device("cpu"))
     naive = naive_agent(0)
-    t_fast = per_call(lambda: fast.update(batch), a.iters)
-    t_naive = per_call(lambda: naive.update(batch), a.iters)
+    t = interleaved({"fast": lambda: fast.update(batch), "naive": lambda: naive.update(batch)}, a.rounds, a.iters)
+    t_fast, t_naive = t["fast"], t["naive"]
     obs = batch.states[0].astype(np.float32) / 1000.0
     t_act = per_call(lambda: fast.act(obs), 200)
     print(json.dumps({

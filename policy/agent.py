@@ -78,6 +78,26 @@ def default_device() -> torch.device:
     return torch.device("cuda" if torch.cuda.is_available() else "cpu")
 
 
+def keep_freed_memory_in_process() -> None:
+    """Asks glibc to reuse freed blocks up to 32 MiB instead of returning them to the kernel.
+
+    A learning step allocates tens of 10 MB tensors; by default each comes from a fresh mmap, and the
+    page faults that zero it cost more than the arithmetic on these VMs (bench/learner.py). Process-wide;
+    a no-op where glibc is absent."""
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    if not name:
+        return
+    try:
+        libc = ctypes.CDLL(name)
+        libc.mallopt(-3, 32 << 20)  # M_MMAP_THRESHOLD: the largest value glibc accepts
+        libc.mallopt(-1, 1 << 30)  # M_TRIM_THRESHOLD: keep up to 1 GiB of freed heap
+    except (OSError, AttributeError):
+        pass
+
+
 class Agent:
     """Online and target networks, the optimiser, acting and learning."""
 
@@ -88,10 +108,13 @@ class Agent:
         torch.manual_seed(seed)
         self.noise_gen = torch.Generator(device=self.device).manual_seed(seed + 1)
         self.rng = np.random.default_rng(seed + 2)
-        # channels-last convolutions are faster with oneDNN on CPU and with cuDNN.
-        cl = torch.channels_last
-        self.online = QNetwork(n_actions, config.network, frames, image_hw).to(self.device, memory_format=cl)
-        self.target = QNetwork(n_actions, config.network, frames, image_hw).to(self.device, memory_format=cl)
+        # Channels-last helps cuDNN; on the CPU it was slower here (4 input channels, LayerNorm copies).
+        self.memory_format = torch.channels_last if self.device.type == "cuda" else torch.contiguous_format
+        if self.device.type == "cpu":
+            keep_freed_memory_in_process()
+        fmt = self.memory_format
+        self.online = QNetwork(n_actions, config.network, frames, image_hw).to(self.device, memory_format=fmt)
+        self.target = QNetwork(n_actions, config.network, frames, image_hw).to(self.device, memory_format=fmt)
         self.target.load_state_dict(self.online.state_dict())
         self.target.train()  # its noise is resampled for each batch too (NoisyNet DQN)
         # Fused Adam (one kernel for all parameters) on CPU and CUDA alike; half the naive update's time
@@ -109,10 +132,10 @@ class Agent:
         return c.epsilon_start + frac * (c.epsilon_end - c.epsilon_start)
 
     def _to_tensor(self, states: np.ndarray) -> torch.Tensor:
-        """uint16 mm (replay) or float metres (env) -> float32 metres on the device, channels-last."""
+        """uint16 mm (replay) or float metres (env) -> float32 metres on the device."""
         t = torch.from_numpy(np.ascontiguousarray(states)).to(self.device)
         t = t.float().mul_(1e-3) if t.dtype != torch.float32 else t
-        return t.contiguous(memory_format=torch.channels_last)
+        return t.contiguous(memory_format=self.memory_format)
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, explore: bool = True) -> int:
@@ -128,10 +151,11 @@ class Agent:
         return int(q.argmax(dim=1).item())
 
     # --- learning ---------------------------------------------------------------------------------
-    def targets(self, batch: Batch) -> torch.Tensor:
-        """y = r + gamma (1 - terminal) Q_target(s', a*)."""
+    def targets(self, batch: Batch, window: torch.Tensor | None = None) -> torch.Tensor:
+        """y = r + gamma (1 - terminal) Q_target(s', a*); `window` is batch.window already on the device."""
         c = self.config
-        next_states = self._to_tensor(batch.next_states)
+        window = self._to_tensor(batch.window) if window is None else window
+        next_states = window[:, 1:]
         with torch.no_grad():
             q_next_target = self.target(next_states)
             if c.double:
@@ -149,8 +173,9 @@ class Agent:
         if self.config.network.noisy:
             self.online.reset_noise(self.noise_gen)
             self.target.reset_noise(self.noise_gen)
-        y = self.targets(batch)
-        q = self.online(self._to_tensor(batch.states))
+        window = self._to_tensor(batch.window)
+        y = self.targets(batch, window)
+        q = self.online(window[:, :-1])
         q_taken = q.gather(1, torch.from_numpy(batch.actions).to(self.device)[:, None]).squeeze(1)
         loss = F.mse_loss(q_taken, y)
         self.optimizer.zero_grad(set_to_none=True)

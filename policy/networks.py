@@ -37,6 +37,10 @@ class NetworkConfig:
     """Factor on the gradients entering the convolutional trunk."""
     max_depth: float = 10.0
     """Input depths are divided by this (metres to [0, 1])."""
+    bfloat16: bool = True
+    """Mixed precision where the device has native bfloat16 arithmetic (AVX512-BF16, AMX, CUDA): the
+    convolutions and the wide hidden layers compute in bfloat16; weights, gradients, the output layers
+    (so the Q-values) and the loss stay float32. About 1.7x faster updates on this CPU."""
 
 
 def _scale_noise(size: int, generator: torch.Generator | None, device) -> torch.Tensor:
@@ -48,14 +52,11 @@ class NoisyLinear(nn.Module):
     """Factorised Gaussian NoisyNet layer (Fortunato et al. 2018).
 
     W = mu_W + sigma_W * (f(eps_out) f(eps_in)^T), b = mu_b + sigma_b * f(eps_out), f(x) = sgn(x) sqrt|x|.
-    The noise lives in buffers, not parameters. Small batches (acting) never build the noisy weight
-    matrix: y = x mu_W^T + ((x * eps_in) sigma_W^T) * eps_out + b costs two matrix-vector products.
-    Learning batches build W once: one matrix product forward and two backward beat the four that the
-    factorised form needs (bench/learner.py measures both). Noise is on in training mode, off in eval.
+    The noise lives in buffers, not parameters. W is never built: y = x mu_W^T + ((x * eps_in) sigma_W^T)
+    * eps_out + b. Building W costs three passes over a 5120 x 512 matrix forward and more backward,
+    which on these memory-bound CPUs is slower than the extra matrix product (bench/learner.py).
+    Noise is on in training mode, off in eval mode.
     """
-
-    FACTORISED_MAX_BATCH = 4
-    """Up to this many rows the factorised form is cheaper than building W."""
 
     def __init__(self, in_features: int, out_features: int, sigma0: float = 0.4):
         super().__init__()
@@ -81,9 +82,7 @@ class NoisyLinear(nn.Module):
         if not self.training:
             return F.linear(x, self.weight_mu, self.bias_mu)
         bias = self.bias_mu + self.bias_sigma * self.eps_out
-        if x.shape[0] <= self.FACTORISED_MAX_BATCH:
-            return F.linear(x, self.weight_mu, bias) + F.linear(x * self.eps_in, self.weight_sigma) * self.eps_out
-        return F.linear(x, self.weight_mu + self.weight_noise(), bias)
+        return F.linear(x, self.weight_mu, bias) + F.linear(x * self.eps_in, self.weight_sigma) * self.eps_out
 
 
 class _GradScale(torch.autograd.Function):
@@ -102,15 +101,25 @@ def grad_scale(x: torch.Tensor, scale: float) -> torch.Tensor:
     return _GradScale.apply(x, scale)
 
 
-def _same_pad(size: tuple[int, int], kernel: tuple[int, int], stride: int) -> tuple[int, int, int, int]:
-    """(left, right, top, bottom) padding so that out = ceil(in / stride), as TensorFlow's 'same'."""
+def native_bfloat16(device: torch.device) -> bool:
+    """Whether `device` computes bfloat16 natively (emulated bfloat16 would be slower than float32)."""
+    if device.type == "cuda":
+        return torch.cuda.is_bf16_supported()
+    return (device.type == "cpu" and torch.backends.mkldnn.is_available()
+            and torch.ops.mkldnn._is_mkldnn_bf16_supported())
+
+
+def _same_padding(size: tuple[int, int], kernel: tuple[int, int], stride: int) -> tuple[int, int]:
+    """(rows, cols) padding per side so that out = ceil(in / stride), as TensorFlow's 'same'. The
+    paper's sizes need the same padding on both sides, so the convolution pads by itself (no copy)."""
     pads = []
     for n, k in zip(size, kernel, strict=True):
-        out = math.ceil(n / stride)
-        total = max((out - 1) * stride + k - n, 0)
-        pads.append((total // 2, total - total // 2))
-    (top, bottom), (left, right) = pads
-    return left, right, top, bottom
+        total = max((math.ceil(n / stride) - 1) * stride + k - n, 0)
+        if total % 2:
+            raise ValueError(f"input size {size} needs asymmetric 'same' padding for kernel {kernel}, "
+                             f"stride {stride}; use an even image size")
+        pads.append(total // 2)
+    return pads[0], pads[1]
 
 
 class QNetwork(nn.Module):
@@ -121,15 +130,15 @@ class QNetwork(nn.Module):
         super().__init__()
         self.config = cfg = config or NetworkConfig()
         h, w = image_hw
-        self.pad1 = _same_pad((h, w), (10, 14), 8)
         h1, w1 = math.ceil(h / 8), math.ceil(w / 8)
-        self.pad2 = _same_pad((h1, w1), (4, 4), 2)
         h2, w2 = math.ceil(h1 / 2), math.ceil(w1 / 2)
-        self.conv1 = nn.Conv2d(frames, 32, (10, 14), stride=8)
-        self.conv2 = nn.Conv2d(32, 64, 4, stride=2)
+        self.conv1 = nn.Conv2d(frames, 32, (10, 14), stride=8, padding=_same_padding((h, w), (10, 14), 8))
+        self.conv2 = nn.Conv2d(32, 64, 4, stride=2, padding=_same_padding((h1, w1), (4, 4), 2))
         self.conv3 = nn.Conv2d(64, 64, 3, stride=1, padding=1)
-        # LayerNorm with an identity initial affine: normalise each sample over all its values.
-        self.ln_in = nn.LayerNorm([frames, h, w]) if cfg.layer_norm else nn.Identity()
+        # The input normalisation is the identity transform of each normalised sample (no learned affine):
+        # nothing upstream of conv1 learns, so backward never computes conv1's input gradient.
+        self.ln_in = nn.LayerNorm([frames, h, w], elementwise_affine=False) if cfg.layer_norm else nn.Identity()
+        # After conv1 and conv2: LayerNorm with a learned affine that starts as the identity.
         self.ln1 = nn.LayerNorm([32, h1, w1]) if cfg.layer_norm else nn.Identity()
         self.ln2 = nn.LayerNorm([64, h2, w2]) if cfg.layer_norm else nn.Identity()
         self.features = 64 * h2 * w2
@@ -147,16 +156,22 @@ class QNetwork(nn.Module):
 
     def trunk(self, x: torch.Tensor) -> torch.Tensor:
         x = self.ln_in(x / self.config.max_depth)
-        x = F.relu(self.ln1(self.conv1(F.pad(x, self.pad1))))
-        x = F.relu(self.ln2(self.conv2(F.pad(x, self.pad2))))
+        x = F.relu(self.ln1(self.conv1(x)))
+        x = F.relu(self.ln2(self.conv2(x)))
         x = F.relu(self.conv3(x))
         return x.flatten(1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        features = grad_scale(self.trunk(x), self.config.conv_grad_scale)
+        streams = [self.value, self.advantage] if self.config.dueling else [self.q]
+        low_precision = self.config.bfloat16 and native_bfloat16(x.device)
+        with torch.autocast(x.device.type, torch.bfloat16, enabled=low_precision):
+            features = grad_scale(self.trunk(x), self.config.conv_grad_scale)
+            hidden = [stream[:-1](features) for stream in streams]
+        # Output layers in float32: Q-values near 100 need finer steps than bfloat16's 0.4 %.
+        outputs = [stream[-1](h.float()) for stream, h in zip(streams, hidden, strict=True)]
         if not self.config.dueling:
-            return self.q(features)
-        v, a = self.value(features), self.advantage(features)
+            return outputs[0]
+        v, a = outputs
         q = v + a - a.mean(dim=1, keepdim=True)
         return F.leaky_relu(q) if self.config.leaky_aggregation else q
 

@@ -32,18 +32,27 @@ def available_ram_bytes() -> int:
 
 @dataclass
 class Batch:
-    """A sampled batch; states are uint16 millimetres (convert on the device)."""
+    """A sampled batch. A state and its next state share all but one frame, so each sample's frames
+    are gathered once, as a window of frames + 1, and the two stacks are views of it."""
 
-    states: np.ndarray
-    """(B, frames, H, W) uint16 mm."""
+    window: np.ndarray
+    """(B, frames + 1, H, W) uint16 mm, oldest first (convert on the device)."""
     actions: np.ndarray
     """(B,) int64."""
     rewards: np.ndarray
     """(B,) float32."""
-    next_states: np.ndarray
-    """(B, frames, H, W) uint16 mm."""
     terminals: np.ndarray
     """(B,) float32: 1 where the episode terminated (no bootstrap); truncation stays 0."""
+
+    @property
+    def states(self) -> np.ndarray:
+        """(B, frames, H, W): the stacks the actions were taken from."""
+        return self.window[:, :-1]
+
+    @property
+    def next_states(self) -> np.ndarray:
+        """(B, frames, H, W): the stacks that followed."""
+        return self.window[:, 1:]
 
 
 class FrameReplay:
@@ -111,13 +120,9 @@ class FrameReplay:
         # Stacks must not reach back into frames that were overwritten.
         oldest = max(0, self.total - self.capacity)
         starts = np.maximum(self._episode_start[slots], oldest)
-        states = self._stack_from(absolute, starts)
-        next_states = self._stack_from(absolute + 1, starts)
-        return Batch(states=states, actions=self._action[slots], rewards=self._reward[slots],
-                     next_states=next_states, terminals=self._terminal[slots].astype(np.float32))
-
-    def _stack_from(self, absolute: np.ndarray, starts: np.ndarray) -> np.ndarray:
-        """(B, frames, H, W) stacks ending at absolute entries, repeating the first frame before `starts`."""
-        offsets = np.arange(-(self.frames - 1), 1)
+        # Frames absolute-3 .. absolute+1, each clamped to its episode's first frame: the state stack is
+        # the first four, the next-state stack the last four (the same clamp applies to both).
+        offsets = np.arange(-(self.frames - 1), 2)
         idx = np.maximum(absolute[:, None] + offsets[None, :], starts[:, None])
-        return self._frame[idx % self.capacity]
+        return Batch(window=self._frame[idx % self.capacity], actions=self._action[slots],
+                     rewards=self._reward[slots], terminals=self._terminal[slots].astype(np.float32))

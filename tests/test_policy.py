@@ -27,13 +27,20 @@ def test_noisy_weight_perturbation_is_rank_one():
         assert s[0] > 0 and (s[1:] < 1e-5 * s[0]).all()
 
 
-@pytest.mark.parametrize("rows", [1, 4, 5, 32])
-def test_both_noisy_forward_forms_equal_the_explicit_noisy_weights(rows):
+@pytest.mark.parametrize("rows", [1, 32])
+def test_factorised_noisy_forward_and_gradients_equal_the_explicit_noisy_weights(rows):
     layer = NoisyLinear(64, 32)
     x = torch.randn(rows, 64)
+    layer(x).square().sum().backward()
+    fast_grads = [p.grad.clone() for p in layer.parameters()]
+    layer.zero_grad()
     w = layer.weight_mu + layer.weight_sigma * (layer.eps_out[:, None] * layer.eps_in[None, :])
     b = layer.bias_mu + layer.bias_sigma * layer.eps_out
-    torch.testing.assert_close(layer(x), F.linear(x, w, b))
+    explicit = F.linear(x, w, b)
+    torch.testing.assert_close(layer(x), explicit)
+    explicit.square().sum().backward()
+    for fast, slow in zip(fast_grads, [p.grad for p in layer.parameters()], strict=True):
+        torch.testing.assert_close(fast, slow)
 
 
 def test_noise_lives_in_buffers_not_parameters_and_init_follows_the_paper():
@@ -57,24 +64,38 @@ def test_evaluation_mode_switches_noise_off_and_is_deterministic():
 
 def test_trunk_has_the_papers_feature_size():
     net = QNetwork(N_ACTIONS)
-    x = F.pad(obs_batch(1) / 10.0, net.pad1)
+    x = obs_batch(1) / 10.0
     assert net.conv1(x).shape[-2:] == (16, 20)
+    assert net.conv2(net.conv1(x)).shape[-2:] == (8, 10)
     assert net.features == 5120
     assert net(obs_batch(3)).shape == (3, N_ACTIONS)
 
 
 def test_dueling_aggregation_is_leaky_relu_of_value_plus_centred_advantage():
-    net = QNetwork(N_ACTIONS, NetworkConfig(noisy=False))
+    net = QNetwork(N_ACTIONS, NetworkConfig(noisy=False, bfloat16=False))
     net.eval()
     x = obs_batch(4)
     feats = net.trunk(x)
     v, a = net.value(feats), net.advantage(feats)
     torch.testing.assert_close(net(x), F.leaky_relu(v + a - a.mean(1, keepdim=True)))
-    plain = QNetwork(N_ACTIONS, NetworkConfig(noisy=False, leaky_aggregation=False))
+    plain = QNetwork(N_ACTIONS, NetworkConfig(noisy=False, leaky_aggregation=False, bfloat16=False))
     plain.load_state_dict(net.state_dict())
     plain.eval()
     v, a = plain.value(plain.trunk(x)), plain.advantage(plain.trunk(x))
     torch.testing.assert_close(plain(x), v + a - a.mean(1, keepdim=True))
+
+
+def test_mixed_precision_q_values_are_float32_and_close_to_full_precision():
+    full = QNetwork(N_ACTIONS, NetworkConfig(bfloat16=False))
+    mixed = QNetwork(N_ACTIONS, NetworkConfig(bfloat16=True))
+    mixed.load_state_dict(full.state_dict())
+    full.eval()
+    mixed.eval()
+    x = obs_batch(8)
+    q_full, q_mixed = full(x), mixed(x)
+    assert q_mixed.dtype == torch.float32
+    scale = q_full.abs().max()
+    assert (q_mixed - q_full).abs().max() < 0.05 * scale
 
 
 def test_gradients_into_the_conv_trunk_are_halved():
@@ -91,9 +112,8 @@ def test_gradients_into_the_conv_trunk_are_halved():
 
 def random_batch(n: int = 6, seed: int = 0) -> Batch:
     rng = np.random.default_rng(seed)
-    return Batch(states=rng.integers(0, 9000, (n, 4, 128, 160)).astype(np.uint16),
+    return Batch(window=rng.integers(0, 9000, (n, 5, 128, 160)).astype(np.uint16),
                  actions=rng.integers(0, N_ACTIONS, n), rewards=rng.normal(0, 1, n).astype(np.float32),
-                 next_states=rng.integers(0, 9000, (n, 4, 128, 160)).astype(np.uint16),
                  terminals=np.array([0, 1, 0, 0, 1, 0], np.float32))
 
 
