@@ -138,17 +138,24 @@ class Agent:
         return t.contiguous(memory_format=self.memory_format)
 
     @torch.no_grad()
-    def act(self, obs: np.ndarray, explore: bool = True) -> int:
-        """Action for one (frames, H, W) observation; explore=False is the deterministic evaluation policy."""
-        if explore:
-            self.steps += 1
-            if self.config.epsilon_greedy and self.rng.random() < self.epsilon():
-                return int(self.rng.integers(self.n_actions))
-        self.online.train(explore and self.config.network.noisy)
-        if explore and self.config.network.noisy:
+    def act_batch(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
+        """Actions for (N, frames, H, W) observations, one per parallel env; explore=False is the
+        deterministic evaluation policy. One noise sample serves the whole batch (a step of all envs)."""
+        noisy = explore and self.config.network.noisy
+        self.online.train(noisy)
+        if noisy:
             self.online.reset_noise(self.noise_gen)
-        q = self.online(self._to_tensor(obs[None]))
-        return int(q.argmax(dim=1).item())
+        actions = self.online(self._to_tensor(obs)).argmax(dim=1).cpu().numpy()
+        if explore:
+            self.steps += len(actions)
+            if self.config.epsilon_greedy:
+                explore_now = self.rng.random(len(actions)) < self.epsilon()
+                actions[explore_now] = self.rng.integers(0, self.n_actions, int(explore_now.sum()))
+        return actions
+
+    def act(self, obs: np.ndarray, explore: bool = True) -> int:
+        """Action for one (frames, H, W) observation."""
+        return int(self.act_batch(obs[None], explore)[0])
 
     # --- learning ---------------------------------------------------------------------------------
     def targets(self, batch: Batch, window: torch.Tensor | None = None) -> torch.Tensor:

@@ -25,7 +25,14 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="start from these network weights (env 1 -> env 2 -> env 3 transfer)")
     p.add_argument("--sensor", default="clean", help="depth sensor model for training (default clean)")
     p.add_argument("--randomize", action="store_true", help="domain randomisation on")
+    p.add_argument("--envs", type=int, default=1,
+                   help="parallel twins, each in its own process when more than one (default 1)")
     p.add_argument("--learning-starts", type=int, default=1000, help="steps before learning (default 1000)")
+    p.add_argument("--train-every", type=int, default=1, help="env steps per learning step (default 1)")
+    p.add_argument("--tau", type=float, default=None,
+                   help="soft target update factor (default: the paper's 0.001; short runs learn faster with "
+                        "a larger one, see README)")
+    p.add_argument("--lr", type=float, default=None, help="Adam learning rate (default: the paper's 1e-4)")
     p.add_argument("--replay-capacity", type=int, default=50_000, help="replay frames (default 50000)")
     p.add_argument("--max-steps", type=int, default=500, help="episode length limit (default 500)")
     p.add_argument("--out", type=Path, default=Path("out/train"), help="run folder (default out/train)")
@@ -69,11 +76,16 @@ def cmd_train(args: argparse.Namespace) -> int:
     else:
         if args.init_from and not Path(args.init_from).is_file():
             raise FileNotFoundError(f"{args.init_from}: --init-from checkpoint not found")
+        for name in ("envs", "train_every"):
+            if getattr(args, name) < 1:
+                raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
+        overrides = {k: getattr(args, k) for k in ("tau", "lr") if getattr(args, k) is not None}
         config = make_config(algo=args.algo, scenes=args.scenes, episodes=args.episodes,
                              steps=args.steps or (0 if args.episodes else 10_000), seed=args.seed,
                              init_from=args.init_from, sensor=args.sensor, randomize=args.randomize,
-                             learning_starts=args.learning_starts, replay_capacity=args.replay_capacity,
-                             max_steps=args.max_steps)
+                             learning_starts=args.learning_starts, train_every=args.train_every, envs=args.envs,
+                             replay_capacity=args.replay_capacity, max_steps=args.max_steps,
+                             agent_overrides=overrides)
         ckpt = train(config, args.out)
     print(f"checkpoint: {ckpt}")
     return 0

@@ -30,6 +30,17 @@ def available_ram_bytes() -> int:
     return 1 << 62  # unknown: do not refuse
 
 
+def check_fits_in_ram(capacity: int, frame_shape: tuple[int, int], ram_fraction: float = 0.8) -> None:
+    """Raises ReplayMemoryError unless `capacity` frames fit in `ram_fraction` of the available RAM."""
+    need = capacity * (frame_shape[0] * frame_shape[1] * 2 + 16)
+    available = available_ram_bytes()
+    if need > ram_fraction * available:
+        raise ReplayMemoryError(
+            f"replay capacity {capacity} needs {need / 2**30:.1f} GiB but only {available / 2**30:.1f} GiB "
+            f"of RAM is available; lower the capacity (e.g. --replay-capacity "
+            f"{int(ram_fraction * available / (need / capacity))})")
+
+
 @dataclass
 class Batch:
     """A sampled batch. A state and its next state share all but one frame, so each sample's frames
@@ -60,13 +71,7 @@ class FrameReplay:
 
     def __init__(self, capacity: int = 50_000, frame_shape: tuple[int, int] = (128, 160), frames: int = 4,
                  ram_fraction: float = 0.8):
-        need = capacity * (frame_shape[0] * frame_shape[1] * 2 + 16)
-        available = available_ram_bytes()
-        if need > ram_fraction * available:
-            raise ReplayMemoryError(
-                f"replay capacity {capacity} needs {need / 2**30:.1f} GiB but only {available / 2**30:.1f} GiB "
-                f"of RAM is available; lower the capacity (e.g. --replay-capacity "
-                f"{int(ram_fraction * available / (need / capacity))})")
+        check_fits_in_ram(capacity, frame_shape, ram_fraction)
         self.capacity, self.frames = capacity, frames
         self._frame = np.zeros((capacity, *frame_shape), np.uint16)
         self._action = np.zeros(capacity, np.int64)
@@ -126,3 +131,28 @@ class FrameReplay:
         idx = np.maximum(absolute[:, None] + offsets[None, :], starts[:, None])
         return Batch(window=self._frame[idx % self.capacity], actions=self._action[slots],
                      rewards=self._reward[slots], terminals=self._terminal[slots].astype(np.float32))
+
+
+class ParallelReplay:
+    """One FrameReplay lane per parallel env, so that their episodes never interleave in a lane; a batch
+    draws from the lanes in proportion to the transitions they hold. Capacity is shared equally."""
+
+    def __init__(self, capacity: int, lanes: int, frame_shape: tuple[int, int] = (128, 160), frames: int = 4):
+        check_fits_in_ram(capacity, frame_shape)
+        self.lanes = [FrameReplay(capacity // lanes, frame_shape, frames) for _ in range(lanes)]
+
+    def __len__(self) -> int:
+        return sum(len(lane) for lane in self.lanes)
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
+        if len(self.lanes) == 1:
+            return self.lanes[0].sample(batch_size, rng)
+        sizes = np.array([len(lane) for lane in self.lanes], float)
+        if sizes.sum() == 0:
+            raise ValueError("replay is empty")
+        counts = rng.multinomial(batch_size, sizes / sizes.sum())
+        parts = [lane.sample(int(c), rng) for lane, c in zip(self.lanes, counts, strict=True) if c]
+        return Batch(window=np.concatenate([b.window for b in parts]),
+                     actions=np.concatenate([b.actions for b in parts]),
+                     rewards=np.concatenate([b.rewards for b in parts]),
+                     terminals=np.concatenate([b.terminals for b in parts]))

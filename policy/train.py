@@ -3,10 +3,16 @@
 A run folder holds: config.json (the full TrainConfig), versions.json (libraries, git commit),
 episodes.csv (one row per completed episode), tb/ (TensorBoard events), checkpoint.pt (atomic).
 
+The twins run as a Gymnasium vector env (`envs` of them; more than one run in their own processes)
+with next-step autoreset: the step that returns a reset observation is not a transition, so the
+replay starts a new episode there instead. Each env has its own replay lane. An episode still running
+when the budget ends is not logged.
+
 Resume (`resume(run_dir)`) restores the agent (networks, optimiser, its generators and step counts)
 and the trainer's generator and counters from checkpoint.pt, and keeps every logged episode: episodes
 completed after the last checkpoint stay in the log and numbering continues after them. It does not
-restore the replay memory (it is refilled: learning restarts after `learning_starts` new steps) nor the
+restore the replay memory (it is refilled: learning restarts after `learning_starts` new steps), the
+envs' episodes in progress (they restart, reseeded from the seed and the episode count), nor the
 learning those last few episodes did, so a resumed run is a faithful continuation, not a bit-identical
 one.
 """
@@ -29,12 +35,13 @@ import torch
 from tqdm import tqdm
 
 from policy.agent import Agent, AgentConfig, agent_config_from_dict, preset
-from policy.replay import FrameReplay
+from policy.replay import ParallelReplay
 from randomization.domain import DomainRandomization
 from scenes.catalog import builtin_names, resolve_scene
 from scenes.generate import FAMILIES, generate_one
 from scenes.spec import SceneSpec, SceneSpecError, load_spec
-from twin.env import EnvConfig, TrackedNavEnv
+from twin.env import EnvConfig
+from twin.multi_scene import make_vector_env, seeds_for
 
 EPISODE_FIELDS = ["episode", "env_steps", "scene", "reward", "length", "collision", "success", "distance_m",
                   "seconds"]
@@ -66,6 +73,8 @@ class TrainConfig:
     """Replay size in frames."""
     checkpoint_every: int = 20
     """Write a checkpoint every this many episodes (and at the end)."""
+    envs: int = 1
+    """Parallel twins; more than one run in their own processes."""
     sensor: str = "clean"
     """Depth sensor model for training."""
     randomize: bool = False
@@ -123,20 +132,21 @@ def save_checkpoint(path: Path, state: dict) -> None:
 
 
 class Trainer:
-    """Runs episodes, fills the replay, learns, logs; one instance per run folder."""
+    """Runs the envs, fills the replay, learns, logs; one instance per run folder."""
 
     def __init__(self, config: TrainConfig, run_dir: Path, progress: bool = True):
         self.config, self.run_dir, self.progress = config, Path(run_dir), progress
+        if config.envs < 1:
+            raise ValueError(f"envs must be >= 1, got {config.envs}")
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.scenes = load_scenes(config.scenes, config.seed, config.family_count)
         self.env_config = EnvConfig(max_steps=config.max_steps, sensor=config.sensor,
                                     randomization=DomainRandomization() if config.randomize else None)
-        self._envs: dict[int, TrackedNavEnv] = {}
-        first = self._env(0)
-        self.agent = Agent(config.agent, first.action_space.n, seed=config.seed,
-                           frames=first.observation_space.shape[0], image_hw=first.observation_space.shape[1:])
-        self.replay = FrameReplay(config.replay_capacity, first.observation_space.shape[1:],
-                                  first.observation_space.shape[0])
+        self.envs = make_vector_env(self.scenes, self.env_config, config.envs)
+        space = self.envs.single_observation_space
+        self.agent = Agent(config.agent, int(self.envs.single_action_space.n), seed=config.seed,
+                           frames=space.shape[0], image_hw=space.shape[1:])
+        self.replay = ParallelReplay(config.replay_capacity, config.envs, space.shape[1:], space.shape[0])
         self.rng = np.random.default_rng([config.seed, 1])
         self.episode = 0
         self.env_steps = 0
@@ -145,11 +155,6 @@ class Trainer:
             state = torch.load(config.init_from, map_location=self.agent.device, weights_only=False)
             self.agent.online.load_state_dict(state["agent"]["online"])
             self.agent.target.load_state_dict(state["agent"]["online"])
-
-    def _env(self, index: int) -> TrackedNavEnv:
-        if index not in self._envs:
-            self._envs[index] = TrackedNavEnv(self.scenes[index], self.env_config)
-        return self._envs[index]
 
     # --- state ------------------------------------------------------------------------------------
     def state(self) -> dict:
@@ -170,34 +175,44 @@ class Trainer:
         c = self.config
         return self.episode >= c.episodes if c.episodes > 0 else self.env_steps >= c.steps
 
-    def run_episode(self) -> dict:
-        """One episode: act, store, learn; returns its log row."""
-        c = self.config
-        scene_index = int(self.rng.integers(len(self.scenes)))
-        env = self._env(scene_index)
-        episode_seed = int(self.rng.integers(2**31))
-        obs, info = env.reset(seed=episode_seed)
-        self.replay.add_first(obs[-1])
-        total, length, distance, t0 = 0.0, 0, 0.0, time.perf_counter()
-        terminated = truncated = False
-        while not (terminated or truncated):
-            action = self.agent.act(obs)
-            obs, reward, terminated, truncated, info = env.step(action)
-            self.replay.add(action, reward, terminated, obs[-1])
-            total += reward
-            length += 1
-            distance += info["distance"]
-            self.env_steps += 1
-            if self.env_steps >= c.learning_starts and self.env_steps % c.train_every == 0:
-                batch = self.replay.sample(c.agent.batch_size, self.rng)
-                self.losses.append(self.agent.update(batch))
-            if c.episodes == 0 and self.env_steps >= c.steps:
-                break  # the step budget ends mid-episode; the partial episode is still logged
-        self.episode += 1
-        return {"episode": self.episode, "env_steps": self.env_steps, "scene": env.scene_spec.name,
-                "reward": round(total, 4), "length": length, "collision": int(terminated),
-                "success": int(truncated and not terminated), "distance_m": round(distance, 3),
-                "seconds": round(time.perf_counter() - t0, 3)}
+    def episodes(self):
+        """Steps all envs until the budget is spent; yields each completed episode's log row."""
+        c, n = self.config, self.config.envs
+        obs, _ = self.envs.reset(seed=seeds_for(c.seed * 100_003 + self.episode, n))
+        for i in range(n):
+            self.replay.lanes[i].add_first(obs[i, -1])
+        reward, length, distance = np.zeros(n), np.zeros(n, int), np.zeros(n)
+        started = np.full(n, time.perf_counter())
+        resetting = np.zeros(n, bool)  # the next step of this env is Gymnasium's autoreset step
+        updates_done = max(0, self.env_steps - c.learning_starts) // c.train_every
+        while not self.done():
+            actions = self.agent.act_batch(obs)
+            obs, rewards, terminated, truncated, info = self.envs.step(actions)
+            for i in range(n):
+                if resetting[i]:  # obs[i] is a new episode's first frame, not the result of actions[i]
+                    self.replay.lanes[i].add_first(obs[i, -1])
+                    resetting[i] = False
+                    reward[i], length[i], distance[i], started[i] = 0.0, 0, 0.0, time.perf_counter()
+                    continue
+                self.replay.lanes[i].add(int(actions[i]), float(rewards[i]), bool(terminated[i]), obs[i, -1])
+                self.env_steps += 1
+                reward[i] += rewards[i]
+                length[i] += 1
+                distance[i] += info["distance"][i]
+                if terminated[i] or truncated[i]:
+                    resetting[i] = True
+                    self.episode += 1
+                    yield {"episode": self.episode, "env_steps": self.env_steps, "scene": str(info["scene"][i]),
+                           "reward": round(float(reward[i]), 4), "length": int(length[i]),
+                           "collision": int(terminated[i]), "success": int(truncated[i] and not terminated[i]),
+                           "distance_m": round(float(distance[i]), 3),
+                           "seconds": round(time.perf_counter() - started[i], 3)}
+                    if self.done():
+                        return
+            # One learning step per `train_every` env steps, however many envs stepped.
+            while max(0, self.env_steps - c.learning_starts) // c.train_every > updates_done:
+                self.losses.append(self.agent.update(self.replay.sample(c.agent.batch_size, self.rng)))
+                updates_done += 1
 
     def train(self) -> Path:
         """Runs until the budget is spent; returns the final checkpoint path."""
@@ -213,33 +228,33 @@ class Trainer:
                    disable=not self.progress)
         recent: list[dict] = []
         ckpt = self.run_dir / "checkpoint.pt"
-        t_start, steps_start = time.perf_counter(), self.env_steps
-        with open(csv_path, "a", newline="") as f:
-            log = csv.DictWriter(f, fieldnames=EPISODE_FIELDS)
-            if new_file:
-                log.writeheader()
-            while not self.done():
-                before = self.env_steps
-                row = self.run_episode()
-                log.writerow(row)
-                f.flush()  # a crash loses no completed episode
-                recent = ([*recent, row])[-20:]
-                for key in ("reward", "length", "success", "distance_m"):
-                    writer.add_scalar(f"episode/{key}", row[key], row["episode"])
-                if self.losses:
-                    writer.add_scalar("learn/loss", float(np.mean(self.losses[-100:])), row["episode"])
-                sps = (self.env_steps - steps_start) / max(time.perf_counter() - t_start, 1e-9)
-                writer.add_scalar("speed/env_steps_per_s", sps, row["episode"])
-                bar.update(1 if self.config.episodes else self.env_steps - before)
-                bar.set_postfix(ep=self.episode, reward=f"{np.mean([r['reward'] for r in recent]):.1f}",
-                                success=f"{np.mean([r['success'] for r in recent]):.0%}", sps=f"{sps:.0f}")
-                if self.episode % self.config.checkpoint_every == 0:
-                    save_checkpoint(ckpt, self.state())
-        save_checkpoint(ckpt, self.state())
-        writer.close()
-        bar.close()
-        for env in self._envs.values():
-            env.close()
+        t_start, steps_start, shown = time.perf_counter(), self.env_steps, self.env_steps
+        try:
+            with open(csv_path, "a", newline="") as f:
+                log = csv.DictWriter(f, fieldnames=EPISODE_FIELDS)
+                if new_file:
+                    log.writeheader()
+                for row in self.episodes():
+                    log.writerow(row)
+                    f.flush()  # a crash loses no completed episode
+                    recent = ([*recent, row])[-20:]
+                    for key in ("reward", "length", "success", "distance_m"):
+                        writer.add_scalar(f"episode/{key}", row[key], row["episode"])
+                    if self.losses:
+                        writer.add_scalar("learn/loss", float(np.mean(self.losses[-100:])), row["episode"])
+                    sps = (self.env_steps - steps_start) / max(time.perf_counter() - t_start, 1e-9)
+                    writer.add_scalar("speed/env_steps_per_s", sps, row["episode"])
+                    bar.update(1 if self.config.episodes else self.env_steps - shown)
+                    shown = self.env_steps
+                    bar.set_postfix(ep=self.episode, reward=f"{np.mean([r['reward'] for r in recent]):.1f}",
+                                    success=f"{np.mean([r['success'] for r in recent]):.0%}", sps=f"{sps:.0f}")
+                    if self.episode % self.config.checkpoint_every == 0:
+                        save_checkpoint(ckpt, self.state())
+            save_checkpoint(ckpt, self.state())
+        finally:
+            writer.close()
+            bar.close()
+            self.envs.close()
         return ckpt
 
 

@@ -9,7 +9,7 @@ from torch.nn import functional as F
 
 from policy.agent import Agent, preset
 from policy.networks import NetworkConfig, NoisyLinear, QNetwork
-from policy.replay import Batch, FrameReplay, ReplayMemoryError
+from policy.replay import Batch, FrameReplay, ParallelReplay, ReplayMemoryError
 
 N_ACTIONS = 7
 
@@ -225,6 +225,27 @@ def test_replay_stores_frames_as_uint16_millimetres():
     replay.add(0, 0.0, False, frame(0))
     b = replay.sample(1, np.random.default_rng(0))
     assert b.states.dtype == np.uint16 and b.states[0, -1, 5, 5] == 1234
+
+
+def test_parallel_replay_keeps_each_envs_episodes_apart_and_samples_lanes_in_proportion():
+    replay = ParallelReplay(capacity=200, lanes=2)
+    for lane, base, steps in ((0, 1000, 30), (1, 5000, 10)):
+        replay.lanes[lane].add_first(frame(base))
+        for k in range(1, steps + 1):
+            replay.lanes[lane].add(0, 0.0, False, frame(base + k))
+    assert len(replay) == 40
+    b = replay.sample(4000, np.random.default_rng(0))
+    window = b.window[:, :, 0, 0].astype(int)
+    from_lane_0 = window[:, -1] < 5000
+    assert abs(from_lane_0.mean() - 0.75) < 0.03
+    assert ((window < 5000) == from_lane_0[:, None]).all()  # no stack mixes the two envs' frames
+
+
+def test_batch_acting_gives_each_observation_its_own_action():
+    agent = Agent(preset("lnd3qn"), N_ACTIONS, seed=0, device=torch.device("cpu"))
+    obs = obs_batch(3).numpy()
+    singles = [agent.act(o, explore=False) for o in obs]
+    assert agent.act_batch(obs, explore=False).tolist() == singles
 
 
 def test_two_agents_with_one_seed_learn_identically():

@@ -8,6 +8,7 @@ import shutil
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import torch
 
@@ -55,6 +56,29 @@ def test_resume_continues_the_log_without_gaps_or_duplicates(tmp_path):
     assert [int(r["episode"]) for r in log] == list(range(1, 9))
     steps = [int(r["env_steps"]) for r in log]
     assert steps == sorted(steps) and len(set(steps)) == len(steps)
+
+
+def test_the_autoreset_step_is_never_stored_as_a_transition(tmp_path):
+    config = make_config(algo="lnd3qn", steps=40, **{**SMALL, "max_steps": 6, "learning_starts": 10**6})
+    trainer = Trainer(config, tmp_path, progress=False)
+    trainer.train()
+    lane = trainer.replay.lanes[0]
+    assert len(lane) == trainer.env_steps == 40  # one transition per env step, none for the resets
+    entries = np.arange(lane.total - 1)
+    transitions = entries[lane._has_next[entries]]
+    assert (lane._episode_start[transitions] == lane._episode_start[transitions + 1]).all()
+    assert len(np.unique(lane._episode_start[: lane.total])) == trainer.episode + 1  # the last one is running
+    assert all(int(r["length"]) == 6 or r["collision"] == "1" for r in rows(tmp_path))  # truncated at max_steps
+
+
+def test_parallel_envs_run_in_processes_and_log_every_envs_episodes(tmp_path):
+    config = make_config(algo="d3qn", steps=100, envs=2, **{**SMALL, "max_steps": 20})
+    trainer = Trainer(config, tmp_path, progress=False)
+    trainer.train()
+    log = rows(tmp_path)
+    assert len(log) >= 4 and [int(r["episode"]) for r in log] == list(range(1, len(log) + 1))
+    assert all(len(lane) > 0 for lane in trainer.replay.lanes) and trainer.losses
+    assert trainer.env_steps >= 100
 
 
 def test_init_from_copies_the_network_weights(tmp_path):
