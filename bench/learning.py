@@ -1,6 +1,12 @@
 """Proof of learning: train LND3QN and D3QN on a simple scene family, then evaluate both and a random
 policy on 20 held-out scenes of that family. A benchmark (about 30 minutes on 2 cores), not a test.
 
+Both use the paper's hyper-parameters except the soft target update: tau = 0.01 instead of 0.001.
+With tau = 0.001 the target net trails the online net by about 1,000 updates, so in a 15,000-step run
+the bootstrapped values see only a few steps ahead: the agent learnt to drive straight at full speed
+and crash (success 0, 3.2 m per episode, no better than random). The paper's 1,500 episodes give it a
+hundred times more updates; tau x updates is what matters, so a short run needs a larger tau.
+
 Prints one JSON object (and writes it to OUT/learning.json) with each policy's success rate, mean
 distance driven per episode, collisions per 100 m and mean reward; `twin report OUT/lnd3qn OUT/d3qn`
 draws the curves. Usage: python bench/learning.py [--steps 15000] [--out out/bench_learning]
@@ -22,16 +28,19 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--family", default="open_few", help="scene family (default open_few)")
     p.add_argument("--steps", type=int, default=15000, help="env steps per algorithm (default 15000)")
-    p.add_argument("--train-every", type=int, default=2, help="env steps per learning step (default 2)")
+    p.add_argument("--train-every", type=int, default=1, help="env steps per learning step (default 1)")
+    p.add_argument("--tau", type=float, default=0.01, help="soft target update factor (default 0.01)")
     p.add_argument("--eval-episodes", type=int, default=20, help="held-out evaluation episodes (default 20)")
     p.add_argument("--out", type=Path, default=Path("out/bench_learning"), help="output folder")
     a = p.parse_args()
-    results: dict = {"bench": "learning", "family": a.family, "steps": a.steps, "train_every": a.train_every}
+    results: dict = {"bench": "learning", "family": a.family, "steps": a.steps, "train_every": a.train_every,
+                     "tau": a.tau}
     evaluation = EvalConfig(scenes=a.family, scene_seed=1000, episodes=a.eval_episodes)
     for algo in ("lnd3qn", "d3qn"):
         t = time.perf_counter()
         config = make_config(algo=algo, scenes=a.family, steps=a.steps, seed=0, learning_starts=2000,
-                             train_every=a.train_every, replay_capacity=30_000, checkpoint_every=50)
+                             train_every=a.train_every, replay_capacity=30_000, checkpoint_every=50,
+                             agent_overrides={"tau": a.tau})
         ckpt = train(config, a.out / algo)
         results[f"{algo}_train_minutes"] = round((time.perf_counter() - t) / 60, 1)
         summary = evaluate(ckpt, evaluation)
