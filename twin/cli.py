@@ -8,6 +8,7 @@ import sys
 from collections.abc import Sequence
 
 import policy.commands
+import real.commands
 import scenes.commands
 import twin.commands
 from scenes.spec import SceneSpecError
@@ -15,7 +16,7 @@ from twin.rendering import NoRenderDeviceError
 
 # The CLI sits on top of every package (DESIGN.md's "and the CLI on top"); it lives in twin/ only
 # because the console script is called twin.
-COMMAND_MODULES = (twin.commands, scenes.commands, policy.commands)
+COMMAND_MODULES = (twin.commands, scenes.commands, policy.commands, real.commands)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,172 @@
+"""rosbag2 files through rosbags: MCAP (the Jazzy default) or sqlite3, Jazzy message types.
+
+BagWriter adds each topic with its type, message definition and offered QoS (from BridgeConfig), so
+`ros2 bag play` republishes with the right QoS. It closes properly on errors and on Ctrl-C (a bag
+with its metadata.yaml); BagReader turns every way a bag can be unreadable into BagError naming the
+bag and what is wrong, and yields raw CDR bytes or typed messages.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+
+from real.config import RELIABLE, BridgeConfig, QosProfile
+from real.messages import TYPESTORE, Message, deserialize, format_stamp, serialize
+
+Storage = Literal["mcap", "sqlite3"]
+_PLUGINS = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+
+
+class BagError(ValueError):
+    """A bag that cannot be read or written; names the bag."""
+
+    def __init__(self, path: Path | str, problem: str):
+        self.path, self.problem = Path(path), problem
+        super().__init__(f"{path}: {problem}")
+
+
+def to_rosbags_qos(profile: QosProfile) -> Qos:
+    zero = QosTime(0, 0)
+    return Qos(QosHistory.KEEP_LAST, profile.depth,
+               QosReliability.RELIABLE if profile.reliability == "reliable" else QosReliability.BEST_EFFORT,
+               QosDurability.TRANSIENT_LOCAL if profile.durability == "transient_local" else QosDurability.VOLATILE,
+               zero, zero, QosLiveliness.AUTOMATIC, zero, False)
+
+
+@dataclass(frozen=True)
+class Record:
+    """One stored message: its topic, ROS type, log time and CDR bytes."""
+
+    topic: str
+    """Topic name."""
+    ros_type: str
+    """e.g. sensor_msgs/msg/Image."""
+    log_ns: int
+    """Time it was recorded (ns)."""
+    data: bytes
+    """CDR bytes."""
+
+
+class BagWriter:
+    """Writes typed messages (or raw CDR) into a new bag folder."""
+
+    def __init__(self, path: Path | str, storage: Storage = "mcap", config: BridgeConfig | None = None):
+        if storage not in _PLUGINS:
+            raise BagError(path, f"storage must be one of {sorted(_PLUGINS)}, got {storage!r}")
+        self.path = Path(path)
+        if self.path.exists():
+            raise BagError(path, "exists already; a bag is never overwritten")
+        self._qos = {t.name: t.qos for t in (config or BridgeConfig()).topics().values()}
+        self._writer = Writer(self.path, version=9, storage_plugin=_PLUGINS[storage])
+        self._writer.open()
+        self._connections: dict[str, object] = {}
+        self.count = 0
+
+    def _connection(self, topic: str, ros_type: str):
+        conn = self._connections.get(topic)
+        if conn is None:
+            qos = to_rosbags_qos(self._qos.get(topic, RELIABLE))
+            conn = self._writer.add_connection(topic, ros_type, typestore=TYPESTORE, offered_qos_profiles=[qos])
+            self._connections[topic] = conn
+        elif conn.msgtype != ros_type:
+            raise BagError(self.path, f"topic {topic} carries {conn.msgtype}, cannot also take {ros_type}")
+        return conn
+
+    def write_raw(self, topic: str, ros_type: str, data: bytes | memoryview, log_ns: int) -> None:
+        """Stores CDR bytes as they are (what a recorder receives)."""
+        self._writer.write(self._connection(topic, ros_type), int(log_ns), data)
+        self.count += 1
+
+    def write(self, topic: str, msg: Message, log_ns: int | None = None) -> None:
+        """Stores a typed message; the log time defaults to its header stamp, else now."""
+        stamp = getattr(msg, "stamp_ns", None) if log_ns is None else log_ns
+        self.write_raw(topic, msg.ROS_TYPE, serialize(msg), stamp if stamp else time.time_ns())
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+@dataclass(frozen=True)
+class TopicSummary:
+    """What metadata.yaml says about one topic."""
+
+    ros_type: str
+    """Message type."""
+    count: int
+    """Messages stored."""
+    qos: list[Qos]
+    """Offered QoS profiles."""
+
+
+class BagReader:
+    """Reads a bag folder (or its .mcap / .db3 file); every failure is a BagError."""
+
+    def __init__(self, path: Path | str):
+        self.path = Path(path)
+        folder = self.path.parent if self.path.is_file() else self.path
+        if not folder.exists():
+            raise BagError(path, "no such bag")
+        if not (folder / "metadata.yaml").exists():
+            raise BagError(folder, "no metadata.yaml: not a rosbag2 folder, or a recording that was killed "
+                                   "before closing (`twin bag repair` rebuilds it)")
+        try:
+            self._reader = Reader(folder)
+            self._reader.open()
+        except Exception as e:  # rosbags raises ReaderError, YAML, sqlite and struct errors alike
+            raise BagError(folder, f"cannot open ({type(e).__name__}: {e})") from None
+        self.folder = folder
+
+    def topics(self) -> dict[str, TopicSummary]:
+        out: dict[str, TopicSummary] = {}
+        for c in self._reader.connections:
+            prev = out.get(c.topic)
+            count = c.msgcount + (prev.count if prev else 0)
+            out[c.topic] = TopicSummary(c.msgtype, count, list(getattr(c.ext, "offered_qos_profiles", [])))
+        return out
+
+    def records(self, topics: Iterable[str] | None = None) -> Iterator[Record]:
+        """Stored messages in log-time order, as raw CDR."""
+        wanted = set(topics) if topics is not None else None
+        conns = [c for c in self._reader.connections if wanted is None or c.topic in wanted]
+        it = self._reader.messages(connections=conns)
+        last: int | None = None
+        while True:
+            try:
+                conn, log_ns, data = next(it)
+            except StopIteration:
+                return
+            except Exception as e:  # a corrupt chunk or row: stop with a clear error
+                after = "the start" if last is None else format_stamp(last)
+                raise BagError(self.folder, f"unreadable after {after} ({type(e).__name__}: {e})") from None
+            last = int(log_ns)
+            yield Record(conn.topic, conn.msgtype, last, bytes(data))
+
+    def messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[Record, Message]]:
+        """Stored messages decoded to typed messages; MessageError (a ValueError) names the topic."""
+        for rec in self.records(topics):
+            yield rec, deserialize(rec.data, rec.ros_type, rec.topic)
+
+    def close(self) -> None:
+        self._reader.close()
+
+    def __enter__(self) -> BagReader:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
