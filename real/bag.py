@@ -17,8 +17,9 @@ from typing import Literal
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
-from real.config import RELIABLE, BridgeConfig, QosProfile
+from real.config import RELIABLE, BridgeConfig, QosProfile, Topic
 from real.messages import TYPESTORE, Message, deserialize, format_stamp, serialize
+from real.transport import Sample, Transport
 
 Storage = Literal["mcap", "sqlite3"]
 _PLUGINS = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
@@ -40,20 +41,6 @@ def to_rosbags_qos(profile: QosProfile) -> Qos:
                zero, zero, QosLiveliness.AUTOMATIC, zero, False)
 
 
-@dataclass(frozen=True)
-class Record:
-    """One stored message: its topic, ROS type, log time and CDR bytes."""
-
-    topic: str
-    """Topic name."""
-    ros_type: str
-    """e.g. sensor_msgs/msg/Image."""
-    log_ns: int
-    """Time it was recorded (ns)."""
-    data: bytes
-    """CDR bytes."""
-
-
 class BagWriter:
     """Writes typed messages (or raw CDR) into a new bag folder."""
 
@@ -68,6 +55,11 @@ class BagWriter:
         self._writer.open()
         self._connections: dict[str, object] = {}
         self.count = 0
+
+    def add_topic(self, topic: Topic, ros_type: str) -> None:
+        """Registers a topic with its own QoS (otherwise the config's, or reliable, on first write)."""
+        self._qos[topic.name] = topic.qos
+        self._connection(topic.name, ros_type)
 
     def _connection(self, topic: str, ros_type: str):
         conn = self._connections.get(topic)
@@ -139,7 +131,7 @@ class BagReader:
             out[c.topic] = TopicSummary(c.msgtype, count, list(getattr(c.ext, "offered_qos_profiles", [])))
         return out
 
-    def records(self, topics: Iterable[str] | None = None) -> Iterator[Record]:
+    def records(self, topics: Iterable[str] | None = None) -> Iterator[Sample]:
         """Stored messages in log-time order, as raw CDR."""
         wanted = set(topics) if topics is not None else None
         conns = [c for c in self._reader.connections if wanted is None or c.topic in wanted]
@@ -154,9 +146,9 @@ class BagReader:
                 after = "the start" if last is None else format_stamp(last)
                 raise BagError(self.folder, f"unreadable after {after} ({type(e).__name__}: {e})") from None
             last = int(log_ns)
-            yield Record(conn.topic, conn.msgtype, last, bytes(data))
+            yield Sample(conn.topic, conn.msgtype, bytes(data), last)
 
-    def messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[Record, Message]]:
+    def messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[Sample, Message]]:
         """Stored messages decoded to typed messages; MessageError (a ValueError) names the topic."""
         for rec in self.records(topics):
             yield rec, deserialize(rec.data, rec.ros_type, rec.topic)
@@ -170,3 +162,53 @@ class BagReader:
     def __exit__(self, *exc) -> None:
         self.close()
 
+
+
+class BagTransport(Transport):
+    """A bag as a transport: `read` replays a bag's subscribed topics (as fast as asked; pacing is the
+    caller's), `write` records what is published. Either or both."""
+
+    def __init__(self, read: Path | str | None = None, write: Path | str | None = None, storage: Storage = "mcap",
+                 config: BridgeConfig | None = None, batch: int = 64):
+        self._reader = BagReader(read) if read is not None else None
+        self._writer = BagWriter(write, storage, config) if write is not None else None
+        self._wanted: set[str] = set()
+        self._records: Iterator[Sample] | None = None
+        self._types: dict[str, str] = {}
+        self.batch = batch
+
+    def advertise(self, topic: Topic, ros_type: str) -> None:
+        if self._writer is None:
+            raise BagError("<no bag>", f"cannot publish {topic.name}: this bag transport only reads")
+        if topic.name not in self._types:
+            self._writer.add_topic(topic, ros_type)
+            self._types[topic.name] = ros_type
+
+    def subscribe(self, topic: Topic, ros_type: str) -> None:
+        if self._reader is None:
+            return  # a bag being written has nothing to deliver
+        if self._records is not None:
+            raise RuntimeError("subscribe to every topic before the first receive")
+        found = self._reader.topics().get(topic.name)
+        if found is not None and found.ros_type != ros_type:
+            raise BagError(self._reader.folder, f"{topic.name} holds {found.ros_type}, not {ros_type}")
+        self._wanted.add(topic.name)
+
+    def publish_raw(self, topic: str, data: bytes, time_ns: int) -> None:
+        if self._writer is None or topic not in self._types:
+            raise KeyError(f"{topic}: advertise the topic before publishing")
+        self._writer.write_raw(topic, self._types[topic], data, time_ns)
+
+    def receive(self, timeout_s: float = 0.0) -> list[Sample] | None:
+        if self._reader is None:
+            return None
+        if self._records is None:
+            self._records = self._reader.records(self._wanted)
+        out = [s for _, s in zip(range(self.batch), self._records, strict=False)]
+        return out or None
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+        if self._reader is not None:
+            self._reader.close()

@@ -100,11 +100,11 @@ def summarize(path: Path | str, progress: bool = True) -> BagSummary:
         for rec in tqdm(bag.records(), total=total, desc="bag info", unit="msg", disable=not progress):
             st = stats[rec.topic]
             st.count += 1
-            st.log_ns.append(rec.log_ns)
+            st.log_ns.append(rec.time_ns)
             try:
                 msg = deserialize(rec.data, rec.ros_type, rec.topic)
             except MessageError as e:
-                warn.add(rec.topic, "undecodable", f"{e} (logged at {format_stamp(rec.log_ns)})")
+                warn.add(rec.topic, "undecodable", f"{e} (logged at {format_stamp(rec.time_ns)})")
                 continue
             stamp = getattr(msg, "stamp_ns", None)
             if stamp is not None:

@@ -1,4 +1,4 @@
-"""`twin bag ...`: the ROS 2 bridge's command-line side."""
+"""The ROS 2 bridge's command-line side: bag info, record, replay, sim-robot."""
 
 from __future__ import annotations
 
@@ -20,6 +20,125 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     info.add_argument("bag", type=Path, help="bag folder (or its .mcap / .db3 file)")
     info.add_argument("--json", action="store_true", help="print JSON instead of the table")
     info.set_defaults(func=cmd_bag_info)
+
+    rec = sub.add_parser(
+        "record", help="record live ROS 2 topics into a bag (no ROS needed)",
+        description="Subscribes to the bridge's streams (depth, camera_info, odom, tf, cmd_vel) and writes a "
+                    "rosbag2 bag with their QoS. Ctrl-C, --duration or --max-messages end it; the bag is "
+                    "always closed properly.")
+    rec.add_argument("out", type=Path, help="new bag folder")
+    _live_options(rec)
+    rec.add_argument("--duration", type=float, default=0.0, help="seconds to record (default: until Ctrl-C)")
+    rec.add_argument("--max-messages", type=int, default=0, help="stop after N messages (default: no limit)")
+    rec.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage (default mcap)")
+    rec.set_defaults(func=cmd_record)
+
+    rep = sub.add_parser(
+        "replay", help="publish a bag live, paced by its timestamps",
+        description="Publishes every topic of BAG with its original spacing (divided by --rate), with the "
+                    "bridge's QoS for known topics, looping with --loop.")
+    rep.add_argument("bag", type=Path, help="bag folder")
+    _live_options(rep)
+    rep.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1.0)")
+    rep.add_argument("--loop", action="store_true", help="start again at the end (Ctrl-C stops)")
+    rep.set_defaults(func=cmd_replay)
+
+    sim = sub.add_parser(
+        "sim-robot", help="run the twin as if it were the real robot on ROS 2",
+        description="Publishes depth (through a sensor model), camera_info, odom and tf at the real sensor's "
+                    "rates and obeys /cmd_vel (Twist, or TwistStamped with --cmd-vel-stamped); with no command "
+                    "for --command-timeout seconds the robot stops. Live over DDS (RViz, Foxglove or Nav2 "
+                    "can use it), through rclpy, or into a bag with --bag.")
+    sim.add_argument("scene", help="built-in scene name or SceneSpec YAML")
+    _live_options(sim)
+    sim.add_argument("--bag", type=Path, default=None, help="write the streams into this new bag instead")
+    sim.add_argument("--duration", type=float, default=0.0, help="simulated seconds (default: until Ctrl-C)")
+    sim.add_argument("--sensor", default="realsense", help="clean, realsense, kinect or stereo (default realsense)")
+    sim.add_argument("--resolution", default="848x480", help="depth WIDTHxHEIGHT (default 848x480)")
+    sim.add_argument("--depth-hz", type=float, default=30.0, help="depth rate (default 30)")
+    sim.add_argument("--odom-hz", type=float, default=50.0, help="odom and tf rate (default 50)")
+    sim.add_argument("--encoding", choices=("16UC1", "32FC1"), default="16UC1", help="depth encoding")
+    sim.add_argument("--command-timeout", type=float, default=0.5, help="watchdog timeout in s (default 0.5)")
+    sim.add_argument("--cmd-vel-stamped", action="store_true", help="expect TwistStamped on /cmd_vel")
+    sim.add_argument("--no-realtime", action="store_true", help="run as fast as possible (stamps in sim time)")
+    sim.set_defaults(func=cmd_sim_robot)
+
+
+def _live_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--transport", choices=("dds", "rclpy"), default="dds",
+                   help="dds: pure DDS, no ROS needed (default); rclpy: inside a sourced ROS 2 installation")
+    p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's, or 0)")
+
+
+def _bridge(args: argparse.Namespace):
+    import dataclasses
+
+    from real.config import BridgeConfig
+
+    config = BridgeConfig(cmd_vel_stamped=getattr(args, "cmd_vel_stamped", False))
+    return config if args.domain_id is None else dataclasses.replace(config, domain_id=args.domain_id)
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    from real.live import open_live
+    from real.relay import bridge_streams, record
+
+    config = _bridge(args)
+    with open_live(args.transport, config.domain_id, "tracktwin_record") as transport:
+        stats = record(transport, args.out, bridge_streams(config), args.duration, args.max_messages, args.storage,
+                       config=config)
+    print(f"recorded {stats.messages} messages in {stats.seconds:.1f} s into {args.out}")
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from real.live import open_live
+    from real.relay import replay
+
+    config = _bridge(args)
+    with open_live(args.transport, config.domain_id, "tracktwin_replay") as transport:
+        stats = replay(args.bag, transport, config, args.rate, args.loop)
+    print(f"replayed {stats.messages} messages ({stats.loops} pass(es)) in {stats.seconds:.1f} s")
+    return 0
+
+
+def parse_resolution(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--resolution must look like 848x480, got {text!r}") from None
+    if w < 8 or h < 8 or w % 2 or h % 2:
+        raise ValueError(f"--resolution must be even and at least 8x8, got {text!r}")
+    return w, h
+
+
+def cmd_sim_robot(args: argparse.Namespace) -> int:
+    import logging
+
+    from real.bag import BagTransport
+    from real.live import open_live
+    from real.sim_robot import SimRobot, SimRobotConfig
+    from scenes.catalog import resolve_scene
+
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
+    width, height = parse_resolution(args.resolution)
+    bridge = _bridge(args)
+    config = SimRobotConfig(depth_hz=args.depth_hz, odom_hz=args.odom_hz, command_timeout_s=args.command_timeout,
+                            sensor=args.sensor, encoding=args.encoding, width=width, height=height,
+                            realtime=not args.no_realtime, bridge=bridge)
+    scene = resolve_scene(args.scene)
+    transport = BagTransport(write=args.bag) if args.bag else open_live(args.transport, bridge.domain_id,
+                                                                        "tracktwin_sim_robot")
+    with transport:
+        robot = SimRobot(scene, transport, config)
+        try:
+            stats = robot.run(args.duration)
+        finally:
+            robot.close()
+    print(f"sim-robot: {stats.sim_s:.1f} s simulated in {stats.wall_s:.1f} s, {stats.depth_frames} depth frames, "
+          f"{stats.commands} commands, {stats.watchdog_stops} watchdog stops, {stats.collisions} collisions, "
+          f"{stats.distance_m:.2f} m driven, {stats.clock_slips} clock slips")
+    return 0
 
 
 def cmd_bag_info(args: argparse.Namespace) -> int:

@@ -37,7 +37,7 @@ def test_every_message_kind_round_trips_through_a_bag_byte_exactly(tmp_path, sto
             bag.write(topic, msg, log_ns=STAMP + i)
             written.append((topic, msg.ROS_TYPE, STAMP + i, serialize(msg)))
     with BagReader(tmp_path / "bag") as bag:
-        read = [(r.topic, r.ros_type, r.log_ns, r.data) for r in bag.records()]
+        read = [(r.topic, r.ros_type, r.time_ns, r.data) for r in bag.records()]
         decoded = [serialize(m) for _, m in bag.messages()]
     assert sorted(read) == sorted(written)
     assert sorted(decoded) == sorted(w[3] for w in written)

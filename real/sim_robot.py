@@ -1,0 +1,266 @@
+"""`twin sim-robot`: the twin as if it were the real robot on a ROS 2 graph.
+
+It publishes depth (through a sensor model), camera_info, odom and tf at the real sensor's rates on
+any transport, obeys /cmd_vel, and stops when commands go stale. Odometry starts at the origin like a
+real base's (the scene pose of the start is the odom frame's origin). A move that would end in contact
+is undone, so the robot stops at an obstacle instead of entering it; a collision is counted and logged.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from real.config import BridgeConfig
+from real.messages import (
+    CameraInfo,
+    DepthImage,
+    MessageError,
+    Odometry,
+    TFMessage,
+    Transform,
+    Twist,
+    TwistStamped,
+    deserialize,
+)
+from real.transport import Transport
+from scenes.spec import Pose2D, SceneSpec
+from twin.camera import D435_DEPTH, DepthCameraConfig
+from twin.robot import OPTICAL_FRAME
+from twin.sensors import make_sensor
+from twin.sim import SimConfig, TwinSim
+
+log = logging.getLogger(__name__)
+
+MAX_LAG_S = 0.1
+"""A realtime run further behind the wall clock than this slips its clock instead of catching up."""
+
+
+@dataclass(frozen=True)
+class SimRobotConfig:
+    """How the twin plays the real robot."""
+
+    depth_hz: float = 30.0
+    """Depth and camera_info rate (the D435's default 30 fps)."""
+    odom_hz: float = 50.0
+    """Odometry and tf rate."""
+    physics_hz: float = 100.0
+    """Physics step rate; commands are applied at this rate."""
+    command_timeout_s: float = 0.5
+    """With no /cmd_vel for this long the robot stops (the watchdog)."""
+    sensor: str = "realsense"
+    """Depth model: clean, realsense, kinect or stereo."""
+    encoding: str = "16UC1"
+    """Published depth encoding: 16UC1 (mm, what realsense2_camera sends) or 32FC1 (m)."""
+    width: int = 848
+    """Depth image width (the D435's 848x480 scaled; the field of view stays)."""
+    height: int = 480
+    """Depth image height."""
+    realtime: bool = True
+    """Pace the simulation to the wall clock (off: as fast as it runs, stamps in sim time)."""
+    seed: int = 0
+    """Sensor noise seed."""
+    bridge: BridgeConfig = field(default_factory=BridgeConfig)
+    """Topics, frames and QoS."""
+
+
+@dataclass
+class SimRobotStats:
+    """What a run did."""
+
+    sim_s: float = 0.0
+    """Simulated seconds."""
+    wall_s: float = 0.0
+    """Wall-clock seconds."""
+    depth_frames: int = 0
+    """Depth images published."""
+    odom_msgs: int = 0
+    """Odometry messages published."""
+    commands: int = 0
+    """Velocity commands received."""
+    watchdog_stops: int = 0
+    """Times the watchdog stopped the robot for stale commands."""
+    collisions: int = 0
+    """Times the robot ran into something (its moves into contact are undone)."""
+    clock_slips: int = 0
+    """Times a realtime run fell behind the wall clock and let it slip."""
+    distance_m: float = 0.0
+    """Distance driven."""
+
+
+def _pose_matrix(pose) -> np.ndarray:
+    return pose.to_transformation_matrix()
+
+
+def _rotation_quaternion(m: np.ndarray) -> np.ndarray:
+    """(x, y, z, w) of a 3x3 rotation matrix."""
+    w = math.sqrt(max(0.0, 1.0 + m[0, 0] + m[1, 1] + m[2, 2])) / 2
+    x = math.copysign(math.sqrt(max(0.0, 1.0 + m[0, 0] - m[1, 1] - m[2, 2])) / 2, m[2, 1] - m[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1.0 - m[0, 0] + m[1, 1] - m[2, 2])) / 2, m[0, 2] - m[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1.0 - m[0, 0] - m[1, 1] + m[2, 2])) / 2, m[1, 0] - m[0, 1])
+    return np.array([x, y, z, w])
+
+
+class SimRobot:
+    """One twin publishing and obeying on `transport`; call step() or run()."""
+
+    def __init__(self, scene: SceneSpec, transport: Transport, config: SimRobotConfig | None = None):
+        self.config = c = config or SimRobotConfig()
+        if c.encoding not in ("16UC1", "32FC1"):
+            raise ValueError(f"encoding must be 16UC1 or 32FC1, got {c.encoding!r}")
+        for name in ("depth_hz", "odom_hz", "physics_hz", "command_timeout_s"):
+            if getattr(c, name) <= 0:
+                raise ValueError(f"SimRobotConfig.{name} must be > 0, got {getattr(c, name)}")
+        camera = DepthCameraConfig(native=D435_DEPTH.scaled(c.width, c.height))
+        self.sim = TwinSim(scene, SimConfig(physics_hz=c.physics_hz, control_hz=c.physics_hz, policy_view=False,
+                                            native_view=True, camera=camera))
+        self.sensor = make_sensor(c.sensor, {}, self.sim, view="native")
+        self.intrinsics = camera.native
+        self.transport = transport
+        b = c.bridge
+        self.cmd_type = TwistStamped.ROS_TYPE if b.cmd_vel_stamped else Twist.ROS_TYPE
+        transport.advertise(b.depth, DepthImage.ROS_TYPE)
+        transport.advertise(b.camera_info, CameraInfo.ROS_TYPE)
+        transport.advertise(b.odom, Odometry.ROS_TYPE)
+        transport.advertise(b.tf, TFMessage.ROS_TYPE)
+        transport.subscribe(b.cmd_vel, self.cmd_type)
+        self.rng = np.random.default_rng(c.seed)
+        self.origin = self.sim.robot.pose()  # the odom frame
+        self.stats = SimRobotStats()
+        self.step_index = 0
+        self.command = (0.0, 0.0)
+        self.last_command_s = -math.inf
+        self.stopped_by_watchdog = True
+        self.in_contact = False
+        self.t0_ns = time.time_ns()
+        self._next_depth = self._next_odom = 0.0
+
+    @property
+    def sim_time_s(self) -> float:
+        return self.step_index / self.config.physics_hz
+
+    def stamp_ns(self) -> int:
+        return self.t0_ns + round(self.sim_time_s * 1e9)
+
+    def odom_pose(self) -> Pose2D:
+        """The robot's pose in the odom frame (its start is the origin)."""
+        p, o = self.sim.robot.pose(), self.origin
+        dx, dy = p.x - o.x, p.y - o.y
+        c, s = math.cos(-o.yaw), math.sin(-o.yaw)
+        return Pose2D(c * dx - s * dy, s * dx + c * dy, (p.yaw - o.yaw + math.pi) % (2 * math.pi) - math.pi)
+
+    def base_to_optical(self) -> tuple[np.ndarray, np.ndarray]:
+        """(translation, quaternion) of the depth optical frame in base_link, pan/tilt included."""
+        links = self.sim.robot.links
+        base = _pose_matrix(links["base_link"].entity.pose)
+        optical = _pose_matrix(links[OPTICAL_FRAME].entity.pose)
+        rel = np.linalg.inv(base) @ optical
+        return rel[:3, 3], _rotation_quaternion(rel[:3, :3])
+
+    # --- one physics step -------------------------------------------------------------------------
+    def _poll_commands(self) -> None:
+        samples = self.transport.receive(0.0) or []
+        for s in samples:
+            try:
+                msg = self._decode_command(s)
+            except MessageError as e:
+                log.warning("%s", e)
+                continue
+            self.command = (msg.v, msg.w)
+            self.last_command_s = self.sim_time_s
+            self.stats.commands += 1
+            self.stopped_by_watchdog = False
+
+    def _decode_command(self, sample) -> Twist:
+        msg = deserialize(sample.data, sample.ros_type, sample.topic)
+        return msg.twist if isinstance(msg, TwistStamped) else msg
+
+    def step(self) -> None:
+        c = self.config
+        self._poll_commands()
+        if not self.stopped_by_watchdog and self.sim_time_s - self.last_command_s > c.command_timeout_s:
+            self.command = (0.0, 0.0)
+            self.stopped_by_watchdog = True
+            self.stats.watchdog_stops += 1
+            log.info("cmd_vel stale for %.2f s: stopping", self.sim_time_s - self.last_command_s)
+        before = self.sim.robot.pose()
+        outcome = self.sim.step(*self.command)
+        if outcome.collided:
+            self.sim.robot.set_pose(before)  # stop at the obstacle, never inside it
+            if not self.in_contact:
+                self.stats.collisions += 1
+                log.warning("collision with %s at t=%.2f s", outcome.collided_with, self.sim_time_s)
+        else:
+            self.stats.distance_m += outcome.distance
+        self.in_contact = outcome.collided
+        self.step_index += 1
+        t = self.sim_time_s
+        if t + 1e-9 >= self._next_odom:
+            self._publish_odometry()
+            self._next_odom += 1.0 / c.odom_hz
+        if t + 1e-9 >= self._next_depth:
+            self._publish_depth()
+            self._next_depth += 1.0 / c.depth_hz
+        self.stats.sim_s = t
+
+    def _publish_odometry(self) -> None:
+        b, stamp = self.config.bridge, self.stamp_ns()
+        pose = self.odom_pose()
+        v, w = self.sim.robot.twist
+        odom = Odometry.planar(stamp, pose.x, pose.y, pose.yaw, v, w, b.frames.odom, b.frames.base)
+        self.transport.publish(b.odom, odom, stamp)
+        t_opt, q_opt = self.base_to_optical()
+        tf = TFMessage([Transform(stamp, b.frames.odom, b.frames.base, odom.position, odom.orientation),
+                        Transform(stamp, b.frames.base, b.frames.depth_optical, t_opt, q_opt)])
+        self.transport.publish(b.tf, tf, stamp)
+        self.stats.odom_msgs += 1
+
+    def _publish_depth(self) -> None:
+        b, stamp = self.config.bridge, self.stamp_ns()
+        self.sim.render()
+        depth = self.sensor.measure({}, self.rng)
+        frame = b.frames.depth_optical
+        self.transport.publish(b.depth, DepthImage.from_metres(depth, stamp, frame, self.config.encoding), stamp)
+        self.transport.publish(b.camera_info, CameraInfo.from_intrinsics(self.intrinsics, stamp, frame), stamp)
+        self.stats.depth_frames += 1
+
+    # --- loop -------------------------------------------------------------------------------------
+    def run(self, duration_s: float = 0.0, progress: bool = True) -> SimRobotStats:
+        """Steps until `duration_s` of sim time (0 = until Ctrl-C), paced to the wall clock if realtime."""
+        from tqdm import tqdm
+
+        start = time.perf_counter()
+        bar = tqdm(total=duration_s or None, unit="s", desc="sim-robot", disable=not progress,
+                   bar_format="{desc}: {n:.1f}/{total_fmt} s sim [{elapsed}] {postfix}")
+        try:
+            while not duration_s or self.sim_time_s < duration_s - 1e-9:
+                self.step()
+                if self.config.realtime:
+                    ahead = self.sim_time_s - (time.perf_counter() - start)
+                    if ahead > 0:
+                        time.sleep(ahead)
+                    elif ahead < -MAX_LAG_S:
+                        # Too slow for real time: let the clock slip rather than race to catch up, which
+                        # would stretch the gaps between live commands and trip the watchdog.
+                        start += -ahead
+                        self.t0_ns += round(-ahead * 1e9)
+                        self.stats.clock_slips += 1
+                if self.step_index % int(self.config.physics_hz) == 0:
+                    wall = time.perf_counter() - start
+                    bar.n = self.sim_time_s
+                    bar.set_postfix(rt=f"{self.sim_time_s / max(wall, 1e-9):.2f}x", depth=self.stats.depth_frames,
+                                    cmds=self.stats.commands, stopped=self.stopped_by_watchdog)
+        except KeyboardInterrupt:
+            log.info("interrupted")
+        finally:
+            bar.close()
+            self.stats.wall_s = time.perf_counter() - start
+        return self.stats
+
+    def close(self) -> None:
+        self.sim.close()
+
