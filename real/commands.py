@@ -63,6 +63,26 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     sim.add_argument("--no-realtime", action="store_true", help="run as fast as possible (stamps in sim time)")
     sim.set_defaults(func=cmd_sim_robot)
 
+    fol = sub.add_parser(
+        "follow", help="render the twin at the real camera's poses: (real, twin) depth pairs",
+        description="For every depth frame of BAG (with camera_info and odom or tf), finds the camera pose at "
+                    "its stamp (odometry interpolated, tf base -> optical or the URDF's extrinsics), renders "
+                    "the twin's depth there with the real intrinsics, and writes the time-aligned pairs to a "
+                    "bag (/real/depth, /twin/depth, /real/camera_info, /twin/camera_pose) or a folder of .npz.")
+    fol.add_argument("bag", type=Path, help="the real recording (bag folder)")
+    fol.add_argument("--scene", required=True, help="twin SceneSpec of the real room (name or YAML)")
+    fol.add_argument("--out", type=Path, required=True, help="new bag folder, or a folder with --format folder")
+    fol.add_argument("--format", choices=("bag", "folder"), default="bag", help="output format (default bag)")
+    fol.add_argument("--initial-pose", default=None, metavar="X,Y,YAW",
+                     help="scene pose where odometry started (default: the scene's robot_start)")
+    fol.add_argument("--align-icp", action="store_true",
+                     help="refine the initial pose by ICP of the first frame against the twin (odometry drift)")
+    fol.add_argument("--clock-offset", type=float, default=0.0,
+                     help="camera clock minus base clock, seconds (default 0)")
+    fol.add_argument("--max-odom-gap", type=float, default=0.2,
+                     help="drop a frame without odometry within this many seconds of it (default 0.2)")
+    fol.set_defaults(func=cmd_follow)
+
 
 def _live_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--transport", choices=("dds", "rclpy"), default="dds",
@@ -157,4 +177,51 @@ def cmd_bag_info(args: argparse.Namespace) -> int:
         }, indent=2))
     else:
         print(format_summary(summary))
+    return 0
+
+
+def parse_pose(text: str):
+    from scenes.spec import Pose2D
+
+    try:
+        x, y, yaw = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"--initial-pose must be X,Y,YAW (metres, radians), got {text!r}") from None
+    return Pose2D(x, y, yaw)
+
+
+def cmd_follow(args: argparse.Namespace) -> int:
+    import logging
+
+    from tqdm import tqdm
+
+    from real.bag import BagReader
+    from real.follow import FollowConfig, Follower
+    from real.pairs_io import PairWriter
+    from scenes.catalog import resolve_scene
+
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(message)s")
+    config = FollowConfig(initial_pose=parse_pose(args.initial_pose) if args.initial_pose else None,
+                          align_icp=args.align_icp, clock_offset_s=args.clock_offset,
+                          max_odom_gap_s=args.max_odom_gap)
+    scene = resolve_scene(args.scene)
+    with BagReader(args.bag) as bag:
+        b = config.bridge
+        wanted = [b.depth.name, b.camera_info.name, b.odom.name, b.tf.name]
+        depth_count = bag.topics().get(b.depth.name)
+        if depth_count is None:
+            raise ValueError(f"{args.bag}: no {b.depth.name} topic to follow")
+        follower = Follower(scene, config)
+        try:
+            with PairWriter(args.out, args.format) as out, tqdm(total=depth_count.count, unit="pair",
+                                                                desc="follow") as bar:
+                for pair in follower.follow(bag.records(wanted)):
+                    out.write(pair)
+                    bar.update(1)
+        finally:
+            follower.close()
+    st = follower.stats
+    print(f"follow: {st.pairs} pairs from {st.depth_frames} depth frames into {args.out}; dropped "
+          f"{st.dropped_no_odometry} without odometry, {st.dropped_no_camera_info} before camera_info, "
+          f"{st.bad_messages} undecodable messages")
     return 0

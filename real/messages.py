@@ -8,13 +8,13 @@ for invalid. Big-endian data and padded rows are read correctly.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
+from real.frames import quaternion_yaw, yaw_quaternion
 from twin.camera import Intrinsics
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -61,17 +61,6 @@ def _quat(q: Any) -> np.ndarray:
 
 def _quaternion(q: np.ndarray) -> Any:
     return _T["geometry_msgs/msg/Quaternion"](x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
-
-
-def yaw_quaternion(yaw: float) -> np.ndarray:
-    """(x, y, z, w) of a rotation by `yaw` about z."""
-    return np.array([0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)])
-
-
-def quaternion_yaw(q: np.ndarray) -> float:
-    """The heading of an (x, y, z, w) rotation (its rotation about z)."""
-    x, y, z, w = q
-    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
 # --- depth ---------------------------------------------------------------------------------------

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from real.config import BridgeConfig
+from real.frames import rotation_quaternion
 from real.messages import (
     CameraInfo,
     DepthImage,
@@ -30,7 +31,6 @@ from real.messages import (
 from real.transport import Transport
 from scenes.spec import Pose2D, SceneSpec
 from twin.camera import D435_DEPTH, DepthCameraConfig
-from twin.robot import OPTICAL_FRAME
 from twin.sensors import make_sensor
 from twin.sim import SimConfig, TwinSim
 
@@ -92,19 +92,6 @@ class SimRobotStats:
     """Distance driven."""
 
 
-def _pose_matrix(pose) -> np.ndarray:
-    return pose.to_transformation_matrix()
-
-
-def _rotation_quaternion(m: np.ndarray) -> np.ndarray:
-    """(x, y, z, w) of a 3x3 rotation matrix."""
-    w = math.sqrt(max(0.0, 1.0 + m[0, 0] + m[1, 1] + m[2, 2])) / 2
-    x = math.copysign(math.sqrt(max(0.0, 1.0 + m[0, 0] - m[1, 1] - m[2, 2])) / 2, m[2, 1] - m[1, 2])
-    y = math.copysign(math.sqrt(max(0.0, 1.0 - m[0, 0] + m[1, 1] - m[2, 2])) / 2, m[0, 2] - m[2, 0])
-    z = math.copysign(math.sqrt(max(0.0, 1.0 - m[0, 0] - m[1, 1] + m[2, 2])) / 2, m[1, 0] - m[0, 1])
-    return np.array([x, y, z, w])
-
-
 class SimRobot:
     """One twin publishing and obeying on `transport`; call step() or run()."""
 
@@ -153,13 +140,6 @@ class SimRobot:
         c, s = math.cos(-o.yaw), math.sin(-o.yaw)
         return Pose2D(c * dx - s * dy, s * dx + c * dy, (p.yaw - o.yaw + math.pi) % (2 * math.pi) - math.pi)
 
-    def base_to_optical(self) -> tuple[np.ndarray, np.ndarray]:
-        """(translation, quaternion) of the depth optical frame in base_link, pan/tilt included."""
-        links = self.sim.robot.links
-        base = _pose_matrix(links["base_link"].entity.pose)
-        optical = _pose_matrix(links[OPTICAL_FRAME].entity.pose)
-        rel = np.linalg.inv(base) @ optical
-        return rel[:3, 3], _rotation_quaternion(rel[:3, :3])
 
     # --- one physics step -------------------------------------------------------------------------
     def _poll_commands(self) -> None:
@@ -170,10 +150,14 @@ class SimRobot:
             except MessageError as e:
                 log.warning("%s", e)
                 continue
-            self.command = (msg.v, msg.w)
-            self.last_command_s = self.sim_time_s
-            self.stats.commands += 1
-            self.stopped_by_watchdog = False
+            self.obey(msg.v, msg.w)
+
+    def obey(self, v: float, w: float) -> None:
+        """A velocity command, as if it had arrived on cmd_vel now."""
+        self.command = (v, w)
+        self.last_command_s = self.sim_time_s
+        self.stats.commands += 1
+        self.stopped_by_watchdog = False
 
     def _decode_command(self, sample) -> Twist:
         msg = deserialize(sample.data, sample.ros_type, sample.topic)
@@ -213,7 +197,8 @@ class SimRobot:
         v, w = self.sim.robot.twist
         odom = Odometry.planar(stamp, pose.x, pose.y, pose.yaw, v, w, b.frames.odom, b.frames.base)
         self.transport.publish(b.odom, odom, stamp)
-        t_opt, q_opt = self.base_to_optical()
+        rel = self.sim.robot.optical_in_base()
+        t_opt, q_opt = rel[:3, 3], rotation_quaternion(rel[:3, :3])
         tf = TFMessage([Transform(stamp, b.frames.odom, b.frames.base, odom.position, odom.orientation),
                         Transform(stamp, b.frames.base, b.frames.depth_optical, t_opt, q_opt)])
         self.transport.publish(b.tf, tf, stamp)
@@ -224,8 +209,8 @@ class SimRobot:
         self.sim.render()
         depth = self.sensor.measure({}, self.rng)
         frame = b.frames.depth_optical
-        self.transport.publish(b.depth, DepthImage.from_metres(depth, stamp, frame, self.config.encoding), stamp)
         self.transport.publish(b.camera_info, CameraInfo.from_intrinsics(self.intrinsics, stamp, frame), stamp)
+        self.transport.publish(b.depth, DepthImage.from_metres(depth, stamp, frame, self.config.encoding), stamp)
         self.stats.depth_frames += 1
 
     # --- loop -------------------------------------------------------------------------------------

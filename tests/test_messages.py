@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from real.frames import quaternion_yaw, yaw_quaternion
 from real.messages import (
     TYPESTORE,
     CameraInfo,
@@ -16,9 +17,7 @@ from real.messages import (
     Twist,
     TwistStamped,
     deserialize,
-    quaternion_yaw,
     serialize,
-    yaw_quaternion,
 )
 from twin.camera import D435_DEPTH
 

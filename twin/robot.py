@@ -138,6 +138,12 @@ class TrackedRobot:
     def head(self) -> tuple[float, float]:
         return float(self._qpos[self._pan]), float(self._qpos[self._tilt])
 
+    def optical_in_base(self) -> np.ndarray:
+        """4x4 pose of the depth optical frame in base_link, with the current pan and tilt."""
+        base = self.links["base_link"].entity.pose.to_transformation_matrix()
+        optical = self.links[OPTICAL_FRAME].entity.pose.to_transformation_matrix()
+        return np.linalg.inv(base) @ optical
+
     # --- drive ----------------------------------------------------------------------------------
     def command(self, v: float, w: float) -> None:
         """Sets the commanded twist; the belt speeds and the resulting body twist follow the drive model."""

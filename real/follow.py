@@ -1,0 +1,243 @@
+"""Twin follows real: the twin renders its depth at the real camera's pose for every real depth frame.
+
+The camera pose at a depth stamp is world <- odom (the initial-pose alignment) <- base (odometry, or
+tf odom -> base, interpolated at the stamp) <- optical (tf base -> optical when the stream has it, with
+the pan/tilt it carries; the URDF's at rest otherwise). The twin renders with the real CameraInfo's
+intrinsics. Frames whose stamp odometry does not bracket within `max_odom_gap_s` are dropped and
+counted, and a constant clock offset between camera and base can be corrected.
+"""
+
+from __future__ import annotations
+
+import bisect
+import logging
+import math
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from real.config import BridgeConfig
+from real.frames import planar_matrix, quaternion_matrix, quaternion_yaw
+from real.messages import (
+    CameraInfo,
+    DepthImage,
+    MessageError,
+    Odometry,
+    TFMessage,
+    deserialize,
+    format_stamp,
+)
+from real.transport import Sample
+from scenes.spec import Pose2D, SceneSpec
+from twin.camera import Intrinsics
+from twin.pose_render import PoseRenderer
+
+log = logging.getLogger(__name__)
+
+PENDING_LIMIT_NS = 2_000_000_000
+"""A frame waits for odometry after its stamp at most this long (in stream time) before it is dropped."""
+
+
+@dataclass(frozen=True)
+class FollowConfig:
+    """How the twin follows a real stream."""
+
+    initial_pose: Pose2D | None = None
+    """Scene pose of the odom frame's origin (where odometry started); None = the scene's robot_start."""
+    align_icp: bool = False
+    """Refine the initial pose by ICP of the first real frames against the twin (for odometry that did not
+    start where the scene says)."""
+    align_frames: int = 10
+    """How many frames from the start the alignment uses (every fifth of the first 5 x this)."""
+    clock_offset_s: float = 0.0
+    """Camera clock minus base clock: added to depth stamps before the pose lookup."""
+    max_odom_gap_s: float = 0.2
+    """A depth frame needs odometry within this on both sides of its stamp, else it is dropped."""
+    bridge: BridgeConfig = field(default_factory=BridgeConfig)
+    """Topic and frame names."""
+
+
+@dataclass
+class Pair:
+    """One time-aligned (real, twin) depth pair."""
+
+    stamp_ns: int
+    """The real frame's stamp."""
+    real: np.ndarray
+    """Real depth (m, 0 invalid)."""
+    twin: np.ndarray
+    """Twin depth at the same pose and intrinsics (m, 0 invalid)."""
+    camera_pose: np.ndarray
+    """4x4 world pose of the optical frame used."""
+    intrinsics: Intrinsics
+    """From the real CameraInfo."""
+
+
+@dataclass
+class FollowStats:
+    """What happened to the stream's frames."""
+
+    depth_frames: int = 0
+    """Real depth frames seen."""
+    pairs: int = 0
+    """Pairs emitted."""
+    dropped_no_odometry: int = 0
+    """Frames without odometry around their stamp."""
+    dropped_no_camera_info: int = 0
+    """Frames that came before any camera_info."""
+    bad_messages: int = 0
+    """Messages that did not decode (logged with topic and stamp)."""
+
+
+class PoseTrack:
+    """Planar base poses over time; linear in position and heading between samples."""
+
+    def __init__(self) -> None:
+        self.stamps: list[int] = []
+        self.poses: list[tuple[float, float, float]] = []
+
+    def add(self, stamp_ns: int, x: float, y: float, yaw: float) -> None:
+        if self.stamps and stamp_ns <= self.stamps[-1]:
+            if stamp_ns == self.stamps[-1]:
+                return
+            i = bisect.bisect_left(self.stamps, stamp_ns)  # out of order: keep the track sorted
+            self.stamps.insert(i, stamp_ns)
+            self.poses.insert(i, (x, y, yaw))
+            return
+        self.stamps.append(stamp_ns)
+        self.poses.append((x, y, yaw))
+
+    @property
+    def last_ns(self) -> int:
+        return self.stamps[-1] if self.stamps else -1
+
+    def at(self, stamp_ns: int, max_gap_ns: int) -> tuple[float, float, float] | None:
+        i = bisect.bisect_left(self.stamps, stamp_ns)
+        if i < len(self.stamps) and self.stamps[i] == stamp_ns:
+            return self.poses[i]
+        if i == 0 or i == len(self.stamps):
+            return None
+        t0, t1 = self.stamps[i - 1], self.stamps[i]
+        if stamp_ns - t0 > max_gap_ns or t1 - stamp_ns > max_gap_ns:
+            return None
+        a = (stamp_ns - t0) / (t1 - t0)
+        (x0, y0, h0), (x1, y1, h1) = self.poses[i - 1], self.poses[i]
+        dh = (h1 - h0 + math.pi) % (2 * math.pi) - math.pi
+        return x0 + a * (x1 - x0), y0 + a * (y1 - y0), h0 + a * dh
+
+
+class Follower:
+    """Consumes a real stream's samples (any transport) and yields (real, twin) pairs."""
+
+    def __init__(self, scene: SceneSpec, config: FollowConfig | None = None):
+        self.config = c = config or FollowConfig()
+        self.scene = scene
+        self.renderer = PoseRenderer(scene)
+        origin = c.initial_pose or scene.robot_start
+        self.world_from_odom = planar_matrix(origin.x, origin.y, origin.yaw)
+        self.optical_in_base = self.renderer.world.robot.optical_in_base()  # the URDF at rest, until tf says
+        self.track = PoseTrack()
+        self.camera_info: CameraInfo | None = None
+        self.pending: list[DepthImage] = []
+        self.stats = FollowStats()
+        self._aligned = not c.align_icp
+        self._warmup: list[tuple[DepthImage, tuple[float, float, float]]] = []  # frames held for the alignment
+        self._max_gap_ns = round(c.max_odom_gap_s * 1e9)
+        self._offset_ns = round(c.clock_offset_s * 1e9)
+
+    def _decode(self, sample: Sample):
+        try:
+            return deserialize(sample.data, sample.ros_type, sample.topic)
+        except MessageError as e:
+            self.stats.bad_messages += 1
+            log.warning("%s (at %s): skipped", e, format_stamp(sample.time_ns))
+            return None
+
+    def feed(self, sample: Sample) -> Iterator[Pair]:
+        """Takes one sample; yields the pairs it completes."""
+        b = self.config.bridge
+        msg = self._decode(sample)
+        if msg is None:
+            return
+        if isinstance(msg, Odometry):
+            self.track.add(msg.stamp_ns, float(msg.position[0]), float(msg.position[1]), msg.yaw)
+        elif isinstance(msg, TFMessage):
+            for t in msg.transforms:
+                if t.parent == b.frames.odom and t.child == b.frames.base:
+                    self.track.add(t.stamp_ns, float(t.translation[0]), float(t.translation[1]),
+                                   quaternion_yaw(t.rotation))
+                elif t.parent == b.frames.base and t.child == b.frames.depth_optical:
+                    self.optical_in_base = quaternion_matrix(t.translation, t.rotation)
+        elif isinstance(msg, CameraInfo):
+            self.camera_info = msg
+        elif isinstance(msg, DepthImage):
+            self.stats.depth_frames += 1
+            self.pending.append(msg)
+        yield from self._ready()
+
+    def _ready(self, final: bool = False) -> Iterator[Pair]:
+        keep = []
+        newest = max((img.stamp_ns for img in self.pending), default=0)
+        for img in self.pending:
+            stamp = img.stamp_ns + self._offset_ns
+            waiting = (stamp > self.track.last_ns or self.camera_info is None) and \
+                newest - img.stamp_ns < PENDING_LIMIT_NS
+            if waiting and not final:
+                keep.append(img)  # odometry after this stamp, or the first camera_info, may still come
+                continue
+            if self.camera_info is None:
+                self.stats.dropped_no_camera_info += 1
+                log.warning("depth at %s: no camera_info in the stream: frame dropped", format_stamp(img.stamp_ns))
+                continue
+            pose = self.track.at(stamp, self._max_gap_ns)
+            if pose is None:
+                self.stats.dropped_no_odometry += 1
+                log.warning("depth at %s: no odometry within %.2f s of it: frame dropped", format_stamp(img.stamp_ns),
+                            self.config.max_odom_gap_s)
+                continue
+            if self._aligned:
+                yield self._pair(img, pose)
+            else:
+                self._warmup.append((img, pose))
+        self.pending = keep
+        if not self._aligned and (final or len(self._warmup) >= 5 * self.config.align_frames):
+            from real.alignment import align_odom_origin
+
+            chosen = self._warmup[::5]
+            self.world_from_odom = align_odom_origin(
+                self, [(img.metres(), pose, self.camera_info.intrinsics()) for img, pose in chosen])
+            self._aligned = True
+            for img, pose in self._warmup:
+                yield self._pair(img, pose)
+            self._warmup = []
+
+    def camera_pose(self, base_pose: tuple[float, float, float]) -> np.ndarray:
+        return self.world_from_odom_pose(self.world_from_odom, base_pose)
+
+    def world_from_odom_pose(self, world_from_odom: np.ndarray, base_pose: tuple[float, float, float]) -> np.ndarray:
+        """The optical frame's world pose for a base pose in odom, under a given odom placement."""
+        return world_from_odom @ planar_matrix(*base_pose) @ self.optical_in_base
+
+    def _pair(self, img: DepthImage, base_pose: tuple[float, float, float]) -> Pair:
+        intrinsics = self.camera_info.intrinsics()
+        real = img.metres()
+        if real.shape != (intrinsics.height, intrinsics.width):
+            raise MessageError(self.config.bridge.depth.name, img.stamp_ns,
+                               f"{real.shape[1]}x{real.shape[0]} depth but camera_info says "
+                               f"{intrinsics.width}x{intrinsics.height}")
+        pose = self.camera_pose(base_pose)
+        self.stats.pairs += 1
+        return Pair(img.stamp_ns, real, self.renderer.render(pose, intrinsics), pose, intrinsics)
+
+    def finish(self) -> Iterator[Pair]:
+        """Yields what is still pending at the end of the stream."""
+        yield from self._ready(final=True)
+
+    def follow(self, samples: Iterable[Sample]) -> Iterator[Pair]:
+        for s in samples:
+            yield from self.feed(s)
+        yield from self.finish()
+
+    def close(self) -> None:
+        self.renderer.close()

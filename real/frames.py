@@ -1,0 +1,50 @@
+"""Rigid transforms between the frames of the bridge: quaternions (x, y, z, w, as ROS orders them),
+4x4 matrices, and the planar poses of a ground robot."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def yaw_quaternion(yaw: float) -> np.ndarray:
+    """(x, y, z, w) of a rotation by `yaw` about z."""
+    return np.array([0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)])
+
+
+def quaternion_yaw(q: np.ndarray) -> float:
+    """The heading of an (x, y, z, w) rotation (its rotation about z)."""
+    x, y, z, w = q
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def rotation_quaternion(m: np.ndarray) -> np.ndarray:
+    """(x, y, z, w) of a 3x3 rotation matrix."""
+    w = math.sqrt(max(0.0, 1.0 + m[0, 0] + m[1, 1] + m[2, 2])) / 2
+    x = math.copysign(math.sqrt(max(0.0, 1.0 + m[0, 0] - m[1, 1] - m[2, 2])) / 2, m[2, 1] - m[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1.0 - m[0, 0] + m[1, 1] - m[2, 2])) / 2, m[0, 2] - m[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1.0 - m[0, 0] - m[1, 1] + m[2, 2])) / 2, m[1, 0] - m[0, 1])
+    return np.array([x, y, z, w])
+
+
+def quaternion_matrix(t: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """4x4 transform from a translation and an (x, y, z, w) rotation."""
+    x, y, z, w = np.asarray(q, float) / np.linalg.norm(q)
+    m = np.eye(4)
+    m[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                 [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                 [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+    m[:3, 3] = t
+    return m
+
+
+def planar_matrix(x: float, y: float, yaw: float) -> np.ndarray:
+    """4x4 transform of a planar pose."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0, x], [s, c, 0, y], [0, 0, 1, 0], [0, 0, 0, 1]], float)
+
+
+def planar_part(m: np.ndarray) -> np.ndarray:
+    """The x, y, yaw part of a rigid transform, as a 4x4."""
+    return planar_matrix(m[0, 3], m[1, 3], math.atan2(m[1, 0], m[0, 0]))

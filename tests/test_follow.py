@@ -1,0 +1,126 @@
+"""Twin follows real, on a synthetic "real" bag the twin recorded itself: pairs align and clean depth
+matches; dropped odometry, clock offsets and a wrong initial pose (ICP) are handled."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from real.bag import BagReader, BagTransport, BagWriter
+from real.config import BridgeConfig
+from real.follow import FollowConfig, Follower
+from real.pairs_io import read_pairs
+from real.sim_robot import SimRobot, SimRobotConfig
+from scenes.catalog import resolve_scene
+from scenes.spec import Pose2D
+
+SCENE = "real_a_two_boxes_wall"
+CFG = BridgeConfig()
+
+
+@pytest.fixture(scope="module")
+def real_bag(tmp_path_factory):
+    """2 s of the twin driving an arc, recorded as the real robot would publish it (clean 32FC1 depth)."""
+    path = tmp_path_factory.mktemp("follow") / "real"
+    with BagTransport(write=path) as bag:
+        robot = SimRobot(resolve_scene(SCENE), bag, SimRobotConfig(
+            realtime=False, sensor="clean", encoding="32FC1", width=160, height=96, depth_hz=25, odom_hz=51))
+        for _ in range(200):
+            robot.obey(0.4, 0.3)
+            robot.step()
+        robot.close()
+    return path
+
+
+def pairs_of(bag_path, config: FollowConfig | None = None, transform=None):
+    follower = Follower(resolve_scene(SCENE), config)
+    with BagReader(bag_path) as bag:
+        records = bag.records()
+        pairs = list(follower.follow(map(transform, records) if transform else records))
+    follower.close()
+    return pairs, follower.stats
+
+
+def depth_error(pair) -> float:
+    both = (pair.real > 0) & (pair.twin > 0)
+    return float(np.abs(pair.real[both] - pair.twin[both]).max())
+
+
+def test_pairs_align_and_clean_depth_matches_the_recording(real_bag):
+    pairs, stats = pairs_of(real_bag)  # odometry started at the scene's robot_start: the known offset
+    assert stats.depth_frames == 51 and len(pairs) == 51 and stats.dropped_no_odometry == 0
+    for pair in pairs:
+        assert pair.real.shape == (96, 160) and pair.twin.shape == (96, 160)
+        assert depth_error(pair) < 1e-3
+        assert ((pair.real > 0) != (pair.twin > 0)).mean() < 0.002
+    start = resolve_scene(SCENE).robot_start
+    assert pairs[0].camera_pose[0, 3] != pytest.approx(start.x, abs=1e-3) or start.x == 0  # moved on from there
+
+
+def test_frames_without_odometry_around_them_are_dropped_and_counted(real_bag, tmp_path):
+    gap = tmp_path / "gap"
+    with BagReader(real_bag) as src, BagWriter(gap) as dst:
+        t0 = src.topics() and min(r.time_ns for r in BagReader(real_bag).records())
+        for r in src.records():
+            lost = r.topic in (CFG.odom.name, CFG.tf.name) and 0.8e9 < r.time_ns - t0 < 1.4e9
+            if not lost:
+                dst.write_raw(r.topic, r.ros_type, r.data, r.time_ns)
+    pairs, stats = pairs_of(gap)
+    assert stats.dropped_no_odometry > 5 and len(pairs) == 51 - stats.dropped_no_odometry
+    assert all(depth_error(p) < 1e-3 for p in pairs)
+
+
+def test_a_clock_offset_is_corrected(real_bag):
+    from real.messages import DepthImage, deserialize, serialize
+    from real.transport import Sample
+
+    def late_camera(s: Sample) -> Sample:  # the camera's clock runs 60 ms ahead of the base's
+        if s.topic != CFG.depth.name:
+            return s
+        img = deserialize(s.data, s.ros_type)
+        img.stamp_ns += 60_000_000
+        return Sample(s.topic, s.ros_type, serialize(img), s.time_ns)
+
+    wrong, _ = pairs_of(real_bag, transform=late_camera)
+    fixed, _ = pairs_of(real_bag, FollowConfig(clock_offset_s=-0.06), transform=late_camera)
+    assert np.median([depth_error(p) for p in wrong]) > 0.01
+    assert all(depth_error(p) < 1e-3 for p in fixed) and len(fixed) == 51
+    assert isinstance(fixed[0].stamp_ns, int) and DepthImage
+
+
+def test_icp_alignment_recovers_a_wrong_initial_pose(real_bag):
+    start = resolve_scene(SCENE).robot_start
+    truth, _ = pairs_of(real_bag)
+    off = Pose2D(start.x + 0.08, start.y - 0.06, start.yaw + math.radians(2.0))
+    guessed, _ = pairs_of(real_bag, FollowConfig(initial_pose=off))
+    aligned, _ = pairs_of(real_bag, FollowConfig(initial_pose=off, align_icp=True))
+    moved = np.linalg.norm(guessed[0].camera_pose[:2, 3] - truth[0].camera_pose[:2, 3])
+    left = np.linalg.norm(aligned[0].camera_pose[:2, 3] - truth[0].camera_pose[:2, 3])
+    assert moved > 0.08 and left < 0.02
+    assert np.median([depth_error(p) for p in aligned]) < np.median([depth_error(p) for p in guessed])
+
+
+@pytest.mark.parametrize("fmt", ["bag", "folder"])
+def test_twin_follow_cli_writes_pairs_that_read_back(real_bag, tmp_path, fmt):
+    out = tmp_path / "pairs"
+    run = subprocess.run([sys.executable, "-m", "twin.cli", "follow", str(real_bag), "--scene", SCENE, "--out",
+                          str(out), "--format", fmt], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert "51 pairs from 51 depth frames" in run.stdout
+    pairs = list(read_pairs(out))
+    assert len(pairs) == 51 and all(depth_error(p) < 1e-3 for p in pairs)
+    assert pairs[0].intrinsics.width == 160
+
+
+def test_twin_follow_without_depth_is_a_clear_error(tmp_path):
+    from real.messages import Odometry
+
+    with BagWriter(tmp_path / "bag") as bag:
+        bag.write(CFG.odom.name, Odometry.planar(10, 0, 0, 0))
+    run = subprocess.run([sys.executable, "-m", "twin.cli", "follow", str(tmp_path / "bag"), "--scene", SCENE,
+                          "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 2 and "no /camera/depth/image_rect_raw topic" in run.stderr
