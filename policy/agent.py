@@ -138,14 +138,18 @@ class Agent:
         return t.contiguous(memory_format=self.memory_format)
 
     @torch.no_grad()
-    def act_batch(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
-        """Actions for (N, frames, H, W) observations, one per parallel env; explore=False is the
-        deterministic evaluation policy. One noise sample serves the whole batch (a step of all envs)."""
+    def q_values(self, obs: np.ndarray, explore: bool = False) -> np.ndarray:
+        """(N, actions) Q-values of (N, frames, H, W) observations; noise only when exploring."""
         noisy = explore and self.config.network.noisy
         self.online.train(noisy)
         if noisy:
             self.online.reset_noise(self.noise_gen)
-        actions = self.online(self._to_tensor(obs)).argmax(dim=1).cpu().numpy()
+        return self.online(self._to_tensor(obs)).float().cpu().numpy()
+
+    def act_batch(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
+        """Actions for (N, frames, H, W) observations, one per parallel env; explore=False is the
+        deterministic evaluation policy. One noise sample serves the whole batch (a step of all envs)."""
+        actions = self.q_values(obs, explore).argmax(axis=1)
         if explore:
             self.steps += len(actions)
             if self.config.epsilon_greedy:

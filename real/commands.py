@@ -83,6 +83,23 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                      help="drop a frame without odometry within this many seconds of it (default 0.2)")
     fol.set_defaults(func=cmd_follow)
 
+    pol = sub.add_parser(
+        "drive-policy", help="drive the real robot (or the twin) with a trained policy over ROS 2",
+        description="Subscribes to depth, preprocesses it exactly as in training, builds the 4-frame stack at "
+                    "5 Hz, runs the policy and publishes /cmd_vel. Zero velocity while depth is stale "
+                    "(--depth-timeout) or invalid. Every decision (stamp, Q-values, action, command, reason) "
+                    "goes to --log as JSON lines. --sim SCENE starts `twin sim-robot SCENE` in another process "
+                    "on a private DDS domain and drives it.")
+    pol.add_argument("checkpoint", type=Path, help="checkpoint.pt from `twin train`")
+    _live_options(pol)
+    pol.add_argument("--sim", default=None, metavar="SCENE", help="drive the twin of SCENE instead of a robot")
+    pol.add_argument("--duration", type=float, default=0.0, help="seconds to drive (default: until Ctrl-C)")
+    pol.add_argument("--depth-timeout", type=float, default=0.5, help="stale-depth watchdog in s (default 0.5)")
+    pol.add_argument("--log", type=Path, default=Path("out/drive_policy/decisions.jsonl"),
+                     help="decision log, JSON lines (default out/drive_policy/decisions.jsonl)")
+    pol.add_argument("--cmd-vel-stamped", action="store_true", help="publish TwistStamped on /cmd_vel")
+    pol.set_defaults(func=cmd_drive_policy)
+
 
 def _live_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--transport", choices=("dds", "rclpy"), default="dds",
@@ -224,4 +241,55 @@ def cmd_follow(args: argparse.Namespace) -> int:
     print(f"follow: {st.pairs} pairs from {st.depth_frames} depth frames into {args.out}; dropped "
           f"{st.dropped_no_odometry} without odometry, {st.dropped_no_camera_info} before camera_info, "
           f"{st.bad_messages} undecodable messages")
+    return 0
+
+
+def cmd_drive_policy(args: argparse.Namespace) -> int:
+    import dataclasses
+    import logging
+    import os
+    import subprocess
+    import sys
+    import time
+
+    from policy.evaluate import load_agent
+    from real.live import open_live
+    from real.policy_node import PolicyNode, PolicyNodeConfig
+
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(message)s")
+    agent = load_agent(args.checkpoint)
+    bridge = _bridge(args)
+    sim = None
+    if args.sim:
+        if args.transport != "dds":
+            raise ValueError("--sim runs the twin over DDS; drop --transport rclpy")
+        if args.domain_id is None:
+            bridge = dataclasses.replace(bridge, domain_id=150 + os.getpid() % 80)  # a private domain
+        cmd = [sys.executable, "-m", "twin.cli", "sim-robot", args.sim, "--domain-id", str(bridge.domain_id),
+               "--resolution", "424x240", "--depth-hz", "15"]
+        if args.duration:
+            cmd += ["--duration", str(args.duration + 5.0)]
+        if args.cmd_vel_stamped:
+            cmd.append("--cmd-vel-stamped")
+        sim = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+    args.log.parent.mkdir(parents=True, exist_ok=True)
+    config = PolicyNodeConfig(depth_timeout_s=args.depth_timeout, bridge=bridge)
+    try:
+        with open_live(args.transport, bridge.domain_id, "tracktwin_policy") as transport:
+            node = PolicyNode(agent, transport, config, decision_log=args.log)
+            if sim is not None:  # wait for the twin's first frames before the clock starts
+                end = time.monotonic() + 120
+                while node.latest is None and time.monotonic() < end and sim.poll() is None:
+                    node.poll(0.2)
+            decisions = node.run(args.duration)
+            node.close()
+    finally:
+        if sim is not None:
+            if not args.duration:
+                sim.terminate()
+            out, _ = sim.communicate(timeout=120)
+            print(out.strip())
+    moving = sum(d.reason == "policy" for d in decisions)
+    print(f"drive-policy: {len(decisions)} decisions, {moving} by the policy, {len(decisions) - moving} stops; "
+          f"log: {args.log}")
     return 0

@@ -1,0 +1,166 @@
+"""`twin drive-policy`: the trained policy as a ROS 2 node, on the real robot or on the twin.
+
+Depth goes through the same preprocessing as in training (twin.preprocess), one frame per decision at
+5 Hz builds the 4-frame stack (the first frame repeated after a start or a stop, as the env does at
+reset), the network picks an action, and the action table turns it into /cmd_vel, keeping the other
+component exactly as in the twin. A watchdog sends zero velocity while depth is stale or invalid.
+Every decision is logged as one JSON line: stamp, Q-values, action, command and why.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from real.config import BridgeConfig
+from real.messages import DepthImage, MessageError, Twist, TwistStamped, deserialize
+from real.transport import Transport
+from twin.actions import ActionTable
+from twin.preprocess import preprocess_depth
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class PolicyNodeConfig:
+    """The node's rates, watchdog and topics."""
+
+    rate_hz: float = 5.0
+    """Decisions (and /cmd_vel messages) per second; the policy was trained at 5 Hz."""
+    depth_timeout_s: float = 0.5
+    """Depth older than this is stale: the robot is stopped."""
+    min_valid_fraction: float = 0.05
+    """A frame with fewer valid pixels than this is invalid: the robot is stopped."""
+    max_depth: float = 10.0
+    """Clip range of the preprocessing (as in training)."""
+    frames: int = 4
+    """Frames per observation."""
+    bridge: BridgeConfig = field(default_factory=BridgeConfig)
+    """Topics and QoS."""
+
+
+@dataclass
+class Decision:
+    """One tick of the node."""
+
+    stamp_ns: int
+    """When it was taken (wall clock)."""
+    depth_stamp_ns: int | None
+    """Stamp of the newest depth frame used."""
+    action: int | None
+    """Chosen action, None when stopped."""
+    q_values: list[float] | None
+    """The network's Q-values."""
+    v: float
+    """Commanded linear velocity (m/s)."""
+    w: float
+    """Commanded angular velocity (rad/s)."""
+    reason: str
+    """policy, or why the robot was stopped."""
+
+
+class PolicyNode:
+    """Subscribes to depth, publishes /cmd_vel at `rate_hz`; `agent` is a policy.agent.Agent."""
+
+    def __init__(self, agent, transport: Transport, config: PolicyNodeConfig | None = None,
+                 actions: ActionTable | None = None, decision_log: Path | None = None):
+        self.agent, self.transport = agent, transport
+        self.config = c = config or PolicyNodeConfig()
+        self.actions = actions or ActionTable()
+        b = c.bridge
+        transport.subscribe(b.depth, DepthImage.ROS_TYPE)
+        transport.advertise(b.cmd_vel, TwistStamped.ROS_TYPE if b.cmd_vel_stamped else Twist.ROS_TYPE)
+        self.stack: deque[np.ndarray] = deque(maxlen=c.frames)
+        self.latest: np.ndarray | None = None
+        self.latest_stamp: int | None = None
+        self.latest_received = -np.inf  # time.monotonic() of the newest frame, valid or not
+        self.latest_invalid = False
+        self.v, self.w = self.actions.initial_v, self.actions.initial_w
+        self.decisions: list[Decision] = []
+        self._log = open(decision_log, "a") if decision_log else None  # noqa: SIM115 (closed in close())
+
+    # --- input ------------------------------------------------------------------------------------
+    def on_depth(self, data: bytes, ros_type: str, topic: str) -> None:
+        try:
+            img = deserialize(data, ros_type, topic)
+        except MessageError as e:
+            log.warning("%s: ignored", e)
+            return
+        metres = img.metres()
+        valid = float((metres > 0).mean())
+        self.latest_received = time.monotonic()
+        self.latest_invalid = valid < self.config.min_valid_fraction
+        if self.latest_invalid:
+            log.warning("%s at %s: only %.1f%% valid depth", topic, img.stamp_ns, 100 * valid)
+            return
+        self.latest = preprocess_depth(metres, self.config.max_depth)
+        self.latest_stamp = img.stamp_ns
+
+    def poll(self, timeout_s: float) -> None:
+        for s in self.transport.receive(timeout_s) or []:
+            if s.topic == self.config.bridge.depth.name:
+                self.on_depth(s.data, s.ros_type, s.topic)
+
+    # --- decisions --------------------------------------------------------------------------------
+    def tick(self) -> Decision:
+        """One decision from the newest frame, or a stop; publishes it and logs it."""
+        now = time.monotonic()
+        if self.latest_received == -np.inf:
+            decision = self._stop("no depth")
+        elif now - self.latest_received > self.config.depth_timeout_s:
+            decision = self._stop("stale depth")
+        elif self.latest_invalid or self.latest is None:
+            decision = self._stop("invalid depth")
+        else:
+            if not self.stack:
+                self.stack.extend([self.latest] * self.config.frames)  # as the env fills its stack at reset
+            else:
+                self.stack.append(self.latest)
+            q = self.agent.q_values(np.stack(self.stack)[None], explore=False)[0]
+            action = int(q.argmax())
+            self.v, self.w = self.actions.apply(action, self.v, self.w)
+            decision = Decision(time.time_ns(), self.latest_stamp, action, [round(float(x), 4) for x in q],
+                                self.v, self.w, "policy")
+        self._send(decision)
+        return decision
+
+    def _stop(self, reason: str) -> Decision:
+        self.stack.clear()  # a new start rebuilds the stack
+        self.v, self.w = self.actions.initial_v, self.actions.initial_w
+        return Decision(time.time_ns(), self.latest_stamp, None, None, 0.0, 0.0, reason)
+
+    def _send(self, d: Decision) -> None:
+        b = self.config.bridge
+        twist = Twist.planar(d.v, d.w)
+        msg = TwistStamped(d.stamp_ns, b.frames.base, twist) if b.cmd_vel_stamped else twist
+        self.transport.publish(b.cmd_vel, msg, d.stamp_ns)
+        self.decisions.append(d)
+        if self._log is not None:
+            self._log.write(json.dumps(d.__dict__) + "\n")
+            self._log.flush()
+
+    def run(self, duration_s: float = 0.0) -> list[Decision]:
+        """Decides at rate_hz until `duration_s` (0 = until Ctrl-C); returns the decisions."""
+        period, start = 1.0 / self.config.rate_hz, time.monotonic()
+        next_tick = start
+        try:
+            while not duration_s or time.monotonic() - start < duration_s:
+                while (wait := next_tick - time.monotonic()) > 0:
+                    self.poll(wait)
+                self.tick()
+                next_tick += period
+        except KeyboardInterrupt:
+            log.info("interrupted")
+        finally:
+            self._send(Decision(time.time_ns(), self.latest_stamp, None, None, 0.0, 0.0, "shutdown"))
+        return self.decisions
+
+    def close(self) -> None:
+        if self._log is not None:
+            self._log.close()

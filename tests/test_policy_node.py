@@ -1,0 +1,104 @@
+"""The policy node: shared preprocessing, 5 Hz decisions logged with Q-values, the stale / invalid depth
+watchdog, and `twin drive-policy --sim` driving the twin in another process over DDS."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+from test_dds import domain
+from test_messages import STAMP, depth_m
+
+from policy.agent import Agent, preset
+from real.config import BridgeConfig
+from real.dds import DdsTransport
+from real.messages import DepthImage, Twist, deserialize, serialize
+from real.policy_node import PolicyNode, PolicyNodeConfig
+from twin.preprocess import preprocess_depth
+
+
+def agent() -> Agent:
+    return Agent(preset("lnd3qn"), 7, seed=0, device=torch.device("cpu"))
+
+
+@pytest.fixture()
+def node(tmp_path):
+    d = domain()
+    transport = DdsTransport(d)
+    n = PolicyNode(agent(), transport, PolicyNodeConfig(depth_timeout_s=0.3, bridge=BridgeConfig(domain_id=d)),
+                   decision_log=tmp_path / "decisions.jsonl")
+    yield n
+    n.close()
+    transport.close()
+
+
+def frame(seed: int = 0, encoding: str = "16UC1") -> bytes:
+    return serialize(DepthImage.from_metres(depth_m(480, 848, seed=seed), STAMP + seed, "cam", encoding))
+
+
+def test_depth_goes_through_the_training_preprocessing(node):
+    node.on_depth(frame(1, "32FC1"), DepthImage.ROS_TYPE, "/camera/depth/image_rect_raw")
+    expected = preprocess_depth(DepthImage.from_metres(depth_m(480, 848, seed=1), 0, "cam", "32FC1").metres())
+    np.testing.assert_array_equal(node.latest, expected)
+    assert node.latest.shape == (128, 160)
+
+
+def test_no_depth_stale_depth_and_invalid_depth_all_stop_the_robot(node, tmp_path):
+    assert node.tick().reason == "no depth" and node.decisions[-1].v == 0.0
+    node.on_depth(frame(2), DepthImage.ROS_TYPE, "/d")
+    moving = node.tick()
+    assert moving.reason == "policy" and moving.v in (0.4, 1.2) and len(moving.q_values) == 7
+    assert moving.action == int(np.argmax(moving.q_values))
+    time.sleep(0.4)  # past the 0.3 s timeout
+    stale = node.tick()
+    assert stale.reason == "stale depth" and (stale.v, stale.w) == (0.0, 0.0)
+    node.on_depth(serialize(DepthImage.from_metres(np.zeros((480, 848), np.float32), STAMP, "cam")),
+                  DepthImage.ROS_TYPE, "/d")
+    assert node.tick().reason == "invalid depth"
+    lines = [json.loads(x) for x in (tmp_path / "decisions.jsonl").read_text().splitlines()]
+    assert [x["reason"] for x in lines] == ["no depth", "policy", "stale depth", "invalid depth"]
+    assert lines[1]["q_values"] == moving.q_values and lines[1]["stamp_ns"] > 0
+
+
+def test_every_decision_is_published_on_cmd_vel(node):
+    listener = DdsTransport(node.config.bridge.domain_id)
+    listener.subscribe(node.config.bridge.cmd_vel, Twist.ROS_TYPE)
+    end = time.time() + 15
+    while node.transport.matched(node.config.bridge.cmd_vel.name) == 0 and time.time() < end:
+        time.sleep(0.05)
+    node.on_depth(frame(3), DepthImage.ROS_TYPE, "/d")
+    sent = [node.tick() for _ in range(3)]
+    got = []
+    while len(got) < 3 and time.time() < end:
+        got += listener.receive(0.2)
+    commands = [deserialize(s.data, s.ros_type) for s in got]
+    assert [(c.v, c.w) for c in commands] == [(d.v, d.w) for d in sent]
+
+
+def test_the_stack_restarts_after_a_stop_as_the_env_fills_it_at_reset(node):
+    node.on_depth(frame(4), DepthImage.ROS_TYPE, "/d")
+    node.tick()
+    first = node.latest
+    assert len(node.stack) == 4 and all((f == first).all() for f in node.stack)
+    node.on_depth(frame(5), DepthImage.ROS_TYPE, "/d")
+    node.tick()
+    assert (node.stack[-1] == node.latest).all() and (node.stack[0] == first).all()
+
+
+def test_drive_policy_sim_drives_the_twin_in_another_process(tmp_path):
+    ckpt = tmp_path / "checkpoint.pt"
+    torch.save({"agent": agent().state_dict()}, ckpt)
+    log = tmp_path / "decisions.jsonl"
+    run = subprocess.run([sys.executable, "-m", "twin.cli", "drive-policy", str(ckpt), "--sim",
+                          "real_a_two_boxes_wall", "--duration", "4", "--log", str(log)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    decisions = [json.loads(x) for x in log.read_text().splitlines()]
+    assert sum(d["reason"] == "policy" for d in decisions) >= 15  # 5 Hz for 4 s
+    assert decisions[-1]["reason"] == "shutdown"
+    assert "commands" in run.stdout and " 0 commands" not in run.stdout
