@@ -2,12 +2,14 @@
 
 BagWriter adds each topic with its type, message definition and offered QoS (from BridgeConfig), so
 `ros2 bag play` republishes with the right QoS. It closes properly on errors and on Ctrl-C (a bag
-with its metadata.yaml); BagReader turns every way a bag can be unreadable into BagError naming the
+with its metadata.yaml), and makes its data durable every second so that even a killed recording can
+be read (real.bag_salvage). BagReader turns every way a bag can be unreadable into BagError naming the
 bag and what is wrong, and yields raw CDR bytes or typed messages.
 """
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -17,9 +19,12 @@ from typing import Literal
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
+from real.bag_salvage import data_files, salvage_samples, salvage_topics
 from real.config import RELIABLE, BridgeConfig, QosProfile, Topic
 from real.messages import TYPESTORE, Message, deserialize, format_stamp, serialize
 from real.transport import Sample, Transport
+
+log = logging.getLogger(__name__)
 
 Storage = Literal["mcap", "sqlite3"]
 _PLUGINS = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
@@ -44,7 +49,8 @@ def to_rosbags_qos(profile: QosProfile) -> Qos:
 class BagWriter:
     """Writes typed messages (or raw CDR) into a new bag folder."""
 
-    def __init__(self, path: Path | str, storage: Storage = "mcap", config: BridgeConfig | None = None):
+    def __init__(self, path: Path | str, storage: Storage = "mcap", config: BridgeConfig | None = None,
+                 durable_every_s: float = 1.0):
         if storage not in _PLUGINS:
             raise BagError(path, f"storage must be one of {sorted(_PLUGINS)}, got {storage!r}")
         self.path = Path(path)
@@ -55,6 +61,9 @@ class BagWriter:
         self._writer.open()
         self._connections: dict[str, object] = {}
         self.count = 0
+        self.durable_every_s = durable_every_s
+        self._durable_at = time.monotonic()
+        self._unflushed = 0
 
     def add_topic(self, topic: Topic, ros_type: str) -> None:
         """Registers a topic with its own QoS (otherwise the config's, or reliable, on first write)."""
@@ -75,6 +84,23 @@ class BagWriter:
         """Stores CDR bytes as they are (what a recorder receives)."""
         self._writer.write(self._connection(topic, ros_type), int(log_ns), data)
         self.count += 1
+        self._unflushed += 1
+        if time.monotonic() - self._durable_at > self.durable_every_s:
+            self.make_durable()
+
+    def make_durable(self) -> None:
+        """Puts what was written so far on disk in a form that survives a kill (salvage reads it): the
+        MCAP chunk in progress is finished and flushed, a sqlite3 bag commits. Reaches into rosbags'
+        storage writers, whose version is pinned."""
+        storage = self._writer.storage if self._writer is not None else None
+        if storage is not None and self._unflushed:
+            if hasattr(storage, "close_chunk"):
+                storage.close_chunk()
+                storage.bio.flush()
+            elif hasattr(storage, "conn"):
+                storage.conn.commit()
+            self._unflushed = 0
+        self._durable_at = time.monotonic()
 
     def write(self, topic: str, msg: Message, log_ns: int | None = None) -> None:
         """Stores a typed message; the log time defaults to its header stamp, else now."""
@@ -113,17 +139,31 @@ class BagReader:
         folder = self.path.parent if self.path.is_file() else self.path
         if not folder.exists():
             raise BagError(path, "no such bag")
-        if not (folder / "metadata.yaml").exists():
-            raise BagError(folder, "no metadata.yaml: not a rosbag2 folder, or a recording that was killed "
-                                   "before closing (`twin bag repair` rebuilds it)")
-        try:
-            self._reader = Reader(folder)
-            self._reader.open()
-        except Exception as e:  # rosbags raises ReaderError, YAML, sqlite and struct errors alike
-            raise BagError(folder, f"cannot open ({type(e).__name__}: {e})") from None
         self.folder = folder
+        self.salvaged = False  # True: read from the data files alone (the recording never closed)
+        self._reader = None
+        problem = "no metadata.yaml"
+        if (folder / "metadata.yaml").exists():
+            try:
+                self._reader = Reader(folder)
+                self._reader.open()
+                return
+            except Exception as e:  # rosbags raises ReaderError, YAML, sqlite and struct errors alike
+                self._reader = None
+                problem = f"cannot open ({type(e).__name__}: {e})"
+        if not data_files(folder):
+            raise BagError(folder, f"{problem}, and no .mcap or .db3 file: not a rosbag2 bag")
+        self._salvaged_topics = salvage_topics(folder)
+        if not self._salvaged_topics:
+            raise BagError(folder, f"{problem}, and no message could be recovered from its data files")
+        self.salvaged = True
+        log.warning("%s: %s; read %d messages from the data files as a recording that did not close "
+                    "(`twin bag repair` writes a closed copy)", folder, problem,
+                    sum(t.count for t in self._salvaged_topics.values()))
 
     def topics(self) -> dict[str, TopicSummary]:
+        if self._reader is None:
+            return {t: TopicSummary(s.ros_type, s.count, []) for t, s in self._salvaged_topics.items()}
         out: dict[str, TopicSummary] = {}
         for c in self._reader.connections:
             prev = out.get(c.topic)
@@ -132,8 +172,11 @@ class BagReader:
         return out
 
     def records(self, topics: Iterable[str] | None = None) -> Iterator[Sample]:
-        """Stored messages in log-time order, as raw CDR."""
+        """Stored messages in log-time order (file order when salvaged), as raw CDR."""
         wanted = set(topics) if topics is not None else None
+        if self._reader is None:
+            yield from (s for s in salvage_samples(self.folder) if wanted is None or s.topic in wanted)
+            return
         conns = [c for c in self._reader.connections if wanted is None or c.topic in wanted]
         it = self._reader.messages(connections=conns)
         last: int | None = None
@@ -154,7 +197,8 @@ class BagReader:
             yield rec, deserialize(rec.data, rec.ros_type, rec.topic)
 
     def close(self) -> None:
-        self._reader.close()
+        if self._reader is not None:
+            self._reader.close()
 
     def __enter__(self) -> BagReader:
         return self
@@ -212,3 +256,12 @@ class BagTransport(Transport):
             self._writer.close()
         if self._reader is not None:
             self._reader.close()
+
+
+def repair(path: Path | str, out: Path | str, storage: Storage = "mcap") -> int:
+    """Copies every message that can be read from `path` (a killed recording too) into a new, properly
+    closed bag at `out`; returns how many. QoS come from the bridge config for its topics."""
+    with BagReader(path) as src, BagWriter(out, storage) as dst:
+        for s in src.records():
+            dst.write_raw(s.topic, s.ros_type, s.data, s.time_ns)
+        return dst.count

@@ -20,6 +20,15 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     info.add_argument("bag", type=Path, help="bag folder (or its .mcap / .db3 file)")
     info.add_argument("--json", action="store_true", help="print JSON instead of the table")
     info.set_defaults(func=cmd_bag_info)
+    fix = bag_sub.add_parser(
+        "repair", help="write a closed copy of a recording that was killed before it closed",
+        description="Reads every message that survived in BAG's data files (a recording killed halfway has "
+                    "no metadata.yaml and an unfinished MCAP or sqlite3 file) and writes a new, properly "
+                    "closed bag that ros2 bag and other tools open.")
+    fix.add_argument("bag", type=Path, help="the damaged bag folder")
+    fix.add_argument("--out", type=Path, default=None, help="new bag folder (default BAG_repaired)")
+    fix.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="storage of the copy")
+    fix.set_defaults(func=cmd_bag_repair)
 
     rec = sub.add_parser(
         "record", help="record live ROS 2 topics into a bag (no ROS needed)",
@@ -114,6 +123,15 @@ def _bridge(args: argparse.Namespace):
 
     config = BridgeConfig(cmd_vel_stamped=getattr(args, "cmd_vel_stamped", False))
     return config if args.domain_id is None else dataclasses.replace(config, domain_id=args.domain_id)
+
+
+def cmd_bag_repair(args: argparse.Namespace) -> int:
+    from real.bag import repair
+
+    out = args.out or args.bag.with_name(args.bag.name + "_repaired")
+    count = repair(args.bag, out, args.storage)
+    print(f"repaired: {count} messages into {out}")
+    return 0
 
 
 def cmd_record(args: argparse.Namespace) -> int:

@@ -189,5 +189,45 @@ def test_fuzz_corrupted_bags_give_clear_errors_never_crashes_or_hangs(tmp_path, 
                 signal.alarm(0)
     finally:
         signal.signal(signal.SIGALRM, old)
-    # Any other exception would have failed the test; damage that left the bag readable is fine too.
-    assert outcomes["clear error"] > 0 and sum(outcomes.values()) == 60, outcomes
+    # Any other exception, or a hang, fails the test. Damage that leaves messages to salvage is read.
+    assert sum(outcomes.values()) == 60, outcomes
+
+
+WRITER = """
+import sys, time
+from real.bag import BagWriter
+from real.messages import DepthImage
+from test_messages import STAMP, depth_m
+with BagWriter(sys.argv[1], sys.argv[2], durable_every_s=0.2) as bag:
+    for i in range(100000):
+        bag.write("/camera/depth/image_rect_raw", DepthImage.from_metres(depth_m(seed=i % 5), STAMP + i, "cam"))
+        print(i, flush=True)
+        time.sleep(0.01)
+"""
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_recording_killed_halfway_still_opens_and_repairs(tmp_path, storage):
+    import os
+
+    env = {**os.environ, "PYTHONPATH": os.path.dirname(__file__)}
+    proc = subprocess.Popen([sys.executable, "-c", WRITER, str(tmp_path / "bag"), storage], stdout=subprocess.PIPE,
+                            text=True, env=env)
+    written = 0
+    for line in proc.stdout:
+        written = int(line) + 1
+        if written >= 80:
+            break
+    proc.kill()  # SIGKILL: no close, no metadata.yaml
+    proc.wait()
+    assert not (tmp_path / "bag" / "metadata.yaml").exists()
+    bag = BagReader(tmp_path / "bag")
+    assert bag.salvaged
+    got = [m for _, m in bag.messages()]
+    assert 40 <= len(got) <= written  # at most the last 0.2 s (plus buffering) is lost
+    assert [m.stamp_ns for m in got] == [STAMP + i for i in range(len(got))]
+    run = subprocess.run([sys.executable, "-m", "twin.cli", "bag", "repair", str(tmp_path / "bag")],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    fixed = BagReader(tmp_path / "bag_repaired")
+    assert not fixed.salvaged and fixed.topics()[CFG.depth.name].count == len(got)
