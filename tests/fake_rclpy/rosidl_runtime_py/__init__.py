@@ -1,0 +1,1 @@
+"""FAKE rosidl_runtime_py (see ../README.md)."""
