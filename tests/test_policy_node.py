@@ -4,6 +4,7 @@ watchdog, and `twin drive-policy --sim` driving the twin in another process over
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import time
@@ -99,6 +100,10 @@ def test_drive_policy_sim_drives_the_twin_in_another_process(tmp_path):
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
     decisions = [json.loads(x) for x in log.read_text().splitlines()]
-    assert sum(d["reason"] == "policy" for d in decisions) >= 15  # 5 Hz for 4 s
-    assert decisions[-1]["reason"] == "shutdown"
-    assert "commands" in run.stdout and " 0 commands" not in run.stdout
+    assert len(decisions) >= 19 and decisions[-1]["reason"] == "shutdown"  # 5 Hz for 4 s, then a stop
+    # An untrained policy may well drive into the wall: then the depth is too close to be valid and the
+    # watchdog stops it, which is also what this checks.
+    assert {d["reason"] for d in decisions} <= {"policy", "invalid depth", "stale depth", "shutdown"}
+    assert sum(d["reason"] == "policy" for d in decisions) >= 5
+    received = int(re.search(r"(\d+) commands", run.stdout).group(1))
+    assert received >= 15, run.stdout
