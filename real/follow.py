@@ -1,8 +1,9 @@
 """Twin follows real: the twin renders its depth at the real camera's pose for every real depth frame.
 
 The camera pose at a depth stamp is world <- odom (the initial-pose alignment) <- base (odometry, or
-tf odom -> base, interpolated at the stamp) <- optical (tf base -> optical when the stream has it, with
-the pan/tilt it carries; the URDF's at rest otherwise). The twin renders with the real CameraInfo's
+tf odom -> base, interpolated at the stamp) <- optical (the tf chain from base to the optical frame when
+the stream has it, e.g. robot_state_publisher's base -> pan -> tilt -> camera -> optical with the pan and
+tilt it carries; the URDF's at rest otherwise). The twin renders with the real CameraInfo's
 intrinsics. Frames whose stamp odometry does not bracket within `max_odom_gap_s` are dropped and
 counted, and a constant clock offset between camera and base can be corrected.
 """
@@ -137,6 +138,7 @@ class Follower:
         origin = c.initial_pose or scene.robot_start
         self.world_from_odom = planar_matrix(origin.x, origin.y, origin.yaw)
         self.optical_in_base = self.renderer.world.robot.optical_in_base()  # the URDF at rest, until tf says
+        self._tf_parent: dict[str, tuple[str, np.ndarray]] = {}  # child -> (parent, child in parent)
         self.track = PoseTrack()
         self.camera_info: CameraInfo | None = None
         self.pending: list[DepthImage] = []
@@ -167,8 +169,11 @@ class Follower:
                 if t.parent == b.frames.odom and t.child == b.frames.base:
                     self.track.add(t.stamp_ns, float(t.translation[0]), float(t.translation[1]),
                                    quaternion_yaw(t.rotation))
-                elif t.parent == b.frames.base and t.child == b.frames.depth_optical:
-                    self.optical_in_base = quaternion_matrix(t.translation, t.rotation)
+                else:  # the camera chain (base -> pan -> tilt -> camera -> optical), latest values
+                    self._tf_parent[t.child] = (t.parent, quaternion_matrix(t.translation, t.rotation))
+                    chained = self._chain(b.frames.base, b.frames.depth_optical)
+                    if chained is not None:
+                        self.optical_in_base = chained
         elif isinstance(msg, CameraInfo):
             self.camera_info = msg
         elif isinstance(msg, DepthImage):
@@ -211,6 +216,18 @@ class Follower:
             for img, pose in self._warmup:
                 yield self._pair(img, pose)
             self._warmup = []
+
+    def _chain(self, root: str, frame: str) -> np.ndarray | None:
+        """`frame` in `root` by composing the latest transforms seen on tf; None while a link is missing."""
+        m = np.eye(4)
+        for _ in range(32):  # a camera chain is a few links long; a longer walk means a loop
+            if frame == root:
+                return m
+            link = self._tf_parent.get(frame)
+            if link is None:
+                return None
+            frame, m = link[0], link[1] @ m
+        return None
 
     def camera_pose(self, base_pose: tuple[float, float, float]) -> np.ndarray:
         return self.world_from_odom_pose(self.world_from_odom, base_pose)

@@ -55,7 +55,7 @@ def test_pairs_align_and_clean_depth_matches_the_recording(real_bag):
     assert stats.depth_frames == 51 and len(pairs) == 51 and stats.dropped_no_odometry == 0
     for pair in pairs:
         assert pair.real.shape == (96, 160) and pair.twin.shape == (96, 160)
-        assert depth_error(pair) < 1e-3
+        assert depth_error(pair) < 5e-4  # sub-millimetre: float32 poses
         assert ((pair.real > 0) != (pair.twin > 0)).mean() < 0.002
     start = resolve_scene(SCENE).robot_start
     assert pairs[0].camera_pose[0, 3] != pytest.approx(start.x, abs=1e-3) or start.x == 0  # moved on from there
@@ -124,3 +124,27 @@ def test_twin_follow_without_depth_is_a_clear_error(tmp_path):
     run = subprocess.run([sys.executable, "-m", "twin.cli", "follow", str(tmp_path / "bag"), "--scene", SCENE,
                           "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=300)
     assert run.returncode == 2 and "no /camera/depth/image_rect_raw topic" in run.stderr
+
+
+def test_the_camera_extrinsics_come_from_the_tf_chain_with_its_pan_and_tilt():
+    from real.frames import quaternion_matrix, rotation_quaternion, yaw_quaternion
+    from real.messages import TFMessage, Transform, serialize
+    from real.transport import Sample
+
+    follower = Follower(resolve_scene(SCENE))
+    tilt = np.array([0.0, np.sin(0.15), 0.0, np.cos(0.15)])  # 0.3 rad about y
+    chain = [("base_link", "pan_link", [0.1, 0.0, 0.2], yaw_quaternion(0.4)),
+             ("pan_link", "tilt_link", [0.0, 0.0, 0.05], tilt),
+             ("tilt_link", "camera_depth_optical_frame", [0.03, 0.0, 0.0], np.array([-0.5, 0.5, -0.5, 0.5]))]
+    for parent, child, t, q in chain:
+        msg = TFMessage([Transform(STAMP_TF, parent, child, np.array(t), q)])
+        list(follower.feed(Sample("/tf", msg.ROS_TYPE, serialize(msg), STAMP_TF)))
+    expected = np.eye(4)
+    for _, _, t, q in chain:
+        expected = expected @ quaternion_matrix(np.array(t), q)
+    np.testing.assert_allclose(follower.optical_in_base, expected, atol=1e-12)
+    assert rotation_quaternion(expected[:3, :3]).shape == (4,)
+    follower.close()
+
+
+STAMP_TF = 5_000_000_000
