@@ -57,8 +57,8 @@ def test_pairs_align_and_clean_depth_matches_the_recording(real_bag):
         assert pair.real.shape == (96, 160) and pair.twin.shape == (96, 160)
         assert depth_error(pair) < 5e-4  # sub-millimetre: float32 poses
         assert ((pair.real > 0) != (pair.twin > 0)).mean() < 0.002
-    start = resolve_scene(SCENE).robot_start
-    assert pairs[0].camera_pose[0, 3] != pytest.approx(start.x, abs=1e-3) or start.x == 0  # moved on from there
+    steps = np.diff([p.camera_pose[:2, 3] for p in pairs], axis=0)
+    assert np.all(np.linalg.norm(steps, axis=1) > 0.01)  # the camera moved between frames: real poses, not one
 
 
 def test_frames_without_odometry_around_them_are_dropped_and_counted(real_bag, tmp_path):
