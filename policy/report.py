@@ -65,11 +65,37 @@ def summary_rows(runs: list[Run]) -> list[dict]:
     return rows
 
 
-def _png(fig, path: Path) -> bytes:
+def figure_png(fig, path: Path) -> bytes:
+    """Saves a matplotlib figure as PNG atomically; returns its bytes (for embedding)."""
     tmp = path.with_name(f".{path.name}.tmp.png")
     fig.savefig(tmp, dpi=110, bbox_inches="tight")
     tmp.replace(path)
     return path.read_bytes()
+
+
+def embedded_png(data: bytes, alt: str = "") -> str:
+    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{base64.b64encode(data).decode()}" ' \
+           f'style="max-width:100%">'
+
+
+def html_table(rows: list[dict]) -> str:
+    if not rows:
+        return ""
+    head = "".join(f"<th>{html.escape(str(k))}</th>" for k in rows[0])
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(v))}</td>" for v in r.values()) + "</tr>" for r in rows)
+    return f"<table><tr>{head}</tr>{body}</table>"
+
+
+def write_page(path: Path, title: str, body: str) -> Path:
+    """One self-contained HTML page, written atomically."""
+    page = (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+            f"<style>body{{font-family:sans-serif;margin:2em}}td,th{{padding:4px 10px;border-bottom:1px solid #ccc}}"
+            f".pass{{color:#070}}.fail{{color:#b00;font-weight:bold}}</style></head><body><h1>{html.escape(title)}</h1>"
+            f"{body}</body></html>")
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(page)
+    tmp.replace(path)
+    return path
 
 
 def report(run_dirs: list[Path], out: Path) -> Path:
@@ -95,7 +121,7 @@ def report(run_dirs: list[Path], out: Path) -> Path:
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
-    images["rewards.png"] = _png(fig, out / "rewards.png")
+    images["rewards.png"] = figure_png(fig, out / "rewards.png")
     plt.close(fig)
 
     algos = sorted({r.algo for r in runs})
@@ -104,7 +130,7 @@ def report(run_dirs: list[Path], out: Path) -> Path:
     ax.set_ylabel("episode reward")
     ax.set_title("Reward dispersion per algorithm (box = IQR)")
     ax.grid(alpha=0.3)
-    images["boxplot.png"] = _png(fig, out / "boxplot.png")
+    images["boxplot.png"] = figure_png(fig, out / "boxplot.png")
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -115,7 +141,7 @@ def report(run_dirs: list[Path], out: Path) -> Path:
     ax.set_ylabel("success rate (last 20 episodes)")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    images["success.png"] = _png(fig, out / "success.png")
+    images["success.png"] = figure_png(fig, out / "success.png")
     plt.close(fig)
 
     rows = summary_rows(runs)
@@ -124,15 +150,5 @@ def report(run_dirs: list[Path], out: Path) -> Path:
         w.writeheader()
         w.writerows(rows)
 
-    table = "".join("<tr>" + "".join(f"<td>{html.escape(str(v))}</td>" for v in r.values()) + "</tr>" for r in rows)
-    head = "".join(f"<th>{html.escape(k)}</th>" for k in rows[0])
-    pictures = "".join(f'<h2>{html.escape(name[:-4])}</h2><img src="data:image/png;base64,'
-                       f'{base64.b64encode(data).decode()}" style="max-width:100%">' for name, data in images.items())
-    page = (f"<!doctype html><html><head><meta charset='utf-8'><title>tracktwin training report</title>"
-            f"<style>body{{font-family:sans-serif;margin:2em}}td,th{{padding:4px 10px;border-bottom:1px solid #ccc}}"
-            f"</style></head><body><h1>Training report</h1><table><tr>{head}</tr>{table}</table>{pictures}"
-            f"</body></html>")
-    tmp = out / ".report.html.tmp"
-    tmp.write_text(page)
-    tmp.replace(out / "report.html")
-    return out / "report.html"
+    pictures = "".join(f"<h2>{html.escape(name[:-4])}</h2>{embedded_png(data, name)}" for name, data in images.items())
+    return write_page(out / "report.html", "Training report", html_table(rows) + pictures)

@@ -92,6 +92,24 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                      help="drop a frame without odometry within this many seconds of it (default 0.2)")
     fol.set_defaults(func=cmd_follow)
 
+    gap = sub.add_parser(
+        "gap", help="real-vs-twin depth gap report (HTML + JSON), with pass/fail thresholds",
+        description="Assesses recordings: paired ones (`twin follow` output: AbsRel, SqRel, RMSE, MAE, "
+                    "delta < 1.25^k, valid-ratio difference, invalid-mask IoU, flying pixels, error by range, "
+                    "bias map) and real-only ones (a bag's depth or a TUM folder: histograms, sigma(z) from "
+                    "plane fits, holes, temporal noise). Dynamic-person recordings leave the person region "
+                    "out of the background metrics and report it on its own. Writes OUT/report.html and "
+                    "OUT/report.json. Exit 1 when a --fail-above threshold is exceeded.")
+    gap.add_argument("recordings", nargs="+", metavar="[LABEL=]PATH",
+                     help="pairs (bag or folder from twin follow), a real bag, or a TUM folder")
+    gap.add_argument("--out", type=Path, default=Path("out/gap"), help="report folder (default out/gap)")
+    gap.add_argument("--dynamic", action="append", default=[], metavar="LABEL",
+                     help="a recording of the dynamic-person scenario (labels with 'dynamic' or 'person' are)")
+    gap.add_argument("--checkpoint", type=Path, default=None, help="policy for the agreement section")
+    gap.add_argument("--fail-above", action="append", default=[], metavar="METRIC=VALUE",
+                     help="exit 1 if METRIC exceeds VALUE in any recording (e.g. abs_rel=0.05); repeatable")
+    gap.set_defaults(func=cmd_gap)
+
     pol = sub.add_parser(
         "drive-policy", help="drive the real robot (or the twin) with a trained policy over ROS 2",
         description="Subscribes to depth, preprocesses it exactly as in training, builds the 4-frame stack at "
@@ -311,3 +329,42 @@ def cmd_drive_policy(args: argparse.Namespace) -> int:
     print(f"drive-policy: {len(decisions)} decisions, {moving} by the policy, {len(decisions) - moving} stops; "
           f"log: {args.log}")
     return 0
+
+
+def cmd_gap(args: argparse.Namespace) -> int:
+    from policy.evaluate import load_agent
+    from real.gap_html import report_json, write_report
+    from real.gap_report import (
+        DEFAULT_THRESHOLDS,
+        assess_pairs,
+        assess_unpaired,
+        check_thresholds,
+        load_recording,
+        parse_fail_above,
+    )
+
+    failing = parse_fail_above(args.fail_above)
+    agent = load_agent(args.checkpoint) if args.checkpoint else None
+    results = []
+    for spec in args.recordings:
+        label, _, path = spec.rpartition("=") if "=" in spec else ("", "", spec)
+        path = Path(path)
+        label = label or path.name
+        dynamic = label in args.dynamic or any(w in label.lower() for w in ("dynamic", "person"))
+        kind, content = load_recording(path)
+        if kind == "pairs":
+            results.append(assess_pairs(label, content, "dynamic" if dynamic else "static", str(path), agent))
+        else:
+            results.append(assess_unpaired(label, content, str(path)))
+    page = write_report(results, {**DEFAULT_THRESHOLDS, **failing}, args.out)
+    failed = []
+    for rec in report_json(results, failing)["recordings"]:
+        line = ", ".join(f"{k} {v:.4g}" for k, v in rec["summary"].items()
+                         if k in ("abs_rel", "rmse", "delta1", "person_coverage_mean") and v is not None)
+        print(f"{rec['label']} ({rec['scenario']}, {'paired' if rec['paired'] else 'real only'}): {line}")
+        failed += [f"{rec['label']}: {k} = {c['value']:.4g} > {c['limit']:g}"
+                   for k, c in check_thresholds(rec["summary"], failing).items() if not c["passed"]]
+    print(f"report: {page}")
+    for f in failed:
+        print(f"FAIL {f}")
+    return 1 if failed else 0

@@ -73,6 +73,8 @@ class Pair:
     """4x4 world pose of the optical frame used."""
     intrinsics: Intrinsics
     """From the real CameraInfo."""
+    twin_person: np.ndarray | None = None
+    """The twin's person pixels (bool), when its scene has persons."""
 
 
 @dataclass
@@ -245,7 +247,9 @@ class Follower:
                                f"{intrinsics.width}x{intrinsics.height}")
         pose = self.camera_pose(base_pose)
         self.stats.pairs += 1
-        return Pair(img.stamp_ns, real, self.renderer.render(pose, intrinsics), pose, intrinsics)
+        twin = self.renderer.render(pose, intrinsics)
+        person = self.renderer.person_mask(intrinsics) if self.renderer.has_persons else None
+        return Pair(img.stamp_ns, real, twin, pose, intrinsics, person)
 
     def finish(self) -> Iterator[Pair]:
         """Yields what is still pending at the end of the stream."""

@@ -1,7 +1,8 @@
 """Storing (real, twin) depth pairs: a bag, or a folder of .npz files, and reading either back.
 
-Bag topics: /real/depth and /twin/depth (32FC1 metres, NaN invalid), /real/camera_info, and the camera
-pose on /twin/camera_pose (a TFMessage map -> optical frame). Folder: NNNNNN.npz per pair (real, twin,
+Bag topics: /real/depth and /twin/depth (32FC1 metres, NaN invalid), /real/camera_info, the camera
+pose on /twin/camera_pose (a TFMessage map -> optical frame) and, when the twin has persons, their
+pixels on /twin/person_mask. Folder: NNNNNN.npz per pair (real, twin,
 camera_pose, K, size, stamp) written atomically, and pairs.csv listing them.
 """
 
@@ -27,6 +28,8 @@ REAL_DEPTH = Topic("/real/depth", SENSOR_DATA)
 TWIN_DEPTH = Topic("/twin/depth", SENSOR_DATA)
 REAL_INFO = Topic("/real/camera_info", SENSOR_DATA)
 CAMERA_POSE = Topic("/twin/camera_pose")
+PERSON_MASK = Topic("/twin/person_mask", SENSOR_DATA)
+"""The twin's person pixels as a 16UC1 image of 0 / 1 (only when the twin's scene has persons)."""
 MAP_FRAME = "map"
 OPTICAL = "camera_depth_optical_frame"
 
@@ -58,13 +61,16 @@ class PairWriter:
             m = pair.camera_pose
             pose = Transform(t, MAP_FRAME, OPTICAL, m[:3, 3], rotation_quaternion(m[:3, :3]))
             self._bag.write(CAMERA_POSE.name, TFMessage([pose]), t)
+            if pair.twin_person is not None:
+                self._bag.write(PERSON_MASK.name, DepthImage(t, OPTICAL, pair.twin_person.astype(np.uint16)), t)
         else:
             name = f"{self.count:06d}.npz"
             k = pair.intrinsics
             tmp = self.out / f".{name}.tmp.npz"
+            extra = {} if pair.twin_person is None else {"twin_person": pair.twin_person}
             np.savez_compressed(tmp, real=pair.real, twin=pair.twin, camera_pose=pair.camera_pose,
                                 k=np.array([k.fx, k.fy, k.cx, k.cy]), size=np.array([k.width, k.height]),
-                                stamp_ns=np.array(t, np.int64))
+                                stamp_ns=np.array(t, np.int64), **extra)
             os.replace(tmp, self.out / name)
             self._csv.writerow([self.count, t, name])
             self._index.flush()
@@ -93,15 +99,20 @@ def read_pairs(path: Path | str) -> Iterator[Pair]:
                 fx, fy, cx, cy = z["k"]
                 w, h = z["size"]
                 yield Pair(int(z["stamp_ns"]), z["real"], z["twin"], z["camera_pose"],
-                           Intrinsics(int(w), int(h), float(fx), float(fy), float(cx), float(cy)))
+                           Intrinsics(int(w), int(h), float(fx), float(fy), float(cx), float(cy)),
+                           z.get("twin_person"))
         return
     parts: dict[int, dict] = {}
     with BagReader(path) as bag:
+        with_person = PERSON_MASK.name in bag.topics()
+        complete = 5 if with_person else 4
         for rec, msg in bag.messages():
             slot = parts.setdefault(rec.time_ns, {})
             slot[rec.topic] = msg
-            if len(slot) == 4:
+            if len(slot) == complete:
                 pose = slot[CAMERA_POSE.name].transforms[0]
+                person = slot[PERSON_MASK.name].data > 0 if with_person else None
                 yield Pair(rec.time_ns, slot[REAL_DEPTH.name].metres(), slot[TWIN_DEPTH.name].metres(),
-                           quaternion_matrix(pose.translation, pose.rotation), slot[REAL_INFO.name].intrinsics())
+                           quaternion_matrix(pose.translation, pose.rotation), slot[REAL_INFO.name].intrinsics(),
+                           person)
                 del parts[rec.time_ns]

@@ -1,7 +1,8 @@
 """The twin's depth at any camera pose and intrinsics: what twin-follows-real renders at each real frame.
 
 The scene is built once; the robot is parked far away (the real robot's camera does not see its own
-body) and a free camera is moved to each requested optical-frame pose. Persons stand at their starts.
+body) and a free camera is moved to each requested optical-frame pose. Persons stand at their starts;
+person_mask() says which pixels show them.
 """
 
 from __future__ import annotations
@@ -29,6 +30,11 @@ class PoseRenderer:
         self.mount = sapien.Entity()
         self.world.scene.add_entity(self.mount)
         self._cameras: dict[Intrinsics, DepthCamera] = {}
+        self._person_ids = np.array(sorted({e.per_scene_id for p in self.world.persons for e in p.entities}))
+
+    @property
+    def has_persons(self) -> bool:
+        return self._person_ids.size > 0
 
     def _camera(self, intrinsics: Intrinsics) -> DepthCamera:
         cam = self._cameras.get(intrinsics)
@@ -44,6 +50,10 @@ class PoseRenderer:
         self.world.scene.update_render()
         cam.render()
         return cam.depth()
+
+    def person_mask(self, intrinsics: Intrinsics) -> np.ndarray:
+        """Pixels of the last render() at these intrinsics that show one of the scene's persons."""
+        return np.isin(self._camera(intrinsics).segmentation(), self._person_ids)
 
     def close(self) -> None:
         self._cameras.clear()
