@@ -25,6 +25,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="start from these network weights (env 1 -> env 2 -> env 3 transfer)")
     p.add_argument("--sensor", default="clean", help="depth sensor model for training (default clean)")
     p.add_argument("--randomize", action="store_true", help="domain randomisation on")
+    p.add_argument("--sensor-profile", default="", metavar="YAML",
+                   help="calibrated sensor profile from `twin calibrate` (replaces --sensor; centres its ranges)")
     p.add_argument("--envs", type=int, default=1,
                    help="parallel twins, each in its own process when more than one (default 1)")
     p.add_argument("--learning-starts", type=int, default=1000, help="steps before learning (default 1000)")
@@ -52,6 +54,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--episodes", type=int, default=20, help="episodes (default 20)")
     e.add_argument("--sensor", default="clean", help="clean, realsense, kinect or stereo (default clean)")
     e.add_argument("--randomize", action="store_true", help="domain randomisation on")
+    e.add_argument("--sensor-profile", default="", metavar="YAML", help="calibrated sensor profile (replaces --sensor)")
     e.add_argument("--max-steps", type=int, default=500, help="episode length limit (default 500)")
     e.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     e.add_argument("--video", action="store_true", help="also write OUT/episode.mp4")
@@ -83,7 +86,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         config = make_config(algo=args.algo, scenes=args.scenes, episodes=args.episodes,
                              steps=args.steps or (0 if args.episodes else 10_000), seed=args.seed,
                              init_from=args.init_from, sensor=args.sensor, randomize=args.randomize,
-                             learning_starts=args.learning_starts, train_every=args.train_every, envs=args.envs,
+                             sensor_profile=args.sensor_profile, learning_starts=args.learning_starts,
+                             train_every=args.train_every, envs=args.envs,
                              replay_capacity=args.replay_capacity, max_steps=args.max_steps,
                              agent_overrides=overrides)
         ckpt = train(config, args.out)
@@ -99,7 +103,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise ValueError("--episodes must be >= 1")
     config = EvalConfig(scenes=args.scenes, scene_seed=args.scene_seed, episodes=args.episodes,
-                        sensor=args.sensor, randomize=args.randomize, max_steps=args.max_steps, seed=args.seed)
+                        sensor=args.sensor, randomize=args.randomize, sensor_profile=args.sensor_profile,
+                        max_steps=args.max_steps, seed=args.seed)
     args.out.mkdir(parents=True, exist_ok=True)
     checkpoint = None if args.checkpoint == "random" else args.checkpoint
     summary = evaluate(checkpoint, config, video_path=args.out / "episode.mp4" if args.video else None)

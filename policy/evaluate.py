@@ -16,9 +16,8 @@ import torch
 from tqdm import tqdm
 
 from policy.agent import Agent, agent_config_from_dict
-from policy.train import load_scenes, write_json_atomic
-from randomization.domain import DomainRandomization
-from twin.env import EnvConfig, TrackedNavEnv
+from policy.train import env_config, load_scenes, write_json_atomic
+from twin.env import TrackedNavEnv
 
 
 @dataclass(frozen=True)
@@ -37,6 +36,8 @@ class EvalConfig:
     """Depth sensor model: clean, realsense, kinect or stereo."""
     randomize: bool = False
     """Domain randomisation during evaluation."""
+    sensor_profile: str = ""
+    """A calibrated sensor profile; replaces `sensor` (see TrainConfig.sensor_profile)."""
     max_steps: int = 500
     """Episode length limit."""
     seed: int = 0
@@ -69,8 +70,7 @@ def evaluate(checkpoint: str | Path | None, config: EvalConfig, progress: bool =
              video_path: Path | None = None) -> dict:
     """Runs the episodes; `checkpoint=None` evaluates the uniform random policy (a baseline)."""
     scenes = load_scenes(config.scenes, config.scene_seed, config.family_count)
-    env_cfg = EnvConfig(max_steps=config.max_steps, sensor=config.sensor,
-                        randomization=DomainRandomization() if config.randomize else None)
+    env_cfg = env_config(config.max_steps, config.sensor, config.randomize, config.sensor_profile)
     agent = load_agent(checkpoint) if checkpoint is not None else None
     rng = np.random.default_rng(config.seed)
     episodes = []

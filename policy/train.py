@@ -37,6 +37,7 @@ from tqdm import tqdm
 from policy.agent import Agent, AgentConfig, agent_config_from_dict, preset
 from policy.replay import ParallelReplay
 from randomization.domain import DomainRandomization
+from randomization.sensor_profile import load_profile
 from scenes.catalog import builtin_names, resolve_scene
 from scenes.generate import FAMILIES, generate_one
 from scenes.spec import SceneSpec, SceneSpecError, load_spec
@@ -79,6 +80,9 @@ class TrainConfig:
     """Depth sensor model for training."""
     randomize: bool = False
     """Domain randomisation (lighting, materials, slip, persons, sensor)."""
+    sensor_profile: str = ""
+    """A calibrated sensor profile (twin calibrate): its model and values replace `sensor`, and its ranges
+    centre the sensor randomisation."""
     init_from: str = ""
     """A checkpoint whose network weights start this run (env 1 -> env 2 -> env 3 transfer)."""
     agent: AgentConfig = field(default_factory=AgentConfig)
@@ -103,6 +107,16 @@ def load_scenes(arg: str, seed: int, count: int) -> list[SceneSpec]:
             raise SceneSpecError(arg, "", "folder holds no .yaml scene files")
         return [load_spec(f) for f in files]
     return [resolve_scene(arg)]
+
+
+def env_config(max_steps: int, sensor: str, randomize: bool, sensor_profile: str = "") -> EnvConfig:
+    """The env set-up training and evaluation share: the sensor (or a calibrated profile) and the
+    randomisation."""
+    params, ranges = {}, None
+    if sensor_profile:
+        sensor, params, ranges = load_profile(sensor_profile)
+    return EnvConfig(max_steps=max_steps, sensor=sensor, sensor_params=params,
+                     randomization=DomainRandomization(sensor=ranges) if randomize else None)
 
 
 def library_versions() -> dict:
@@ -140,8 +154,7 @@ class Trainer:
             raise ValueError(f"envs must be >= 1, got {config.envs}")
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.scenes = load_scenes(config.scenes, config.seed, config.family_count)
-        self.env_config = EnvConfig(max_steps=config.max_steps, sensor=config.sensor,
-                                    randomization=DomainRandomization() if config.randomize else None)
+        self.env_config = env_config(config.max_steps, config.sensor, config.randomize, config.sensor_profile)
         self.envs = make_vector_env(self.scenes, self.env_config, config.envs)
         space = self.envs.single_observation_space
         self.agent = Agent(config.agent, int(self.envs.single_action_space.n), seed=config.seed,

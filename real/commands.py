@@ -110,6 +110,17 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                      help="exit 1 if METRIC exceeds VALUE in any recording (e.g. abs_rel=0.05); repeatable")
     gap.set_defaults(func=cmd_gap)
 
+    cal = sub.add_parser(
+        "calibrate", help="fit the twin's sensor model to a real recording; write a sensor profile",
+        description="Fits the RealSense model's disparity noise, random hole rate, edge dropout and valid range "
+                    "to a recording's unpaired statistics: by simulation on the twin's frames for `twin follow` "
+                    "pairs, in closed form for real-only recordings (a bag with camera_info, or a TUM folder). "
+                    "Writes OUT/sensor_profile.yaml (for --sensor-profile), OUT/calibration.html and .json.")
+    cal.add_argument("recording", type=Path, help="pairs (twin follow), a real bag, or a TUM folder")
+    cal.add_argument("--model", choices=("realsense",), default="realsense", help="sensor model to fit")
+    cal.add_argument("--out", type=Path, default=Path("out/calibration"), help="output folder")
+    cal.set_defaults(func=cmd_calibrate)
+
     pol = sub.add_parser(
         "drive-policy", help="drive the real robot (or the twin) with a trained policy over ROS 2",
         description="Subscribes to depth, preprocesses it exactly as in training, builds the 4-frame stack at "
@@ -368,3 +379,20 @@ def cmd_gap(args: argparse.Namespace) -> int:
     for f in failed:
         print(f"FAIL {f}")
     return 1 if failed else 0
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from randomization.sensor_profile import write_profile
+    from real.calibrate import FITTED, fit_realsense, load_input, write_report
+
+    real, clean, k = load_input(args.recording)
+    fitted, report = fit_realsense(real, k, clean)
+    page = write_report(args.out, real, clean, k, fitted, report)
+    profile = write_profile(args.out / "sensor_profile.yaml", "realsense", report["params"],
+                            {k_: v for k_, v in report.items() if k_ != "params"}, str(args.recording))
+    for name in FITTED:
+        print(f"{name:20s} default {report['default_params'][name]:9.5g}  calibrated {report['params'][name]:9.5g}")
+    if "fit_error" in report:
+        print("fit error: " + ", ".join(f"{k_} {v:.3g}" for k_, v in report["fit_error"].items()))
+    print(f"profile: {profile}\nreport: {page}")
+    return 0
