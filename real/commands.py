@@ -7,6 +7,23 @@ from pathlib import Path
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
+    import scenes.commands
+
+    if scenes.commands.SUBCOMMANDS is not None:  # `twin scenes from-scan` needs real-data readers
+        scan = scenes.commands.SUBCOMMANDS.add_parser(
+            "from-scan", help="a SceneSpec of a real room from a scanned mesh or posed depth frames",
+            description="INPUT is a mesh (PLY, OBJ, GLB; world frame, z up, floor at z = 0) or posed depth "
+                        "frames: a TUM folder with groundtruth.txt, or `twin follow` pairs (their real frames "
+                        "and camera poses), fused with open3d TSDF. The floor is cut off (the twin has its own) "
+                        "and the rest becomes one mesh obstacle; OUT and OUT_mesh.ply are written. The twin "
+                        "renders such a scene (follow, gap); its footprint is the mesh's hull, so it is not for "
+                        "driving.")
+        scan.add_argument("input", type=Path, help="mesh file, TUM folder with poses, or twin-follow pairs")
+        scan.add_argument("--out", type=Path, required=True, help="SceneSpec YAML to write")
+        scan.add_argument("--name", default="", help="scene name (default: OUT's stem)")
+        scan.add_argument("--voxel", type=float, default=0.02, help="TSDF voxel size in m (default 0.02)")
+        scan.set_defaults(func=cmd_from_scan)
+
     bag = sub.add_parser("bag", help="inspect rosbag2 bags (MCAP or sqlite3)",
                          description="Work with rosbag2 bags as `ros2 bag record` writes them, without ROS.")
     bag_sub = bag.add_subparsers(dest="bag_command", required=True, metavar="BAG_COMMAND")
@@ -396,3 +413,17 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         print("fit error: " + ", ".join(f"{k_} {v:.3g}" for k_, v in report["fit_error"].items()))
     print(f"profile: {profile}\nreport: {page}")
     return 0
+
+
+def cmd_from_scan(args: argparse.Namespace) -> int:
+    from real.scan import posed_frames, scene_from_frames, scene_from_mesh
+
+    src = args.input
+    if src.is_file():
+        spec = scene_from_mesh(src, args.out, args.name)
+    else:
+        frames = posed_frames(src)
+        spec = scene_from_frames(frames, args.out, args.name, args.voxel)
+    print(f"scene: {args.out} ({spec.description}); robot_start {spec.robot_start.x}, {spec.robot_start.y}")
+    return 0
+

@@ -13,11 +13,16 @@ from scenes.generate import FAMILIES, GeneratorConfig, GeneratorError, generate_
 from scenes.spec import Box, Chair, Cylinder, Mesh, Table, save_spec
 from scenes.topdown import MapView, contact_sheet, draw_map
 
+SUBCOMMANDS: argparse._SubParsersAction | None = None
+"""The `twin scenes` subcommands, once add_commands has run."""
+
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("scenes", help="list and inspect scene specs",
                        description="Built-in scenes ship with tracktwin; any SceneSpec YAML file works too.")
-    ssub = p.add_subparsers(dest="scenes_command", required=True, metavar="{list,show,generate}")
+    global SUBCOMMANDS
+    ssub = p.add_subparsers(dest="scenes_command", required=True, metavar="{list,show,generate,from-scan}")
+    SUBCOMMANDS = ssub  # packages above scenes add their scene commands here (real: from-scan)
     ls = ssub.add_parser("list", help="list the built-in scenes", description="List the built-in scenes.")
     ls.set_defaults(func=cmd_list)
     show = ssub.add_parser("show", help="print a scene's details and write its top-down map PNG",
