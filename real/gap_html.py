@@ -73,6 +73,11 @@ def write_report(results: list[RecordingResult], thresholds: dict, out: Path, ex
                 row["person MAE m"] = f"{r.person['mae_m']:.3f}" if r.person["mae_m"] == r.person["mae_m"] else "-"
             if r.policy:
                 row["policy agreement"] = f"{r.policy['action_agreement']:.1%}"
+            summary = rec["summary"]
+            for side in ("real", "twin"):
+                if summary.get(f"{side}_noise_b") is not None:
+                    row[f"{side} noise b (sigma = a + b z^2)"] = f"{summary[f'{side}_noise_b']:.4g}"
+                    row[f"{side} hole rate"] = f"{summary[f'{side}_hole_rate']:.1%}"
             rows.append(row)
         table = html_table(rows).replace("(pass", "(<span class='pass'>pass</span>").replace(
             "(FAIL", "(<span class='fail'>FAIL</span>")

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from real.follow import Pair
-from real.gap_metrics import GapAccumulator, unpaired_statistics, wasserstein
+from real.gap_metrics import GapAccumulator, fit_quadratic_noise, unpaired_statistics, wasserstein
 
 Scenario = Literal["static", "dynamic"]
 
@@ -86,6 +86,10 @@ class RecordingResult:
         if self.unpaired_twin and self.unpaired_real:
             s["histogram_wasserstein_m"] = wasserstein(np.array(self.unpaired_real["histogram"]),
                                                        np.array(self.unpaired_twin["histogram"]))
+        for side, stats in (("real", self.unpaired_real), ("twin", self.unpaired_twin)):
+            if stats:
+                s[f"{side}_noise_b"] = fit_quadratic_noise(stats["sigma_by_range"])[1]
+                s[f"{side}_hole_rate"] = stats["holes"]["hole_rate"]
         for k, v in self.person.items():
             s[f"person_{k}"] = v
         for k, v in self.policy.items():

@@ -23,6 +23,13 @@ TUM_DEPTH_SCALE = 5000.0
 """Depth PNG units per metre in the TUM RGB-D benchmark."""
 
 
+def bundled_sample() -> Path:
+    """Three real Kinect frames shipped with tracktwin (TUM RGB-D benchmark, CC BY 4.0; see its README)."""
+    from importlib import resources
+
+    return Path(str(resources.files("assets.realdepth_sample")))
+
+
 class TumError(ValueError):
     """A TUM folder that cannot be read; names the file and what is wrong."""
 

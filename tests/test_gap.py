@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,10 +22,10 @@ from real.gap_metrics import (
 )
 from real.gap_report import GapInputError, assess_pairs, discrepancy_mask
 from real.pairs_io import PairWriter
-from real.tum import TumError, read_tum
+from real.tum import TumError, bundled_sample, read_tum
 from twin.camera import D435_DEPTH
 
-SAMPLE = Path(__file__).resolve().parents[2] / "shared" / "realdepth-sample"
+SAMPLE = bundled_sample()
 K = D435_DEPTH.scaled(160, 128)
 
 
@@ -183,7 +182,7 @@ def test_twin_gap_cli_writes_html_json_and_fails_above_a_threshold(tmp_path):
     by_label = {r["label"]: r for r in report["recordings"]}
     assert by_label["lab"]["summary"]["mae"] == pytest.approx(0.05, abs=1e-4)
     assert by_label["person_walk"]["scenario"] == "dynamic" and by_label["person_walk"]["person"]["coverage_mean"] > 0
-    assert by_label["realdepth-sample"]["paired"] is False
+    assert by_label["realdepth_sample"]["paired"] is False
     page = (tmp_path / "report" / "report.html").read_text()
     assert "Static scenario" in page and "Dynamic scenario" in page and "data:image/png;base64" in page
     bad = subprocess.run([*base, "--fail-above", "abs_rel=0.001"], capture_output=True, text=True, timeout=300)

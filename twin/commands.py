@@ -28,14 +28,17 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     d.set_defaults(func=cmd_drive)
 
     demo = sub.add_parser(
-        "demo", help=f"generate a random {DEMO_FAMILY} scene and drive it with a noisy RealSense (the main job)",
-        description=f"Check the renderer, generate a randomised {DEMO_FAMILY} scene (walking persons included), "
-                    "then drive it with randomised lighting, materials and slip, seen through the parametric "
-                    "RealSense noise model. Writes the scene YAML, the video and frames.")
+        "demo", help="the whole pipeline on built-in defaults: scenes, driving, training, evaluation, gap report",
+        description=f"Check the renderer, generate a randomised {DEMO_FAMILY} scene (walking persons included) "
+                    "and drive it through the RealSense noise model (video, frames); train LND3QN briefly, "
+                    "evaluate it and draw its report; then make synthetic 'real' recordings (the active-stereo "
+                    "model, with clutter and a walking person the twin lacks), follow them with the twin, and "
+                    "write the real-vs-twin gap report and a sensor calibration. Ends with the report's path.")
     _drive_options(demo, steps=150, out="out/demo", sensor="realsense", randomize=True)
     demo.add_argument("--train-steps", type=int, default=400,
                       help="then train LND3QN briefly in such scenes for this many steps and evaluate it "
                            "(default 400; 0 skips)")
+    demo.add_argument("--no-gap", action="store_true", help="skip the recording, gap report and calibration")
     demo.set_defaults(func=cmd_demo)
 
     chk = sub.add_parser("check", help="check that SAPIEN can render here (Vulkan device)",
@@ -84,12 +87,17 @@ def cmd_demo(args: argparse.Namespace) -> int:
     print(f"scene: {args.out / 'scene.yaml'} ({len(spec.obstacles)} obstacles, {len(spec.persons)} persons)")
     args.scene = spec
     cmd_drive(args)
-    if args.train_steps > 0:
-        _demo_train_and_eval(args)
+    checkpoint = _demo_train_and_eval(args) if args.train_steps > 0 else None
+    if not args.no_gap:
+        from real.demo import validate  # the CLI sits on top of every package
+
+        page = validate(args.out / "validation", checkpoint, args.seed)
+        print(f"calibration: {args.out / 'validation' / 'calibration' / 'calibration.html'}")
+        print(f"gap report (real vs twin depth; the 'real' recordings are synthetic, see the page): {page}")
     return 0
 
 
-def _demo_train_and_eval(args: argparse.Namespace) -> None:
+def _demo_train_and_eval(args: argparse.Namespace) -> Path:
     """A taste of the training pipeline: a short LND3QN run, then a held-out evaluation and a report."""
     import json
 
@@ -109,6 +117,7 @@ def _demo_train_and_eval(args: argparse.Namespace) -> None:
     print(json.dumps({k: summary[k] for k in ("success_rate", "reward_mean", "collisions_per_100m",
                                               "mean_speed_mps")}, indent=2))
     print(f"training run: {run}  evaluation: {args.out / 'eval.json'}  report: {args.out / 'report' / 'report.html'}")
+    return checkpoint
 
 
 def cmd_check(args: argparse.Namespace) -> int:
