@@ -95,6 +95,15 @@ def test_demo_runs_on_its_built_in_default(tmp_path):
     assert (tmp_path / "scene.yaml").exists() and (tmp_path / "train" / "checkpoint.pt").exists()
     assert json.loads((tmp_path / "eval.json").read_text())["episodes"] == 2
     assert (tmp_path / "report" / "report.html").exists()
+    validation = tmp_path / "validation"
+    assert (validation / "synthetic_real_static" / "SYNTHETIC.txt").exists()  # labelled honestly
+    report = json.loads((validation / "gap" / "report.json").read_text())
+    scenarios = {r["label"]: r["scenario"] for r in report["recordings"]}
+    assert sorted(scenarios.values()) == ["dynamic", "static", "static"]
+    assert any(r["policy"] for r in report["recordings"])  # the demo's checkpoint was compared on both stacks
+    assert (validation / "calibration" / "sensor_profile.yaml").exists()
+    assert f"gap report (real vs twin depth; the 'real' recordings are synthetic, see the page): " \
+           f"{validation / 'gap' / 'report.html'}" in out.stdout
 
 
 def test_random_policy_is_reproducible_with_a_seed(tmp_path):

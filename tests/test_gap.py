@@ -190,3 +190,17 @@ def test_twin_gap_cli_writes_html_json_and_fails_above_a_threshold(tmp_path):
     missing = subprocess.run([sys.executable, "-m", "twin.cli", "gap", str(tmp_path / "nope"), "--out",
                               str(tmp_path / "r2")], capture_output=True, text=True, timeout=300)
     assert missing.returncode == 2 and "no such recording" in missing.stderr and "Traceback" not in missing.stderr
+
+
+def test_policy_agreement_is_total_on_identical_stacks_and_drops_when_they_differ():
+    import torch
+
+    from policy.agent import Agent, preset
+    from real.gap_report import policy_agreement
+
+    agent = Agent(preset("lnd3qn"), 7, seed=0, device=torch.device("cpu"))
+    frames = [room(i) for i in range(8)]
+    same = policy_agreement(agent, frames, frames)
+    assert same["windows"] == 5 and same["action_agreement"] == 1.0 and same["q_gap_mean_abs"] == 0.0
+    other = policy_agreement(agent, frames, [np.full_like(f, 0.5) for f in frames])
+    assert other["q_gap_mean_abs"] > 0
