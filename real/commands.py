@@ -94,15 +94,21 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         description="For every depth frame of BAG (with camera_info and odom or tf), finds the camera pose at "
                     "its stamp (odometry interpolated, tf base -> optical or the URDF's extrinsics), renders "
                     "the twin's depth there with the real intrinsics, and writes the time-aligned pairs to a "
-                    "bag (/real/depth, /twin/depth, /real/camera_info, /twin/camera_pose) or a folder of .npz.")
-    fol.add_argument("bag", type=Path, help="the real recording (bag folder)")
+                    "bag (/real/depth, /twin/depth, /real/camera_info, /twin/camera_pose) or a folder of .npz. "
+                    "--live follows the robot's live topics instead.")
+    fol.add_argument("bag", type=Path, nargs="?", default=None, help="the real recording (bag folder)")
+    fol.add_argument("--live", action="store_true", help="follow live topics instead of a bag (see --transport)")
+    fol.add_argument("--duration", type=float, default=0.0,
+                     help="with --live: seconds from the first message (default: until Ctrl-C)")
+    fol.add_argument("--max-pairs", type=int, default=0, help="with --live: stop after N pairs (default: no limit)")
+    _live_options(fol)
     fol.add_argument("--scene", required=True, help="twin SceneSpec of the real room (name or YAML)")
     fol.add_argument("--out", type=Path, required=True, help="new bag folder, or a folder with --format folder")
     fol.add_argument("--format", choices=("bag", "folder"), default="bag", help="output format (default bag)")
     fol.add_argument("--initial-pose", default=None, metavar="X,Y,YAW",
                      help="scene pose where odometry started (default: the scene's robot_start)")
     fol.add_argument("--align-icp", action="store_true",
-                     help="refine the initial pose by ICP of the first frame against the twin (odometry drift)")
+                     help="refine the initial pose by ICP of the first frames against the twin (odometry drift)")
     fol.add_argument("--clock-offset", type=float, default=0.0,
                      help="camera clock minus base clock, seconds (default 0)")
     fol.add_argument("--max-odom-gap", type=float, default=0.2,
@@ -286,26 +292,65 @@ def cmd_follow(args: argparse.Namespace) -> int:
                           align_icp=args.align_icp, clock_offset_s=args.clock_offset,
                           max_odom_gap_s=args.max_odom_gap)
     scene = resolve_scene(args.scene)
-    with BagReader(args.bag) as bag:
-        b = config.bridge
-        wanted = [b.depth.name, b.camera_info.name, b.odom.name, b.tf.name]
-        depth_count = bag.topics().get(b.depth.name)
-        if depth_count is None:
-            raise ValueError(f"{args.bag}: no {b.depth.name} topic to follow")
-        follower = Follower(scene, config)
-        try:
-            with PairWriter(args.out, args.format) as out, tqdm(total=depth_count.count, unit="pair",
-                                                                desc="follow") as bar:
-                for pair in follower.follow(bag.records(wanted)):
-                    out.write(pair)
-                    bar.update(1)
-        finally:
-            follower.close()
+    if args.live == (args.bag is not None):
+        raise ValueError("twin follow needs a BAG or --live (not both)")
+    b = config.bridge
+    follower = Follower(scene, config)
+    try:
+        if args.live:
+            _follow_live(args, follower)
+        else:
+            with BagReader(args.bag) as bag:
+                depth_count = bag.topics().get(b.depth.name)
+                if depth_count is None:
+                    raise ValueError(f"{args.bag}: no {b.depth.name} topic to follow")
+                wanted = [b.depth.name, b.camera_info.name, b.odom.name, b.tf.name]
+                with PairWriter(args.out, args.format) as out, tqdm(total=depth_count.count, unit="pair",
+                                                                    desc="follow") as bar:
+                    for pair in follower.follow(bag.records(wanted)):
+                        out.write(pair)
+                        bar.update(1)
+    finally:
+        follower.close()
     st = follower.stats
     print(f"follow: {st.pairs} pairs from {st.depth_frames} depth frames into {args.out}; dropped "
           f"{st.dropped_no_odometry} without odometry, {st.dropped_no_camera_info} before camera_info, "
           f"{st.bad_messages} undecodable messages")
     return 0
+
+
+def _follow_live(args: argparse.Namespace, follower) -> None:
+    """Feeds live depth, camera_info, odom and tf to the follower until --duration or Ctrl-C."""
+    import time
+
+    from tqdm import tqdm
+
+    from real.live import open_live
+    from real.pairs_io import PairWriter
+    from real.relay import bridge_streams
+
+    bridge = _bridge(args)
+
+    def samples(transport):
+        end = float("inf")  # the duration counts from the first message (discovery can take seconds)
+        while time.monotonic() < end:
+            batch = transport.receive(0.1) or []
+            if batch and end == float("inf") and args.duration:
+                end = time.monotonic() + args.duration
+            yield from batch
+
+    with open_live(args.transport, bridge.domain_id, "tracktwin_follow") as transport, \
+            PairWriter(args.out, args.format) as out, tqdm(unit="pair", desc="follow (live)") as bar:
+        for topic, ros_type in bridge_streams(bridge)[:4]:  # depth, camera_info, odom, tf
+            transport.subscribe(topic, ros_type)
+        try:
+            for pair in follower.follow(samples(transport)):
+                out.write(pair)
+                bar.update(1)
+                if args.max_pairs and out.count >= args.max_pairs:
+                    break
+        except KeyboardInterrupt:
+            pass  # the pairs so far are written; the writer closes
 
 
 def cmd_drive_policy(args: argparse.Namespace) -> int:

@@ -148,3 +148,27 @@ def test_the_camera_extrinsics_come_from_the_tf_chain_with_its_pan_and_tilt():
 
 
 STAMP_TF = 5_000_000_000
+
+
+def test_twin_follow_live_pairs_a_sim_robot_in_another_process(tmp_path):
+    from test_dds import domain
+
+    d = domain()
+    robot = subprocess.Popen([sys.executable, "-m", "twin.cli", "sim-robot", SCENE, "--domain-id", str(d),
+                              "--duration", "40", "--resolution", "160x96", "--sensor", "clean", "--encoding", "32FC1",
+                              "--depth-hz", "5"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    run = subprocess.run([sys.executable, "-m", "twin.cli", "follow", "--live", "--domain-id", str(d), "--scene", SCENE,
+                          "--duration", "30", "--max-pairs", "10", "--format", "folder",
+                          "--out", str(tmp_path / "pairs")], capture_output=True, text=True, timeout=300)
+    robot.terminate()
+    robot.wait(timeout=120)
+    assert run.returncode == 0, run.stderr
+    pairs = list(read_pairs(tmp_path / "pairs"))
+    assert len(pairs) == 10
+    assert all(depth_error(p) < 5e-4 for p in pairs)  # the live twin and its follower agree
+
+
+def test_twin_follow_needs_a_bag_or_live(tmp_path):
+    run = subprocess.run([sys.executable, "-m", "twin.cli", "follow", "--scene", SCENE, "--out", str(tmp_path / "o")],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and "needs a BAG or --live" in run.stderr
