@@ -132,7 +132,12 @@ def _plots_figure(plt, r: RecordingResult, out: Path) -> bytes:
         axes[0].plot(mid, [b["mae_m"] for b in by_range], "o-", label="MAE")
         axes[0].plot(mid, [b["bias_m"] for b in by_range], "s--", label="bias (twin - real)")
         axes[0].legend(fontsize=8)
-    axes[0].set(title="error vs range", xlabel="real depth (m)", ylabel="m")
+        axes[0].set(title="error vs range", xlabel="real depth (m)", ylabel="m")
+    elif r.unpaired_real:  # real frames only: where paired errors would be, the holes
+        sizes = r.unpaired_real["holes"]["size_histogram"]
+        axes[0].bar(list(sizes), list(sizes.values()))
+        axes[0].set(title="hole sizes (px)", ylabel="holes")
+        axes[0].tick_params(axis="x", labelrotation=45)
     for stats, name in ((r.unpaired_real, "real"), (r.unpaired_twin, "twin")):
         bins = stats.get("sigma_by_range", []) if stats else []
         if bins:
@@ -150,7 +155,15 @@ def _plots_figure(plt, r: RecordingResult, out: Path) -> bytes:
         axes[3].plot([f.rmse for f in r.static.frames], label="RMSE (m)")
         axes[3].plot([f.valid_ratio_diff for f in r.static.frames], label="valid twin - real")
         axes[3].legend(fontsize=8)
-    axes[3].set(title="metrics over time", xlabel="frame")
+        axes[3].set(title="metrics over time", xlabel="frame")
+    else:
+        temporal = r.unpaired_real.get("temporal_noise", []) if r.unpaired_real else []
+        if temporal:
+            axes[3].plot([(b["from_m"] + b["to_m"]) / 2 for b in temporal], [b["sigma_m"] for b in temporal], "o-")
+        else:
+            axes[3].text(0.5, 0.5, "no still camera between frames:\nno temporal noise", ha="center", va="center",
+                         transform=axes[3].transAxes)
+        axes[3].set(title="temporal noise", xlabel="z (m)", ylabel="sigma (m)")
     for ax in axes:
         ax.grid(alpha=0.3)
     fig.tight_layout()

@@ -257,7 +257,8 @@ def hole_statistics(frames: list[np.ndarray], edge_width: int = 2) -> dict:
     bins = [1, 4, 16, 64, 256, 1024, 4096, 1 << 30]
     return {"holes": int(sizes_arr.size), "hole_rate": float(sum(int((d <= 0).sum()) for d in frames)
                                                             / max(sum(d.size for d in frames), 1)),
-            "size_histogram": {f"{lo}-{hi - 1}": int(((sizes_arr >= lo) & (sizes_arr < hi)).sum())
+            "size_histogram": {(f"{lo}-{hi - 1}" if hi < bins[-1] else f"{lo}+"):
+                               int(((sizes_arr >= lo) & (sizes_arr < hi)).sum())
                                for lo, hi in itertools.pairwise(bins)},
             "median_size_px": float(np.median(sizes_arr)) if sizes_arr.size else 0.0,
             "hole_rate_near_edges": near_holes / max(near_total, 1),
