@@ -199,3 +199,25 @@ def test_a_write_only_bag_is_a_transport_too(tmp_path):
         t.publish(DEPTH, DepthImage.from_metres(depth_m(), STAMP, "cam"), STAMP)
         assert t.receive(0.0) is None
     assert [s.time_ns for s in BagReader(tmp_path / "bag").records()] == [STAMP]
+
+
+def test_twin_record_and_twin_replay_move_a_bag_over_the_wire(tmp_path):
+    d = domain()
+    src = tmp_path / "src"
+    with BagWriter(src) as bag:
+        for i in range(5):
+            bag.write(BridgeConfig().odom.name, Odometry.planar(STAMP + i * 10**8, 0.1 * i, 0.0, 0.0))
+    player = subprocess.Popen([sys.executable, "-m", "twin.cli", "replay", str(src), "--loop", "--rate", "5",
+                               "--domain-id", str(d)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        rec = subprocess.run([sys.executable, "-m", "twin.cli", "record", str(tmp_path / "copy"), "--domain-id",
+                              str(d), "--max-messages", "12", "--duration", "120"], capture_output=True, text=True,
+                             timeout=300)
+    finally:
+        player.terminate()
+        player.wait(timeout=60)
+    assert rec.returncode == 0, rec.stderr
+    assert "recorded 12 messages" in rec.stdout
+    originals = {s.data for s in BagReader(src).records()}
+    copied = [s for s in BagReader(tmp_path / "copy").records()]
+    assert len(copied) == 12 and all(s.data in originals for s in copied)  # byte-exact, looped
