@@ -61,6 +61,17 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--out", type=Path, default=Path("out/eval"), help="output folder (default out/eval)")
     e.set_defaults(func=cmd_eval)
 
+    sw = sub.add_parser(
+        "sweep", help="a grid of training runs (algorithms x scenes x seeds) on Ray, then the report",
+        description="CONFIG is YAML with algos, scenes, seeds, steps, out, and optional train (TrainConfig "
+                    "fields), agent (AgentConfig overrides) and cpus_per_trial. Each trial writes a run folder "
+                    "OUT/<algo>_<scenes>_s<seed>; finished trials are skipped and interrupted ones resumed when "
+                    "the sweep runs again; then `twin report` covers them all (OUT/report/report.html).")
+    sw.add_argument("config", type=Path, help="sweep YAML")
+    sw.add_argument("--ray-address", default="local",
+                    help="'local' (a Ray on this machine, default), 'auto', or 'ray://host:10001'")
+    sw.set_defaults(func=cmd_sweep)
+
     r = sub.add_parser(
         "report", help="the paper's figures and tables for a set of training runs",
         description="Reward panels (per episode, EMA 0.99, 10-episode average and variance), boxplots per "
@@ -117,5 +128,13 @@ def cmd_report(args: argparse.Namespace) -> int:
     from policy.report import report
 
     page = report(args.runs, args.out)
+    print(f"report: {page}")
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from policy.sweep import load_sweep, run_sweep
+
+    page = run_sweep(load_sweep(args.config), args.ray_address)
     print(f"report: {page}")
     return 0

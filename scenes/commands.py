@@ -41,6 +41,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     gen.add_argument("--count", type=int, default=10, help="how many scenes (default 10)")
     gen.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     gen.add_argument("--out", type=Path, required=True, help="output folder")
+    gen.add_argument("--ray-address", default="", metavar="ADDRESS",
+                     help="shard over Ray: 'auto', 'ray://host:10001', or 'local' (same files as without)")
     gen.add_argument("--mesh", action="append", default=[], metavar="FILE",
                      help="a user mesh (OBJ, PLY, STL, GLB) the families may place; repeat for more")
     gen.set_defaults(func=cmd_generate)
@@ -84,11 +86,15 @@ def cmd_generate(args: argparse.Namespace) -> int:
     config = GeneratorConfig(meshes=tuple(args.mesh))
     config.check()
     args.out.mkdir(parents=True, exist_ok=True)
-    specs = []
-    for i in tqdm(range(args.count), desc=f"generate {args.family}", unit="scene"):
-        spec = generate_one(args.family, args.seed, i, config)
+    if args.ray_address:
+        from scenes.ray_generate import generate_sharded
+
+        specs = generate_sharded(args.family, args.seed, args.count, config, args.ray_address)
+    else:
+        specs = [generate_one(args.family, args.seed, i, config)
+                 for i in tqdm(range(args.count), desc=f"generate {args.family}", unit="scene")]
+    for spec in specs:
         save_spec(spec, args.out / f"{spec.name}.yaml")
-        specs.append(spec)
     sheet = args.out / "contact_sheet.png"
     write_rgb_png(sheet, contact_sheet(specs))
     print(f"wrote {len(specs)} scenes to {args.out} and {sheet}")

@@ -55,7 +55,7 @@ install_python_packages() {
     # The CPU wheel; a plain `torch` would pull a multi-GB CUDA build.
     "$py" -m pip install -q "torch==2.13.0" || "$py" -m pip install -q torch --index-url https://download.pytorch.org/whl/cpu
   fi
-  "$py" -m pip install -q -e ".[dev]"
+  "$py" -m pip install -q -e ".[dev,ray]"
   # sapien pulls opencv-python (GUI build) which shadows the headless one: keep only headless.
   if "$py" -m pip show -q opencv-python >/dev/null 2>&1; then
     "$py" -m pip uninstall -q -y opencv-python
