@@ -29,6 +29,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="calibrated sensor profile from `twin calibrate` (replaces --sensor; centres its ranges)")
     p.add_argument("--envs", type=int, default=1,
                    help="parallel twins, each in its own process when more than one (default 1)")
+    p.add_argument("--actors", type=int, default=0,
+                   help="Ray actors collecting experience, Ape-X style (default 0: local envs); needs tracktwin[ray]")
+    p.add_argument("--ray-address", default="local", help="with --actors: 'local', 'auto' or 'ray://host:10001'")
     p.add_argument("--learning-starts", type=int, default=1000, help="steps before learning (default 1000)")
     p.add_argument("--train-every", type=int, default=1, help="env steps per learning step (default 1)")
     p.add_argument("--tau", type=float, default=None,
@@ -90,6 +93,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     else:
         if args.init_from and not Path(args.init_from).is_file():
             raise FileNotFoundError(f"{args.init_from}: --init-from checkpoint not found")
+        if args.actors < 0:
+            raise ValueError(f"--actors must be >= 0, got {args.actors}")
         for name in ("envs", "train_every"):
             if getattr(args, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
@@ -98,7 +103,8 @@ def cmd_train(args: argparse.Namespace) -> int:
                              steps=args.steps or (0 if args.episodes else 10_000), seed=args.seed,
                              init_from=args.init_from, sensor=args.sensor, randomize=args.randomize,
                              sensor_profile=args.sensor_profile, learning_starts=args.learning_starts,
-                             train_every=args.train_every, envs=args.envs,
+                             train_every=args.train_every, envs=args.envs, actors=args.actors,
+                             ray_address=args.ray_address,
                              replay_capacity=args.replay_capacity, max_steps=args.max_steps,
                              agent_overrides=overrides)
         ckpt = train(config, args.out)

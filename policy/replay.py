@@ -92,7 +92,8 @@ class FrameReplay:
 
     def _write(self, frame_m: np.ndarray) -> int:
         k = self.total % self.capacity
-        self._frame[k] = self.to_mm(frame_m)
+        # uint16 frames are millimetres already (sent compact by the Ray actors); floats are metres.
+        self._frame[k] = frame_m if frame_m.dtype == np.uint16 else self.to_mm(frame_m)
         self._has_next[k] = False
         self._episode_start[k] = self._current_start
         self.total += 1

@@ -76,6 +76,14 @@ class TrainConfig:
     """Write a checkpoint every this many episodes (and at the end)."""
     envs: int = 1
     """Parallel twins; more than one run in their own processes."""
+    actors: int = 0
+    """Ray actors collecting experience for this learner (Ape-X style; 0 = local envs only)."""
+    ray_address: str = "local"
+    """Where Ray runs: 'local', 'auto' or 'ray://host:10001' (with actors > 0)."""
+    weights_every: int = 50
+    """Learner updates between weight broadcasts to the actors."""
+    collect_chunk: int = 50
+    """Env steps an actor collects per call; a dead actor loses at most this many."""
     sensor: str = "clean"
     """Depth sensor model for training."""
     randomize: bool = False
@@ -155,11 +163,9 @@ class Trainer:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.scenes = load_scenes(config.scenes, config.seed, config.family_count)
         self.env_config = env_config(config.max_steps, config.sensor, config.randomize, config.sensor_profile)
-        self.envs = make_vector_env(self.scenes, self.env_config, config.envs)
-        space = self.envs.single_observation_space
-        self.agent = Agent(config.agent, int(self.envs.single_action_space.n), seed=config.seed,
-                           frames=space.shape[0], image_hw=space.shape[1:])
-        self.replay = ParallelReplay(config.replay_capacity, config.envs, space.shape[1:], space.shape[0])
+        obs_shape, n_actions, lanes = self._open_envs()
+        self.agent = Agent(config.agent, n_actions, seed=config.seed, frames=obs_shape[0], image_hw=obs_shape[1:])
+        self.replay = ParallelReplay(config.replay_capacity, lanes, obs_shape[1:], obs_shape[0])
         self.rng = np.random.default_rng([config.seed, 1])
         self.episode = 0
         self.env_steps = 0
@@ -168,6 +174,18 @@ class Trainer:
             state = torch.load(config.init_from, map_location=self.agent.device, weights_only=False)
             self.agent.online.load_state_dict(state["agent"]["online"])
             self.agent.target.load_state_dict(state["agent"]["online"])
+
+    def _open_envs(self) -> tuple[tuple[int, ...], int, int]:
+        """Starts the experience source; returns (observation shape, actions, replay lanes)."""
+        self.envs = make_vector_env(self.scenes, self.env_config, self.config.envs)
+        return self.envs.single_observation_space.shape, int(self.envs.single_action_space.n), self.config.envs
+
+    def _close_envs(self) -> None:
+        self.envs.close()
+
+    def progress_fields(self) -> dict:
+        """Extra live figures for the progress bar."""
+        return {}
 
     # --- state ------------------------------------------------------------------------------------
     def state(self) -> dict:
@@ -260,19 +278,29 @@ class Trainer:
                     bar.update(1 if self.config.episodes else self.env_steps - shown)
                     shown = self.env_steps
                     bar.set_postfix(ep=self.episode, reward=f"{np.mean([r['reward'] for r in recent]):.1f}",
-                                    success=f"{np.mean([r['success'] for r in recent]):.0%}", sps=f"{sps:.0f}")
+                                    success=f"{np.mean([r['success'] for r in recent]):.0%}", sps=f"{sps:.0f}",
+                                    **self.progress_fields())
                     if self.episode % self.config.checkpoint_every == 0:
                         save_checkpoint(ckpt, self.state())
             save_checkpoint(ckpt, self.state())
         finally:
             writer.close()
             bar.close()
-            self.envs.close()
+            self._close_envs()
         return ckpt
 
 
+def trainer_for(config: TrainConfig, run_dir: Path, progress: bool = True) -> Trainer:
+    """The local trainer, or the Ray one when the config asks for actors."""
+    if config.actors > 0:
+        from policy.distributed import DistributedTrainer
+
+        return DistributedTrainer(config, run_dir, progress)
+    return Trainer(config, run_dir, progress)
+
+
 def train(config: TrainConfig, run_dir: Path, progress: bool = True) -> Path:
-    return Trainer(config, run_dir, progress).train()
+    return trainer_for(config, run_dir, progress).train()
 
 
 def resume(run_dir: Path, progress: bool = True, **budget) -> Path:
@@ -285,7 +313,7 @@ def resume(run_dir: Path, progress: bool = True, **budget) -> Path:
     config = config_from_dict(state["config"])
     if budget:
         config = dataclasses.replace(config, **budget)
-    trainer = Trainer(config, run_dir, progress)
+    trainer = trainer_for(config, run_dir, progress)
     trainer.restore(state)
     # Episodes completed after the checkpoint stay in the log; numbering and step counts go on from the
     # last logged one, so nothing is lost or counted twice.

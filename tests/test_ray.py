@@ -63,3 +63,41 @@ def test_a_bad_sweep_file_names_the_field(tmp_path):
     cfg.write_text("algos: [dqn]\ntrain: {no_such: 1}\n")
     with pytest.raises(SweepConfigError, match=r"s\.yaml: train\.no_such: not a TrainConfig field"):
         load_sweep(cfg)
+
+
+SMALL = dict(scenes="arena", family_count=4, learning_starts=40, replay_capacity=1000, checkpoint_every=2,
+             max_steps=30, collect_chunk=20, weights_every=10)
+
+
+def test_two_actors_and_a_learner_train_a_few_hundred_steps(tmp_path):
+    import json
+
+    from policy.train import make_config, train
+
+    ckpt = train(make_config(algo="d3qn", steps=240, actors=2, **SMALL), tmp_path, progress=False)
+    stats = json.loads((tmp_path / "actors.json").read_text())
+    assert ckpt.exists() and sum(stats["env_steps_per_actor"]) >= 240
+    assert all(s > 0 for s in stats["env_steps_per_actor"]) and stats["learner_updates"] >= 150
+    assert stats["lost_transitions"] == 0 and (tmp_path / "episodes.csv").read_text().count("\n") > 5
+
+
+def test_a_killed_actor_is_restarted_and_its_lost_transitions_reported(tmp_path):
+    import json
+
+    from policy.distributed import DistributedTrainer
+    from policy.train import make_config
+
+    class KillOnce(DistributedTrainer):
+        def episodes(self):
+            killed = False
+            for row in super().episodes():
+                if not killed:
+                    ray.kill(self.actors[0], no_restart=False)  # as if its node went down
+                    killed = True
+                yield row
+
+    trainer = KillOnce(make_config(algo="lnd3qn", steps=200, actors=2, **SMALL), tmp_path, progress=False)
+    trainer.train()
+    stats = json.loads((tmp_path / "actors.json").read_text())
+    assert stats["actor_restarts"] >= 1 and stats["lost_transitions"] >= 20
+    assert trainer.env_steps >= 200 and stats["env_steps_per_actor"][0] > 0
