@@ -104,8 +104,10 @@ class DistributedTrainer(Trainer):
         obs_shape, n_actions = ray.get(self.actors[0].spaces.remote())
         self.lost_transitions = 0
         self.restarts = 0
-        self.actor_steps = [0] * c.actors
+        self.actor_steps = [0] * c.actors  # after each actor's first chunk
         self.actor_seconds = [1e-9] * c.actors
+        self.actor_chunks = [0] * c.actors
+        self.ingest_marks: list[tuple[float, int]] = []  # (time, env steps) as chunks arrive
         self.updates_per_s = 0.0
         return obs_shape, n_actions, c.actors
 
@@ -169,8 +171,11 @@ class DistributedTrainer(Trainer):
                     else:
                         lane.add(ev[1], ev[2], ev[3], ev[4])
                         self.env_steps += 1
-                self.actor_steps[i] += out["steps"]
-                self.actor_seconds[i] += out["seconds"]
+                if self.actor_chunks[i]:  # the first chunk includes the twin's first render: warm-up, not rate
+                    self.actor_steps[i] += out["steps"]
+                    self.actor_seconds[i] += out["seconds"]
+                self.actor_chunks[i] += 1
+                self.ingest_marks.append((time.perf_counter(), self.env_steps))
                 inflight[self.actors[i].collect.remote(c.collect_chunk)] = i
                 for row in out["episodes"]:
                     self.episode += 1
@@ -197,8 +202,11 @@ class DistributedTrainer(Trainer):
     def write_distributed_stats(self) -> None:
         from policy.train import write_json_atomic
 
+        marks = self.ingest_marks[len(self.actors):]  # past every actor's warm-up chunk
+        total = (marks[-1][1] - marks[0][1]) / max(marks[-1][0] - marks[0][0], 1e-9) if len(marks) > 1 else 0.0
         write_json_atomic(self.run_dir / "actors.json", {
             "actors": self.config.actors, "env_steps_per_actor": self.actor_steps,
+            "env_steps_per_s_total": total,
             "env_steps_per_s_per_actor": [s / t for s, t in zip(self.actor_steps, self.actor_seconds, strict=True)],
             "learner_updates": len(self.losses), "learner_updates_per_s": self.updates_per_s,
             "actor_restarts": self.restarts, "lost_transitions": self.lost_transitions,
