@@ -206,7 +206,7 @@ class DistributedTrainer(Trainer):
         total = (marks[-1][1] - marks[0][1]) / max(marks[-1][0] - marks[0][0], 1e-9) if len(marks) > 1 else 0.0
         write_json_atomic(self.run_dir / "actors.json", {
             "actors": self.config.actors, "env_steps_per_actor": self.actor_steps,
-            "env_steps_per_s_total": total,
+            "env_steps_per_s_total": total, "chunks_per_actor": self.actor_chunks,
             "env_steps_per_s_per_actor": [s / t for s, t in zip(self.actor_steps, self.actor_seconds, strict=True)],
             "learner_updates": len(self.losses), "learner_updates_per_s": self.updates_per_s,
             "actor_restarts": self.restarts, "lost_transitions": self.lost_transitions,

@@ -72,11 +72,13 @@ SMALL = dict(scenes="arena", family_count=4, learning_starts=40, replay_capacity
 def test_two_actors_and_a_learner_train_a_few_hundred_steps(tmp_path):
     import json
 
+    import torch
+
     from policy.train import make_config, train
 
     ckpt = train(make_config(algo="d3qn", steps=240, actors=2, **SMALL), tmp_path, progress=False)
     stats = json.loads((tmp_path / "actors.json").read_text())
-    assert ckpt.exists() and sum(stats["env_steps_per_actor"]) >= 240
+    assert torch.load(ckpt, weights_only=False)["env_steps"] >= 240
     assert all(s > 0 for s in stats["env_steps_per_actor"]) and stats["learner_updates"] >= 150
     assert stats["lost_transitions"] == 0 and (tmp_path / "episodes.csv").read_text().count("\n") > 5
 
@@ -96,8 +98,9 @@ def test_a_killed_actor_is_restarted_and_its_lost_transitions_reported(tmp_path)
                     killed = True
                 yield row
 
-    trainer = KillOnce(make_config(algo="lnd3qn", steps=200, actors=2, **SMALL), tmp_path, progress=False)
+    trainer = KillOnce(make_config(algo="lnd3qn", steps=600, actors=2, **SMALL), tmp_path, progress=False)
     trainer.train()
     stats = json.loads((tmp_path / "actors.json").read_text())
     assert stats["actor_restarts"] >= 1 and stats["lost_transitions"] >= 20
-    assert trainer.env_steps >= 200 and stats["env_steps_per_actor"][0] > 0
+    assert trainer.env_steps >= 600
+    assert stats["chunks_per_actor"][0] >= 2  # the restarted actor delivered again
