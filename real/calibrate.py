@@ -133,31 +133,17 @@ def fit_realsense(real: list[np.ndarray], k: Intrinsics, clean: list[np.ndarray]
 def load_input(path: Path) -> tuple[list[np.ndarray], list[np.ndarray] | None, Intrinsics]:
     """(real frames, the twin's clean frames or None, intrinsics) of a recording: `twin follow` pairs, a
     bag with depth and camera_info, or a TUM folder."""
-    from real.bag import BagReader
     from real.config import BridgeConfig
     from real.gap_report import GapInputError, load_recording
-    from real.messages import CameraInfo
-    from real.tum import read_tum
 
-    kind, content = load_recording(path)
-    if kind == "pairs":
-        if not content:
-            raise GapInputError(f"{path}: an empty recording (no pairs)")
-        return [p.real for p in content], [p.twin for p in content], content[0].intrinsics
+    kind, content, intrinsics = load_recording(path)
     if not content:
-        raise GapInputError(f"{path}: an empty recording (no depth frames)")
-    from real.bag_salvage import data_files
-
-    path = Path(path)
-    if not (path / "metadata.yaml").exists() and not data_files(path):  # a TUM folder
-        frames = read_tum(path)
-        return [f.depth for f in frames], None, frames[0].intrinsics
-    info = BridgeConfig().camera_info.name
-    with BagReader(path) as bag:
-        infos = [m for _, m in bag.messages([info]) if isinstance(m, CameraInfo)]
-    if not infos:
-        raise GapInputError(f"{path}: no {info} in the bag: the intrinsics are missing")
-    return content, None, infos[0].intrinsics()
+        raise GapInputError(f"{path}: an empty recording (no {'pairs' if kind == 'pairs' else 'depth frames'})")
+    if kind == "pairs":
+        return [p.real for p in content], [p.twin for p in content], intrinsics
+    if intrinsics is None:
+        raise GapInputError(f"{path}: no {BridgeConfig().camera_info.name} in the bag: the intrinsics are missing")
+    return content, None, intrinsics
 
 
 def write_report(out: Path, real: list[np.ndarray], clean: list[np.ndarray] | None, k: Intrinsics,

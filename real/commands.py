@@ -424,7 +424,7 @@ def cmd_gap(args: argparse.Namespace) -> int:
         path = Path(path)
         label = label or path.name
         dynamic = label in args.dynamic or any(w in label.lower() for w in ("dynamic", "person"))
-        kind, content = load_recording(path)
+        kind, content, _ = load_recording(path)
         if kind == "pairs":
             results.append(assess_pairs(label, content, "dynamic" if dynamic else "static", str(path), agent))
         else:

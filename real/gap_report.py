@@ -21,6 +21,7 @@ import numpy as np
 
 from real.follow import Pair
 from real.gap_metrics import GapAccumulator, fit_quadratic_noise, unpaired_statistics, wasserstein
+from twin.camera import Intrinsics
 
 Scenario = Literal["static", "dynamic"]
 
@@ -192,26 +193,47 @@ def parse_fail_above(items: list[str]) -> dict[str, tuple[str, float]]:
     return out
 
 
-def load_recording(path: Path):
-    """('pairs', [Pair]) for a `twin follow` output, ('frames', [depth]) for a real bag or TUM folder."""
+def recording_kind(path: Path) -> str:
+    """'pairs' (a `twin follow` output, folder or bag), 'bag' (a real recording) or 'tum' (a TUM folder)."""
     from real.bag import BagReader
-    from real.config import BridgeConfig
-    from real.pairs_io import TWIN_DEPTH, read_pairs
-    from real.tum import read_tum
+    from real.bag_salvage import data_files
+    from real.pairs_io import TWIN_DEPTH
 
     path = Path(path)
     if not path.exists():
         raise GapInputError(f"{path}: no such recording")
     if (path / "pairs.csv").exists():
-        return "pairs", list(read_pairs(path))
-    if (path / "metadata.yaml").exists() or list(path.glob("*.mcap")) or list(path.glob("*.db3")):
+        return "pairs"
+    if (path / "metadata.yaml").exists() or data_files(path):
         with BagReader(path) as bag:
-            topics = bag.topics()
-        if TWIN_DEPTH.name in topics:
-            return "pairs", list(read_pairs(path))
-        depth = BridgeConfig().depth.name
-        if depth not in topics:
+            return "pairs" if TWIN_DEPTH.name in bag.topics() else "bag"
+    return "tum"
+
+
+def load_recording(path: Path) -> tuple[str, list, Intrinsics | None]:
+    """('pairs', [Pair], intrinsics) for a `twin follow` output; ('frames', [depth], intrinsics) for a real
+    bag (intrinsics from its camera_info, None without one) or a TUM folder. Each file is read once."""
+    from real.bag import BagReader
+    from real.config import BridgeConfig
+    from real.messages import CameraInfo
+    from real.pairs_io import read_pairs
+    from real.tum import read_tum
+
+    kind = recording_kind(path)
+    if kind == "pairs":
+        pairs = list(read_pairs(path))
+        return "pairs", pairs, pairs[0].intrinsics if pairs else None
+    if kind == "tum":
+        tum = read_tum(path)
+        return "frames", [f.depth for f in tum], tum[0].intrinsics
+    depth, info = BridgeConfig().depth.name, BridgeConfig().camera_info.name
+    frames, intrinsics = [], None
+    with BagReader(path) as bag:
+        if depth not in bag.topics():
             raise GapInputError(f"{path}: neither (real, twin) pairs nor {depth} to assess")
-        with BagReader(path) as bag:
-            return "frames", [m.metres() for _, m in bag.messages([depth])]
-    return "frames", [f.depth for f in read_tum(path)]
+        for _, msg in bag.messages([depth, info]):
+            if isinstance(msg, CameraInfo):
+                intrinsics = intrinsics or msg.intrinsics()
+            else:
+                frames.append(msg.metres())
+    return "frames", frames, intrinsics

@@ -131,12 +131,15 @@ def scene_from_frames(frames: list[tuple[np.ndarray, Intrinsics, np.ndarray]], o
 
 def posed_frames(src: Path) -> list[tuple[np.ndarray, Intrinsics, np.ndarray]]:
     """(depth, intrinsics, camera pose) of a TUM folder with groundtruth.txt or of twin-follow pairs."""
-    from real.gap_report import GapInputError, load_recording
+    from real.gap_report import GapInputError, recording_kind
+    from real.pairs_io import read_pairs
     from real.tum import read_tum
 
-    kind, content = load_recording(src)
+    kind = recording_kind(src)
     if kind == "pairs":
-        return [(p.real, p.intrinsics, p.camera_pose) for p in content]
+        return [(p.real, p.intrinsics, p.camera_pose) for p in read_pairs(src)]
+    if kind == "bag":
+        raise GapInputError(f"{src}: no posed frames: a bag has no camera poses; run `twin follow` on it first")
     frames = [f for f in read_tum(src) if f.pose is not None]
     if not frames:
         raise GapInputError(f"{src}: no posed frames (a TUM folder needs groundtruth.txt; a bag needs `twin follow` "

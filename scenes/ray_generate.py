@@ -21,8 +21,7 @@ def generate_sharded(family: str, seed: int, count: int, config: GeneratorConfig
     def shard(indices: list[int]) -> list[SceneSpec]:
         return [generate_one(family, seed, i, config) for i in indices]
 
-    parts = [list(range(count))[k::shards] for k in range(shards)]
-    results = ray.get([shard.remote(p) for p in parts if p])
-    by_index = {i: spec for p, specs in zip([p for p in parts if p], results, strict=True)
-                for i, spec in zip(p, specs, strict=True)}
+    parts = [p for p in (list(range(count))[k::shards] for k in range(shards)) if p]
+    results = ray.get([shard.remote(p) for p in parts])
+    by_index = {i: spec for p, specs in zip(parts, results, strict=True) for i, spec in zip(p, specs, strict=True)}
     return [by_index[i] for i in range(count)]
