@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from twin.recording import depth_to_mm
+
 
 class ReplayMemoryError(MemoryError):
     """The requested capacity does not fit in the available RAM."""
@@ -88,7 +90,7 @@ class FrameReplay:
 
     @staticmethod
     def to_mm(frame_m: np.ndarray) -> np.ndarray:
-        return np.clip(np.round(np.asarray(frame_m) * 1000.0), 0, 65535).astype(np.uint16)
+        return depth_to_mm(np.asarray(frame_m))
 
     def _write(self, frame_m: np.ndarray) -> int:
         k = self.total % self.capacity

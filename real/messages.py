@@ -16,6 +16,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from real.frames import quaternion_yaw, yaw_quaternion
 from twin.camera import Intrinsics
+from twin.recording import depth_to_mm
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 _T = TYPESTORE.types
@@ -98,7 +99,7 @@ class DepthImage:
         """The twin's float metres (0 invalid) as 16UC1 mm (rounded, clipped) or 32FC1 m (0 -> NaN)."""
         depth_m = np.asarray(depth_m, np.float32)
         if encoding == "16UC1":
-            data = np.clip(np.round(depth_m * 1000.0), 0, 65535).astype(np.uint16)
+            data = depth_to_mm(depth_m)
         elif encoding == "32FC1":
             data = np.where(depth_m > 0, depth_m, np.float32(np.nan)).astype(np.float32)
         else:
