@@ -24,6 +24,29 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         scan.add_argument("--voxel", type=float, default=0.02, help="TSDF voxel size in m (default 0.02)")
         scan.set_defaults(func=cmd_from_scan)
 
+    ros = sub.add_parser("ros", help="the live ROS 2 graph: why nothing arrives (twin ros doctor)",
+                         description="Look at the live ROS 2 graph the way DDS discovery reports it.")
+    ros_sub = ros.add_subparsers(dest="ros_command", required=True, metavar="ROS_COMMAND")
+    doc = ros_sub.add_parser(
+        "doctor", help="participants, topics, types and QoS on the domain, and the usual faults",
+        description="Listens to DDS discovery on the domain for --wait seconds and lists every participant "
+                    "(with its ROS nodes), every ROS topic with its type names, publishers and subscribers and "
+                    "their QoS. Then it flags the usual reasons why nothing arrives: a type-name mismatch, a "
+                    "reliable subscriber on a best-effort publisher, a transient-local subscriber on a volatile "
+                    "publisher, a subscriber with no publisher, the bridge's topics (or --topic) without a "
+                    "publisher, the topics on another domain (--scan), and UDP receive buffers too small for "
+                    "large images. Exit 1 if an error is found, else 0.")
+    doc.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's, or 0)")
+    doc.add_argument("--wait", type=_positive_float, default=4.0,
+                     help="seconds to listen (default 4: Fast DDS sends node names after its first heartbeat)")
+    doc.add_argument("--topic", action="append", default=None, metavar="NAME",
+                     help="a topic that should have a publisher (repeatable; default: the bridge's depth, "
+                          "camera_info, odom and cmd_vel)")
+    doc.add_argument("--scan", default="0-20", metavar="A-B",
+                     help="other domains to look at for a wrong ROS_DOMAIN_ID (default 0-20; 'none' to skip)")
+    doc.add_argument("--json", action="store_true", help="print JSON instead of text")
+    doc.set_defaults(func=cmd_ros_doctor)
+
     bag = sub.add_parser("bag", help="inspect rosbag2 bags (MCAP or sqlite3)",
                          description="Work with rosbag2 bags as `ros2 bag record` writes them, without ROS.")
     bag_sub = bag.add_subparsers(dest="bag_command", required=True, metavar="BAG_COMMAND")
@@ -54,8 +77,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "always closed properly.")
     rec.add_argument("out", type=Path, help="new bag folder")
     _live_options(rec)
-    rec.add_argument("--duration", type=float, default=0.0, help="seconds to record (default: until Ctrl-C)")
+    rec.add_argument("--duration", type=_nonnegative_float, default=0.0, help="seconds to record (default: until Ctrl-C)")
     rec.add_argument("--max-messages", type=int, default=0, help="stop after N messages (default: no limit)")
+    rec.add_argument("--idle-timeout", type=_nonnegative_float, default=5.0,
+                     help="stop when nothing arrived for this many seconds after the first message, e.g. a "
+                          "publisher that died (default 5; 0 = never). Recording also stops when every "
+                          "publisher it records has left")
     rec.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage (default mcap)")
     rec.set_defaults(func=cmd_record)
 
@@ -78,13 +105,13 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     sim.add_argument("scene", help="built-in scene name or SceneSpec YAML")
     _live_options(sim)
     sim.add_argument("--bag", type=Path, default=None, help="write the streams into this new bag instead")
-    sim.add_argument("--duration", type=float, default=0.0, help="simulated seconds (default: until Ctrl-C)")
+    sim.add_argument("--duration", type=_nonnegative_float, default=0.0, help="simulated seconds (default: until Ctrl-C)")
     sim.add_argument("--sensor", default="realsense", help="clean, realsense, kinect or stereo (default realsense)")
     sim.add_argument("--resolution", default="848x480", help="depth WIDTHxHEIGHT (default 848x480)")
-    sim.add_argument("--depth-hz", type=float, default=30.0, help="depth rate (default 30)")
-    sim.add_argument("--odom-hz", type=float, default=50.0, help="odom and tf rate (default 50)")
+    sim.add_argument("--depth-hz", type=_positive_float, default=30.0, help="depth rate (default 30)")
+    sim.add_argument("--odom-hz", type=_positive_float, default=50.0, help="odom and tf rate (default 50)")
     sim.add_argument("--encoding", choices=("16UC1", "32FC1"), default="16UC1", help="depth encoding")
-    sim.add_argument("--command-timeout", type=float, default=0.5, help="watchdog timeout in s (default 0.5)")
+    sim.add_argument("--command-timeout", type=_positive_float, default=0.5, help="watchdog timeout in s (default 0.5)")
     sim.add_argument("--cmd-vel-stamped", action="store_true", help="expect TwistStamped on /cmd_vel")
     sim.add_argument("--no-realtime", action="store_true", help="run as fast as possible (stamps in sim time)")
     sim.set_defaults(func=cmd_sim_robot)
@@ -98,7 +125,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "--live follows the robot's live topics instead.")
     fol.add_argument("bag", type=Path, nargs="?", default=None, help="the real recording (bag folder)")
     fol.add_argument("--live", action="store_true", help="follow live topics instead of a bag (see --transport)")
-    fol.add_argument("--duration", type=float, default=0.0,
+    fol.add_argument("--duration", type=_nonnegative_float, default=0.0,
                      help="with --live: seconds from the first message (default: until Ctrl-C)")
     fol.add_argument("--max-pairs", type=int, default=0, help="with --live: stop after N pairs (default: no limit)")
     _live_options(fol)
@@ -154,8 +181,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     pol.add_argument("checkpoint", type=Path, help="checkpoint.pt from `twin train`")
     _live_options(pol)
     pol.add_argument("--sim", default=None, metavar="SCENE", help="drive the twin of SCENE instead of a robot")
-    pol.add_argument("--duration", type=float, default=0.0, help="seconds to drive (default: until Ctrl-C)")
-    pol.add_argument("--depth-timeout", type=float, default=0.5, help="stale-depth watchdog in s (default 0.5)")
+    pol.add_argument("--duration", type=_nonnegative_float, default=0.0, help="seconds to drive (default: until Ctrl-C)")
+    pol.add_argument("--depth-timeout", type=_positive_float, default=0.5, help="stale-depth watchdog in s (default 0.5)")
     pol.add_argument("--log", type=Path, default=Path("out/drive_policy/decisions.jsonl"),
                      help="decision log, JSON lines (default out/drive_policy/decisions.jsonl)")
     pol.add_argument("--cmd-vel-stamped", action="store_true", help="publish TwistStamped on /cmd_vel")
@@ -166,6 +193,75 @@ def _live_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--transport", choices=("dds", "rclpy"), default="dds",
                    help="dds: pure DDS, no ROS needed (default); rclpy: inside a sourced ROS 2 installation")
     p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's, or 0)")
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+
+
+def _positive_float(text: str) -> float:
+    value = _number(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def _nonnegative_float(text: str) -> float:
+    value = _number(text)
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
+def parse_domains(text: str) -> list[int]:
+    """'0-20' or '0,5,7' or 'none' -> domain ids."""
+    if text.strip().lower() in ("", "none"):
+        return []
+    out: list[int] = []
+    try:
+        for part in text.split(","):
+            a, _, b = part.partition("-")
+            out += list(range(int(a), int(b or a) + 1))
+    except ValueError:
+        raise ValueError(f"--scan must look like 0-20 or 0,5,7 (or none), got {text!r}") from None
+    if any(not 0 <= d <= 232 for d in out):
+        raise ValueError(f"--scan: DDS domain ids for ROS 2 lie in 0-232, got {text!r}")
+    return out
+
+
+def cmd_ros_doctor(args: argparse.Namespace) -> int:
+    import json
+
+    from real.discovery import diagnose, discover, format_graph, scan_domains
+
+    config = _bridge(args)
+    wanted = args.topic or [config.depth.name, config.camera_info.name, config.odom.name, config.cmd_vel.name]
+    others = parse_domains(args.scan)
+    print(f"listening on domain {config.domain_id} for {args.wait:g} s"
+          + (f" (and on domains {args.scan} for a wrong ROS_DOMAIN_ID)" if others else "") + " ...", flush=True)
+    graphs = scan_domains([config.domain_id, *others], args.wait) if others else {config.domain_id: discover(
+        config.domain_id, args.wait)}
+    graph = graphs[config.domain_id]
+    findings = diagnose(graph, wanted, graphs)
+    if args.json:
+        topics = {t: [{"kind": e.kind, "type": e.type_name, "ros_type": e.ros_type, "owner": graph.owner(e),
+                       "reliability": e.reliability, "durability": e.durability, "depth": e.depth}
+                      for e in eps] for t, eps in graph.ros_topics().items()}
+        print(json.dumps({"domain_id": config.domain_id,
+                          "participants": [{"guid": p.key, "nodes": p.nodes, "process": p.process}
+                                           for p in graph.remote()],
+                          "topics": topics,
+                          "other_domains": {d: len(g.remote()) for d, g in graphs.items() if d != config.domain_id},
+                          "findings": [f.__dict__ for f in findings]}, indent=2))
+    else:
+        print(format_graph(graph))
+        print(f"{len(findings)} finding(s)" + (":" if findings else ": nothing wrong seen"))
+        for f in findings:
+            print(f"  {f}")
+    return 1 if any(f.level == "error" for f in findings) else 0
 
 
 def _bridge(args: argparse.Namespace):
@@ -193,8 +289,8 @@ def cmd_record(args: argparse.Namespace) -> int:
     config = _bridge(args)
     with open_live(args.transport, config.domain_id, "tracktwin_record") as transport:
         stats = record(transport, args.out, bridge_streams(config), args.duration, args.max_messages, args.storage,
-                       config=config)
-    print(f"recorded {stats.messages} messages in {stats.seconds:.1f} s into {args.out}")
+                       config=config, idle_timeout_s=args.idle_timeout)
+    print(f"record: {stats.ended or 'stopped'}; closed {args.out} with {stats.contents()} in {stats.seconds:.1f} s")
     return 0
 
 
@@ -242,9 +338,7 @@ def cmd_sim_robot(args: argparse.Namespace) -> int:
             stats = robot.run(args.duration)
         finally:
             robot.close()
-    print(f"sim-robot: {stats.sim_s:.1f} s simulated in {stats.wall_s:.1f} s, {stats.depth_frames} depth frames, "
-          f"{stats.commands} commands, {stats.watchdog_stops} watchdog stops, {stats.collisions} collisions, "
-          f"{stats.distance_m:.2f} m driven, {stats.clock_slips} clock slips")
+    print(f"sim-robot: {stats.summary(config.depth_hz)}")
     return 0
 
 

@@ -10,10 +10,13 @@ of `sequence<uint8>`, ~15 ms per 640x480 image, for a copy (DESIGN.md).
 
 from __future__ import annotations
 
+import logging
+import time
 from functools import cache
 from typing import Any
 
-from cyclonedds.core import Policy, Qos, WaitSet
+import numpy as np
+from cyclonedds.core import Listener, Policy, Qos, WaitSet
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct, make_idl_struct
 from cyclonedds.idl import annotations as idl_annotations
@@ -25,8 +28,23 @@ from cyclonedds.util import duration
 from rosbags.typesys.store import Nodetype
 
 from real.config import QosProfile, Topic
+from real.discovery import (
+    DISCOVERY_INFO_QOS,
+    DISCOVERY_INFO_TOPIC,
+    DISCOVERY_INFO_TYPE,
+    QOS_POLICY_NAMES,
+    GraphWatcher,
+    topic_findings,
+)
 from real.messages import TYPESTORE
-from real.transport import Sample, Transport
+from real.transport import Sample, TopicInfo, Transport
+
+log = logging.getLogger(__name__)
+
+CHECK_AFTER_S = 3.0
+"""Seconds after a new endpoint before the graph is checked for peers that cannot match it."""
+CHECK_EVERY_S = 10.0
+"""Seconds between later checks."""
 
 _BASE = {"bool": bool, "byte": idl_types.byte, "octet": idl_types.byte, "char": idl_types.uint8,
          "int8": idl_types.int8, "uint8": idl_types.uint8, "int16": idl_types.int16, "uint16": idl_types.uint16,
@@ -60,32 +78,38 @@ def _field_type(node: tuple) -> Any:
     return idl_types.sequence[_field_type(sub), size] if size else idl_types.sequence[_field_type(sub)]
 
 
+def _fields(ros_type: str) -> dict[str, Any]:
+    fields = {name: _field_type(node) for name, node in TYPESTORE.fielddefs[ros_type][1]}
+    return fields or {"structure_needs_at_least_one_member": idl_types.uint8}  # empty messages: one dummy byte
+
+
 @cache
 def _mirror(ros_type: str) -> type[IdlStruct]:
     """A final cyclonedds struct with the ROS message's DDS name and fields (what discovery announces)."""
-    fields = {name: _field_type(node) for name, node in TYPESTORE.fielddefs[ros_type][1]}
-    if not fields:  # empty ROS messages carry one dummy byte on the wire
-        fields = {"structure_needs_at_least_one_member": idl_types.uint8}
-    cls = make_idl_struct(ros_type.replace("/", "_"), dds_type_name(ros_type), fields)
+    cls = make_idl_struct(ros_type.replace("/", "_"), dds_type_name(ros_type), _fields(ros_type))
     return idl_annotations.final(cls)
 
 
 @cache
 def raw_sample_type(ros_type: str) -> type[IdlStruct]:
-    """The mirror type whose samples are the typestore's CDR bytes, both ways."""
-    base = _mirror(ros_type)
+    """The mirror type whose samples are the typestore's CDR bytes, both ways.
+
+    Its own struct, not a subclass of the mirror: cyclonedds turns a Python subclass into an inherited
+    DDS struct, and that type would no longer be the ROS message (peers match on name and shape)."""
+    cls = idl_annotations.final(make_idl_struct(ros_type.replace("/", "_") + "_raw", dds_type_name(ros_type),
+                                                _fields(ros_type)))
 
     def serialize(self, buffer=None, endianness=None, use_version_2=None) -> bytes:
         return self.cdr
 
-    @classmethod
     def deserialize(cls, data: bytes, has_header: bool = True, use_version_2=None):
         sample = cls.__new__(cls)
         sample.cdr = bytes(data)
         return sample
 
-    return type(base.__name__ + "Raw", (base,), {"serialize": serialize, "deserialize": deserialize,
-                                                 "__module__": __name__})
+    cls.serialize = serialize
+    cls.deserialize = classmethod(deserialize)
+    return cls
 
 
 def raw_sample(ros_type: str, cdr: bytes) -> IdlStruct:
@@ -104,15 +128,83 @@ def dds_qos(profile: QosProfile) -> Qos:
 
 
 class DdsTransport(Transport):
-    """A ROS 2 participant in one DDS domain, with no ROS installed."""
+    """A ROS 2 participant in one DDS domain, with no ROS installed.
 
-    def __init__(self, domain_id: int = 0):
+    It announces itself as the ROS 2 node `node_name` (on ros_discovery_info, as rmw implementations do),
+    so `ros2 node list` and rqt_graph show it, and it warns when a peer on one of its topics offers or
+    requests incompatible QoS or announces another type name: a mismatch it can see is never silent."""
+
+    def __init__(self, domain_id: int = 0, node_name: str = "tracktwin"):
+        self.domain_id, self.node_name = domain_id, node_name
         self.participant = DomainParticipant(domain_id)
         self._topics: dict[str, tuple[DdsTopic, str]] = {}
         self._writers: dict[str, DataWriter] = {}
         self._readers: dict[str, DataReader] = {}
         self._waitset = WaitSet(self.participant)
+        self._listener = Listener(on_requested_incompatible_qos=self._incompatible,
+                                  on_offered_incompatible_qos=self._incompatible)
+        self._names: dict[int, str] = {}  # entity handle -> ROS topic, for the listener
+        self._watcher = None
+        self._warned: set[tuple[str, str]] = set()
+        self._next_check = 0.0
+        self._info_writer = DataWriter(self.participant, DdsTopic(self.participant, DISCOVERY_INFO_TOPIC,
+                                                                  raw_sample_type(DISCOVERY_INFO_TYPE)),
+                                       qos=DISCOVERY_INFO_QOS)
+        self._announce()
 
+    # --- ROS 2 graph presence ------------------------------------------------------------------------
+    def _announce(self) -> None:
+        """Publishes which node owns our endpoints (rmw_dds_common/ParticipantEntitiesInfo)."""
+        t = TYPESTORE.types
+
+        def gid(entity) -> object:
+            return t["rmw_dds_common/msg/Gid"](data=np.frombuffer(entity.guid.bytes, np.uint8).copy())
+
+        node = t["rmw_dds_common/msg/NodeEntitiesInfo"](
+            node_namespace="/", node_name=self.node_name,
+            reader_gid_seq=[gid(r) for r in self._readers.values()],
+            writer_gid_seq=[gid(w) for w in self._writers.values()])
+        info = t[DISCOVERY_INFO_TYPE](gid=gid(self.participant), node_entities_info_seq=[node])
+        self._info_writer.write(raw_sample(DISCOVERY_INFO_TYPE, bytes(TYPESTORE.serialize_cdr(info,
+                                                                                            DISCOVERY_INFO_TYPE))))
+
+    def _incompatible(self, entity, status) -> None:
+        topic = self._names.get(entity._ref, "?")
+        side = "subscription" if isinstance(entity, DataReader) else "publisher"
+        policy = QOS_POLICY_NAMES.get(status.last_policy_id, f"policy id {status.last_policy_id}")
+        self._warn(topic, f"a peer's QoS is incompatible with our {side} ({policy}): they do not match; "
+                          f"`twin ros doctor` shows both sides")
+
+    def _warn(self, topic: str, text: str) -> None:
+        if (topic, text) not in self._warned:
+            self._warned.add((topic, text))
+            log.warning("%s: %s", topic, text)
+
+    def _check_graph(self) -> None:
+        """Warns once about a peer on one of our topics that cannot match (type name or QoS)."""
+        ours = set(self._readers) | set(self._writers)
+        graph = self.discovery().graph()
+        for topic, endpoints in graph.ros_topics().items():
+            if topic in ours:
+                for finding in topic_findings(graph, topic, endpoints):
+                    if finding.level != "info" and "nobody publishes" not in finding.text:
+                        self._warn(topic, finding.text)
+
+    def discovery(self) -> GraphWatcher:
+        """This participant's view of the domain (started on first use)."""
+        if self._watcher is None:
+            self._watcher = GraphWatcher(self.participant, self.domain_id)
+        return self._watcher
+
+    def graph(self) -> list[TopicInfo]:
+        out = []
+        for name, endpoints in self.discovery().graph().ros_topics().items():
+            types = tuple(sorted({e.ros_type or e.type_name for e in endpoints}))
+            out.append(TopicInfo(name, types, sum(e.kind == "publisher" for e in endpoints),
+                                 sum(e.kind == "subscriber" for e in endpoints)))
+        return out
+
+    # --- endpoints ---------------------------------------------------------------------------------
     def _topic(self, name: str, ros_type: str) -> DdsTopic:
         known = self._topics.get(name)
         if known is not None:
@@ -125,20 +217,29 @@ class DdsTransport(Transport):
 
     def advertise(self, topic: Topic, ros_type: str) -> None:
         if topic.name not in self._writers:
-            self._writers[topic.name] = DataWriter(self.participant, self._topic(topic.name, ros_type),
-                                                   qos=dds_qos(topic.qos))
+            writer = DataWriter(self.participant, self._topic(topic.name, ros_type), qos=dds_qos(topic.qos),
+                                listener=self._listener)
+            self._writers[topic.name] = writer
+            self._names[writer._ref] = topic.name
+            self._announce()
+            self._next_check = time.monotonic() + CHECK_AFTER_S
 
     def subscribe(self, topic: Topic, ros_type: str) -> None:
         if topic.name not in self._readers:
-            reader = DataReader(self.participant, self._topic(topic.name, ros_type), qos=dds_qos(topic.qos))
+            reader = DataReader(self.participant, self._topic(topic.name, ros_type), qos=dds_qos(topic.qos),
+                                listener=self._listener)
             self._readers[topic.name] = reader
+            self._names[reader._ref] = topic.name
             self._waitset.attach(reader)
+            self._announce()
+            self._next_check = time.monotonic() + CHECK_AFTER_S
 
     def publish_raw(self, topic: str, data: bytes, time_ns: int) -> None:
         writer = self._writers.get(topic)
         if writer is None:
             raise KeyError(f"{topic}: advertise the topic before publishing")
         writer.write(raw_sample(self._topics[topic][1], data), timestamp=int(time_ns))
+        self._maybe_check()
 
     def matched(self, topic: str) -> int:
         """Subscribers matched to our writer on `topic` (or publishers matched to our reader)."""
@@ -149,11 +250,17 @@ class DdsTransport(Transport):
         return 0
 
     def receive(self, timeout_s: float) -> list[Sample]:
+        self._maybe_check()
         out = self._take_all()
         if not out and self._readers:
             self._waitset.wait(duration(seconds=max(timeout_s, 0.0)))
             out = self._take_all()
         return out
+
+    def _maybe_check(self) -> None:
+        if self._next_check and time.monotonic() >= self._next_check:
+            self._next_check = time.monotonic() + CHECK_EVERY_S
+            self._check_graph()
 
     def _take_all(self) -> list[Sample]:
         out = []
@@ -172,3 +279,6 @@ class DdsTransport(Transport):
         self._readers.clear()
         self._writers.clear()
         self._topics.clear()
+        self._watcher = None
+        # Deleting the participant deletes its endpoints now, so peers see us leave at once.
+        self.participant.__del__()

@@ -22,11 +22,11 @@ from real.config import BridgeConfig
 from real.frames import planar_matrix, quaternion_matrix, quaternion_yaw
 from real.messages import (
     CameraInfo,
+    Decoder,
     DepthImage,
     MessageError,
     Odometry,
     TFMessage,
-    deserialize,
     format_stamp,
 )
 from real.transport import Sample
@@ -89,8 +89,12 @@ class FollowStats:
     """Frames without odometry around their stamp."""
     dropped_no_camera_info: int = 0
     """Frames that came before any camera_info."""
-    bad_messages: int = 0
-    """Messages that did not decode (logged with topic and stamp)."""
+    malformed: dict[str, int] = field(default_factory=dict)
+    """Messages that did not decode, by topic (logged with topic and stamp)."""
+
+    @property
+    def bad_messages(self) -> int:
+        return sum(self.malformed.values())
 
 
 class PoseTrack:
@@ -145,23 +149,16 @@ class Follower:
         self.camera_info: CameraInfo | None = None
         self.pending: list[DepthImage] = []
         self.stats = FollowStats()
+        self.decoder = Decoder(self.stats.malformed)
         self._aligned = not c.align_icp
         self._warmup: list[tuple[DepthImage, tuple[float, float, float]]] = []  # frames held for the alignment
         self._max_gap_ns = round(c.max_odom_gap_s * 1e9)
         self._offset_ns = round(c.clock_offset_s * 1e9)
 
-    def _decode(self, sample: Sample):
-        try:
-            return deserialize(sample.data, sample.ros_type, sample.topic)
-        except MessageError as e:
-            self.stats.bad_messages += 1
-            log.warning("%s (at %s): skipped", e, format_stamp(sample.time_ns))
-            return None
-
     def feed(self, sample: Sample) -> Iterator[Pair]:
         """Takes one sample; yields the pairs it completes."""
         b = self.config.bridge
-        msg = self._decode(sample)
+        msg = self.decoder.decode(sample)
         if msg is None:
             return
         if isinstance(msg, Odometry):

@@ -10,10 +10,11 @@ LiveKind = Literal["dds", "rclpy"]
 
 
 def open_live(kind: LiveKind, domain_id: int, node_name: str = "tracktwin") -> Transport:
+    """A live transport on `domain_id` that shows up on the ROS 2 graph as the node `node_name`."""
     if kind == "dds":
         from real.dds import DdsTransport
 
-        return DdsTransport(domain_id)
+        return DdsTransport(domain_id, node_name)
     if kind == "rclpy":
         from real.ros import RclpyTransport
 

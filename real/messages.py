@@ -8,6 +8,7 @@ for invalid. Big-endian data and padded rows are read correctly.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -20,6 +21,7 @@ from twin.recording import depth_to_mm
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 _T = TYPESTORE.types
+log = logging.getLogger(__name__)
 
 
 class MessageError(ValueError):
@@ -353,3 +355,26 @@ def deserialize(data: bytes | memoryview, ros_type: str, topic: str = "") -> Mes
     except Exception as e:  # rosbags raises assorted errors (struct, index, value) on truncated bytes
         raise MessageError(topic, None, f"{ros_type} bytes do not decode ({type(e).__name__}: {e})") from None
     return cls.from_ros(raw, topic)
+
+
+class Decoder:
+    """Decodes received samples; one that does not decode (a peer's malformed CDR, an unknown encoding) is
+    counted by topic and skipped, never raised: the first on each topic is logged, then every 100th."""
+
+    def __init__(self, counts: dict[str, int] | None = None):
+        self.counts = counts if counts is not None else {}
+        """Malformed messages so far, by topic."""
+
+    def decode(self, sample) -> Message | None:
+        """`sample` has .data, .ros_type and .topic (a real.transport.Sample); None when it does not decode."""
+        try:
+            return deserialize(sample.data, sample.ros_type, sample.topic)
+        except MessageError as e:
+            n = self.counts[sample.topic] = self.counts.get(sample.topic, 0) + 1
+            if n == 1 or n % 100 == 0:
+                log.warning("%s: skipped (%d malformed on %s so far)", e, n, sample.topic)
+            return None
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())

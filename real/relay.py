@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from tqdm import tqdm
 
 from real.bag import BagReader, BagWriter, Storage
 from real.config import BridgeConfig, Topic
-from real.messages import CameraInfo, DepthImage, MessageError, Odometry, TFMessage, Twist, TwistStamped, deserialize
+from real.messages import CameraInfo, Decoder, DepthImage, Odometry, TFMessage, Twist, TwistStamped, deserialize
 from real.messages import serialize as serialize_msg
 from real.transport import Transport
 
@@ -37,12 +37,25 @@ class RelayStats:
 
     messages: int = 0
     """Messages moved."""
-    undecodable: int = 0
-    """Messages stored as received because they did not decode (record) or skipped (none for replay)."""
+    per_topic: dict[str, int] = field(default_factory=dict)
+    """Messages moved, by topic."""
+    malformed: dict[str, int] = field(default_factory=dict)
+    """Messages that did not decode, by topic: stored as received (record)."""
     loops: int = 0
     """Completed passes over the bag (replay)."""
     seconds: float = 0.0
     """Wall-clock duration."""
+    ended: str = ""
+    """Why it stopped."""
+
+    def contents(self) -> str:
+        """'N messages: /a 10, /b 3' (and the malformed ones)."""
+        text = f"{self.messages} messages" + (": " + ", ".join(f"{t} {n}" for t, n in sorted(self.per_topic.items()))
+                                              if self.per_topic else "")
+        if self.malformed:
+            text += "; malformed (kept as received): " + ", ".join(
+                f"{t} {n}" for t, n in sorted(self.malformed.items()))
+        return text
 
 
 def canonical(data: bytes, ros_type: str, topic: str) -> bytes:
@@ -50,34 +63,71 @@ def canonical(data: bytes, ros_type: str, topic: str) -> bytes:
     return serialize_msg(deserialize(data, ros_type, topic))
 
 
+PUBLISHERS_CHECK_S = 0.5
+"""How often record looks whether the publishers it records are still there."""
+
+
 def record(transport: Transport, out: Path, streams: list[tuple[Topic, str]], duration_s: float = 0.0,
            max_messages: int = 0, storage: Storage = "mcap", progress: bool = True,
-           config: BridgeConfig | None = None) -> RelayStats:
-    """Subscribes to `streams` and writes what arrives into a new bag until the duration or message
-    count is reached (0 = no limit) or Ctrl-C."""
+           config: BridgeConfig | None = None, idle_timeout_s: float = 5.0) -> RelayStats:
+    """Subscribes to `streams` and writes what arrives into a new bag until the duration or message count is
+    reached (0 = no limit), Ctrl-C, every publisher that fed it has left, or nothing arrived for
+    `idle_timeout_s` after the first message (a publisher that died without saying goodbye; 0 = never).
+    The bag is closed properly in every case and `stats.ended` says why it stopped."""
     stats, start = RelayStats(), time.perf_counter()
+    decoder = Decoder(stats.malformed)
     for topic, ros_type in streams:
         transport.subscribe(topic, ros_type)
+    names = [topic.name for topic, _ in streams]
+    seen_publishers: set[str] = set()
+    last_message, next_check = None, start + PUBLISHERS_CHECK_S
     bar = tqdm(unit="msg", desc=f"record {out.name}", disable=not progress)
     with BagWriter(out, storage, config) as bag:
         for topic, ros_type in streams:
             bag.add_topic(topic, ros_type)
+
+        def store(samples: list) -> None:
+            for s in samples:
+                msg = decoder.decode(s)  # canonical bytes; a malformed message is kept as received
+                bag.write_raw(s.topic, s.ros_type, serialize_msg(msg) if msg is not None else s.data, s.time_ns)
+                stats.messages += 1
+                stats.per_topic[s.topic] = stats.per_topic.get(s.topic, 0) + 1
+            bar.update(len(samples))
+
         try:
-            while (not duration_s or time.perf_counter() - start < duration_s) and \
-                    (not max_messages or stats.messages < max_messages):
+            while True:
+                now = time.perf_counter()
+                if duration_s and now - start >= duration_s:
+                    stats.ended = f"{duration_s:g} s recorded"
+                    break
+                if max_messages and stats.messages >= max_messages:
+                    stats.ended = f"{max_messages} messages recorded"
+                    break
                 samples = transport.receive(0.1)
                 if samples is None:
+                    stats.ended = "the stream ended"
                     break
-                for s in samples:
-                    try:
-                        data = canonical(s.data, s.ros_type, s.topic)
-                    except MessageError as e:
-                        log.warning("%s: stored as received", e)
-                        data, stats.undecodable = s.data, stats.undecodable + 1
-                    bag.write_raw(s.topic, s.ros_type, data, s.time_ns)
-                    stats.messages += 1
-                bar.update(len(samples))
+                store(samples)
+                now = time.perf_counter()
+                if samples:
+                    last_message = now
+                if idle_timeout_s and last_message is not None and now - last_message > idle_timeout_s:
+                    stats.ended = f"nothing arrived for {idle_timeout_s:g} s (did the publisher die?)"
+                    break
+                if now >= next_check:
+                    next_check = now + PUBLISHERS_CHECK_S
+                    counts = {n: transport.matched(n) for n in names}
+                    left = [n for n in seen_publishers if counts[n] == 0]
+                    seen_publishers |= {n for n, c in counts.items() if c}
+                    if left and not any(counts.values()):
+                        store(transport.receive(0.2) or [])  # what was still on the way
+                        stats.ended = "every publisher left (" + ", ".join(sorted(left)) + ")"
+                        break
+                    for n in left:
+                        log.warning("%s: its publisher left; still recording the other topics", n)
+                        seen_publishers.discard(n)
         except KeyboardInterrupt:
+            stats.ended = "interrupted"
             log.info("recording stopped; closing %s", out)
         finally:
             bar.close()

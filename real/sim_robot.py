@@ -19,14 +19,13 @@ from real.config import BridgeConfig
 from real.frames import rotation_quaternion
 from real.messages import (
     CameraInfo,
+    Decoder,
     DepthImage,
-    MessageError,
     Odometry,
     TFMessage,
     Transform,
     Twist,
     TwistStamped,
-    deserialize,
 )
 from real.transport import Transport
 from scenes.spec import Pose2D, SceneSpec
@@ -36,8 +35,10 @@ from twin.sim import SimConfig, TwinSim
 
 log = logging.getLogger(__name__)
 
-MAX_LAG_S = 0.1
-"""A realtime run further behind the wall clock than this slips its clock instead of catching up."""
+RATE_WARN_FRACTION = 0.9
+"""A realtime run that publishes depth at less than this fraction of depth_hz says so."""
+RATE_WARN_AFTER_S = 3.0
+"""Wall seconds before the achieved rate is judged (discovery and the first renders are slow)."""
 
 
 @dataclass(frozen=True)
@@ -86,10 +87,32 @@ class SimRobotStats:
     """Times the watchdog stopped the robot for stale commands."""
     collisions: int = 0
     """Times the robot ran into something (its moves into contact are undone)."""
-    clock_slips: int = 0
-    """Times a realtime run fell behind the wall clock and let it slip."""
+    depth_dropped: int = 0
+    """Depth ticks not rendered because a realtime run was behind the wall clock (the twin renders too slowly)."""
+    malformed: dict[str, int] = field(default_factory=dict)
+    """Messages that did not decode, by topic."""
     distance_m: float = 0.0
     """Distance driven."""
+
+    @property
+    def realtime_factor(self) -> float:
+        """Simulated seconds per wall second."""
+        return self.sim_s / self.wall_s if self.wall_s > 0 else 0.0
+
+    @property
+    def depth_rate_hz(self) -> float:
+        """Depth frames published per wall second."""
+        return self.depth_frames / self.wall_s if self.wall_s > 0 else 0.0
+
+    def summary(self, depth_hz: float) -> str:
+        """One line with the real rates."""
+        line = (f"{self.sim_s:.1f} s simulated in {self.wall_s:.1f} s wall ({self.realtime_factor:.2f}x real time); "
+                f"depth {self.depth_rate_hz:.1f} Hz of {depth_hz:g} requested ({self.depth_frames} frames, "
+                f"{self.depth_dropped} ticks dropped), {self.odom_msgs} odom, {self.commands} commands, "
+                f"{self.watchdog_stops} watchdog stops, {self.collisions} collisions, {self.distance_m:.2f} m driven")
+        if self.malformed:
+            line += "; malformed: " + ", ".join(f"{t} {n}" for t, n in sorted(self.malformed.items()))
+        return line
 
 
 class SimRobot:
@@ -126,6 +149,8 @@ class SimRobot:
         self.in_contact = False
         self.t0_ns = time.time_ns()
         self._next_depth = self._next_odom = 0.0
+        self.behind_s = 0.0  # how far a realtime run trails the wall clock (set by run())
+        self.decoder = Decoder(self.stats.malformed)
 
     @property
     def sim_time_s(self) -> float:
@@ -144,14 +169,11 @@ class SimRobot:
 
     # --- one physics step -------------------------------------------------------------------------
     def _poll_commands(self) -> None:
-        samples = self.transport.receive(0.0) or []
-        for s in samples:
-            try:
-                msg = self._decode_command(s)
-            except MessageError as e:
-                log.warning("%s", e)
-                continue
-            self.obey(msg.v, msg.w)
+        for s in self.transport.receive(0.0) or []:
+            msg = self.decoder.decode(s)
+            if msg is not None:
+                twist = msg.twist if isinstance(msg, TwistStamped) else msg
+                self.obey(twist.v, twist.w)
 
     def obey(self, v: float, w: float) -> None:
         """A velocity command, as if it had arrived on cmd_vel now."""
@@ -159,10 +181,6 @@ class SimRobot:
         self.last_command_s = self.sim_time_s
         self.stats.commands += 1
         self.stopped_by_watchdog = False
-
-    def _decode_command(self, sample) -> Twist:
-        msg = deserialize(sample.data, sample.ros_type, sample.topic)
-        return msg.twist if isinstance(msg, TwistStamped) else msg
 
     def step(self) -> None:
         c = self.config
@@ -188,7 +206,10 @@ class SimRobot:
             self._publish_odometry()
             self._next_odom += 1.0 / c.odom_hz
         if t + 1e-9 >= self._next_depth:
-            self._publish_depth()
+            if self.behind_s > 1.0 / c.depth_hz:
+                self.stats.depth_dropped += 1  # catching up with the wall clock: this frame is skipped
+            else:
+                self._publish_depth()
             self._next_depth += 1.0 / c.depth_hz
         self.stats.sim_s = t
 
@@ -216,30 +237,39 @@ class SimRobot:
 
     # --- loop -------------------------------------------------------------------------------------
     def run(self, duration_s: float = 0.0, progress: bool = True) -> SimRobotStats:
-        """Steps until `duration_s` of sim time (0 = until Ctrl-C), paced to the wall clock if realtime."""
+        """Steps until `duration_s` of sim time (0 = until Ctrl-C), paced to the wall clock if realtime.
+
+        A realtime run keeps sim time on the wall clock: when it falls behind by more than a depth period
+        it keeps stepping physics and odometry but drops the depth frames due meanwhile, and it reports the
+        depth rate it really achieved, the real-time factor and the dropped ticks."""
         from tqdm import tqdm
 
+        c = self.config
         start = time.perf_counter()
+        self.t0_ns = time.time_ns() - round(self.sim_time_s * 1e9)  # stamps follow the wall clock from here
         bar = tqdm(total=duration_s or None, unit="s", desc="sim-robot", disable=not progress,
                    bar_format="{desc}: {n:.1f}/{total_fmt} s sim [{elapsed}] {postfix}")
+        warned = False
         try:
             while not duration_s or self.sim_time_s < duration_s - 1e-9:
+                if c.realtime:
+                    self.behind_s = (time.perf_counter() - start) - self.sim_time_s
+                    if self.behind_s < 0:
+                        time.sleep(-self.behind_s)
                 self.step()
-                if self.config.realtime:
-                    ahead = self.sim_time_s - (time.perf_counter() - start)
-                    if ahead > 0:
-                        time.sleep(ahead)
-                    elif ahead < -MAX_LAG_S:
-                        # Too slow for real time: let the clock slip rather than race to catch up, which
-                        # would stretch the gaps between live commands and trip the watchdog.
-                        start += -ahead
-                        self.t0_ns += round(-ahead * 1e9)
-                        self.stats.clock_slips += 1
-                if self.step_index % int(self.config.physics_hz) == 0:
-                    wall = time.perf_counter() - start
+                if self.step_index % int(c.physics_hz) == 0:
+                    self.stats.wall_s = time.perf_counter() - start
+                    st = self.stats
                     bar.n = self.sim_time_s
-                    bar.set_postfix(rt=f"{self.sim_time_s / max(wall, 1e-9):.2f}x", depth=self.stats.depth_frames,
-                                    cmds=self.stats.commands, stopped=self.stopped_by_watchdog)
+                    bar.set_postfix(rt=f"{st.realtime_factor:.2f}x", depth=f"{st.depth_rate_hz:.1f}/{c.depth_hz:g} Hz",
+                                    dropped=st.depth_dropped, cmds=st.commands, stopped=self.stopped_by_watchdog)
+                    if (c.realtime and not warned and st.wall_s > RATE_WARN_AFTER_S
+                            and st.depth_rate_hz < RATE_WARN_FRACTION * c.depth_hz):
+                        warned = True
+                        log.warning("the twin publishes depth at %.1f Hz, not the %g Hz requested (%dx%d, %s sensor; "
+                                    "%d ticks dropped so far, %.2fx real time): lower --resolution or --depth-hz, or "
+                                    "use --sensor clean", st.depth_rate_hz, c.depth_hz, c.width, c.height, c.sensor,
+                                    st.depth_dropped, st.realtime_factor)
         except KeyboardInterrupt:
             log.info("interrupted")
         finally:

@@ -27,6 +27,20 @@ class Sample:
     """Log time in a bag; the writer's source timestamp live."""
 
 
+@dataclass(frozen=True)
+class TopicInfo:
+    """A topic as the graph reports it (live transports): what a user checks when nothing arrives."""
+
+    name: str
+    """ROS topic name."""
+    types: tuple[str, ...]
+    """ROS types announced on it (more than one is a fault: those endpoints never match)."""
+    publishers: int
+    """Publishers seen (ours included)."""
+    subscribers: int
+    """Subscribers seen (ours included)."""
+
+
 class Transport(ABC):
     """Publish and receive CDR by topic. `receive` returns None once a finite stream (a bag) has ended."""
 
@@ -49,6 +63,15 @@ class Transport(ABC):
     @abstractmethod
     def close(self) -> None:
         """Releases the transport; a bag being written is closed properly."""
+
+    def matched(self, topic: str) -> int | None:
+        """Peers matched to our endpoint on `topic` (subscribers of a publisher, publishers of a
+        subscription); None where the transport has no such notion (a bag)."""
+        return None
+
+    def graph(self) -> list[TopicInfo]:
+        """The topics discovered on the graph, ours included; empty where there is no graph (a bag)."""
+        return []
 
     def publish(self, topic: Topic, msg: Message, time_ns: int) -> None:
         """Encodes and sends a typed message, advertising the topic on first use."""

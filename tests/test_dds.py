@@ -217,7 +217,7 @@ def test_twin_record_and_twin_replay_move_a_bag_over_the_wire(tmp_path):
         player.terminate()
         player.wait(timeout=60)
     assert rec.returncode == 0, rec.stderr
-    assert "recorded 12 messages" in rec.stdout
+    assert "closed" in rec.stdout and "with 12 messages" in rec.stdout
     originals = {s.data for s in BagReader(src).records()}
     copied = [s for s in BagReader(tmp_path / "copy").records()]
     assert len(copied) == 12 and all(s.data in originals for s in copied)  # byte-exact, looped
