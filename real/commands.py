@@ -37,7 +37,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "publisher, the topics on another domain (--scan), and UDP receive buffers too small for "
                     "large images. Exit 1 if an error is found, else 0.")
     doc.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's, or 0)")
-    doc.add_argument("--wait", type=_positive_float, default=4.0,
+    doc.add_argument("--wait", type=_positive, default=4.0,
                      help="seconds to listen (default 4: Fast DDS sends node names after its first heartbeat)")
     doc.add_argument("--topic", action="append", default=None, metavar="NAME",
                      help="a topic that should have a publisher (repeatable; default: the bridge's depth, "
@@ -77,9 +77,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "always closed properly.")
     rec.add_argument("out", type=Path, help="new bag folder")
     _live_options(rec)
-    rec.add_argument("--duration", type=_nonnegative_float, default=0.0, help="seconds to record (default: until Ctrl-C)")
+    rec.add_argument("--duration", type=_nonneg, default=0.0, help="seconds to record (default: until Ctrl-C)")
     rec.add_argument("--max-messages", type=int, default=0, help="stop after N messages (default: no limit)")
-    rec.add_argument("--idle-timeout", type=_nonnegative_float, default=5.0,
+    rec.add_argument("--idle-timeout", type=_nonneg, default=5.0,
                      help="stop when nothing arrived for this many seconds after the first message, e.g. a "
                           "publisher that died (default 5; 0 = never). Recording also stops when every "
                           "publisher it records has left")
@@ -105,15 +105,18 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     sim.add_argument("scene", help="built-in scene name or SceneSpec YAML")
     _live_options(sim)
     sim.add_argument("--bag", type=Path, default=None, help="write the streams into this new bag instead")
-    sim.add_argument("--duration", type=_nonnegative_float, default=0.0, help="simulated seconds (default: until Ctrl-C)")
+    sim.add_argument("--duration", type=_nonneg, default=0.0, help="simulated seconds (default: until Ctrl-C)")
     sim.add_argument("--sensor", default="realsense", help="clean, realsense, kinect or stereo (default realsense)")
     sim.add_argument("--resolution", default="848x480", help="depth WIDTHxHEIGHT (default 848x480)")
-    sim.add_argument("--depth-hz", type=_positive_float, default=30.0, help="depth rate (default 30)")
-    sim.add_argument("--odom-hz", type=_positive_float, default=50.0, help="odom and tf rate (default 50)")
+    sim.add_argument("--depth-hz", type=_positive, default=30.0, help="depth rate (default 30)")
+    sim.add_argument("--odom-hz", type=_positive, default=50.0, help="odom and tf rate (default 50)")
     sim.add_argument("--encoding", choices=("16UC1", "32FC1"), default="16UC1", help="depth encoding")
-    sim.add_argument("--command-timeout", type=_positive_float, default=0.5, help="watchdog timeout in s (default 0.5)")
+    sim.add_argument("--command-timeout", type=_positive, default=0.5, help="watchdog timeout in s (default 0.5)")
     sim.add_argument("--cmd-vel-stamped", action="store_true", help="expect TwistStamped on /cmd_vel")
     sim.add_argument("--no-realtime", action="store_true", help="run as fast as possible (stamps in sim time)")
+    sim.add_argument("--reliable-sensors", action="store_true",
+                     help="offer depth, camera_info and odom reliable (as realsense2_camera does by default), so "
+                          "subscribers with ROS 2's default QoS match too; default: best effort (SENSOR_DATA)")
     sim.set_defaults(func=cmd_sim_robot)
 
     fol = sub.add_parser(
@@ -125,9 +128,15 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "--live follows the robot's live topics instead.")
     fol.add_argument("bag", type=Path, nargs="?", default=None, help="the real recording (bag folder)")
     fol.add_argument("--live", action="store_true", help="follow live topics instead of a bag (see --transport)")
-    fol.add_argument("--duration", type=_nonnegative_float, default=0.0,
+    fol.add_argument("--duration", type=_nonneg, default=0.0,
                      help="with --live: seconds from the first message (default: until Ctrl-C)")
     fol.add_argument("--max-pairs", type=int, default=0, help="with --live: stop after N pairs (default: no limit)")
+    fol.add_argument("--no-publish", action="store_true",
+                     help="with --live: do not publish /twin/depth, /twin/depth_error and /twin/camera_info "
+                          "(published by default, at each real stamp, for RViz or Foxglove)")
+    fol.add_argument("--dynamic", action="store_true",
+                     help="with --live: the dynamic scenario (a walking person): the rolling summary reports the "
+                          "person region on its own and leaves it out of the background figures")
     _live_options(fol)
     fol.add_argument("--scene", required=True, help="twin SceneSpec of the real room (name or YAML)")
     fol.add_argument("--out", type=Path, required=True, help="new bag folder, or a folder with --format folder")
@@ -181,8 +190,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     pol.add_argument("checkpoint", type=Path, help="checkpoint.pt from `twin train`")
     _live_options(pol)
     pol.add_argument("--sim", default=None, metavar="SCENE", help="drive the twin of SCENE instead of a robot")
-    pol.add_argument("--duration", type=_nonnegative_float, default=0.0, help="seconds to drive (default: until Ctrl-C)")
-    pol.add_argument("--depth-timeout", type=_positive_float, default=0.5, help="stale-depth watchdog in s (default 0.5)")
+    pol.add_argument("--duration", type=_nonneg, default=0.0, help="seconds to drive (default: until Ctrl-C)")
+    pol.add_argument("--depth-timeout", type=_positive, default=0.5, help="stale-depth watchdog in s (default 0.5)")
     pol.add_argument("--log", type=Path, default=Path("out/drive_policy/decisions.jsonl"),
                      help="decision log, JSON lines (default out/drive_policy/decisions.jsonl)")
     pol.add_argument("--cmd-vel-stamped", action="store_true", help="publish TwistStamped on /cmd_vel")
@@ -202,14 +211,14 @@ def _number(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
 
 
-def _positive_float(text: str) -> float:
+def _positive(text: str) -> float:
     value = _number(text)
     if not value > 0:
         raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
     return value
 
 
-def _nonnegative_float(text: str) -> float:
+def _nonneg(text: str) -> float:
     value = _number(text)
     if not value >= 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
@@ -270,6 +279,8 @@ def _bridge(args: argparse.Namespace):
     from real.config import BridgeConfig
 
     config = BridgeConfig(cmd_vel_stamped=getattr(args, "cmd_vel_stamped", False))
+    if getattr(args, "reliable_sensors", False):
+        config = config.with_reliable_sensors()
     return config if args.domain_id is None else dataclasses.replace(config, domain_id=args.domain_id)
 
 
@@ -420,6 +431,7 @@ def _follow_live(args: argparse.Namespace, follower) -> None:
     from tqdm import tqdm
 
     from real.live import open_live
+    from real.live_gap import LiveComparison
     from real.pairs_io import PairWriter
     from real.relay import bridge_streams
 
@@ -437,14 +449,22 @@ def _follow_live(args: argparse.Namespace, follower) -> None:
             PairWriter(args.out, args.format) as out, tqdm(unit="pair", desc="follow (live)") as bar:
         for topic, ros_type in bridge_streams(bridge)[:4]:  # depth, camera_info, odom, tf
             transport.subscribe(topic, ros_type)
+        live = LiveComparison(None if args.no_publish else transport, bridge.frames.depth_optical, args.dynamic)
         try:
             for pair in follower.follow(samples(transport)):
                 out.write(pair)
                 bar.update(1)
+                summary = live.add(pair)
+                if summary is not None:
+                    tqdm.write(summary.line(time.monotonic() - live.start))
                 if args.max_pairs and out.count >= args.max_pairs:
                     break
         except KeyboardInterrupt:
             pass  # the pairs so far are written; the writer closes
+        total = live.total.summary()
+        if total["frames"]:
+            tqdm.write(f"gap over all {total['frames']} pairs: AbsRel {total['abs_rel']:.4f}, valid-ratio diff "
+                       f"{total['valid_ratio_diff']:+.4f}; published {live.published} twin and error images")
 
 
 def cmd_drive_policy(args: argparse.Namespace) -> int:
@@ -464,8 +484,6 @@ def cmd_drive_policy(args: argparse.Namespace) -> int:
     bridge = _bridge(args)
     sim = None
     if args.sim:
-        if args.transport != "dds":
-            raise ValueError("--sim runs the twin over DDS; drop --transport rclpy")
         if args.domain_id is None:
             bridge = dataclasses.replace(bridge, domain_id=150 + os.getpid() % 80)  # a private domain
         cmd = [sys.executable, "-m", "twin.cli", "sim-robot", args.sim, "--domain-id", str(bridge.domain_id),

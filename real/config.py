@@ -76,6 +76,15 @@ class BridgeConfig:
     domain_id: int = field(default_factory=lambda: int(os.environ.get("ROS_DOMAIN_ID", "0") or 0))
     """DDS domain (ROS_DOMAIN_ID, 0 when unset)."""
 
+    def with_reliable_sensors(self) -> BridgeConfig:
+        """Depth, camera_info and odom offered reliable (as realsense2_camera's SYSTEM_DEFAULT does): then both
+        reliable and best-effort subscribers match; best effort (the default) matches only the latter."""
+        from dataclasses import replace
+
+        reliable = QosProfile("reliable", "volatile", SENSOR_DATA.depth)
+        return replace(self, depth=Topic(self.depth.name, reliable), camera_info=Topic(self.camera_info.name, reliable),
+                       odom=Topic(self.odom.name, reliable))
+
     def topics(self) -> dict[str, Topic]:
         """Every stream by its role."""
         return {"depth": self.depth, "camera_info": self.camera_info, "odom": self.odom, "tf": self.tf,

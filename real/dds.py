@@ -10,14 +10,19 @@ of `sequence<uint8>`, ~15 ms per 640x480 image, for a copy (DESIGN.md).
 
 from __future__ import annotations
 
+import atexit
 import logging
+import os
+import re
+import tempfile
 import time
 from functools import cache
-from typing import Any
+from pathlib import Path
+from typing import Any, ClassVar
 
 import numpy as np
 from cyclonedds.core import Listener, Policy, Qos, WaitSet
-from cyclonedds.domain import DomainParticipant
+from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.idl import IdlStruct, make_idl_struct
 from cyclonedds.idl import annotations as idl_annotations
 from cyclonedds.idl import types as idl_types
@@ -127,6 +132,44 @@ def dds_qos(profile: QosProfile) -> Qos:
                Policy.DataRepresentation(use_cdrv0_representation=True))
 
 
+class RejectLog:
+    """cyclonedds checks every received sample against its type and drops one whose CDR does not fit,
+    saying so only in its log. This sends the domain's log (warnings) to a file and counts the drops by
+    ROS topic, so malformed data from a peer is counted, not lost in stderr. One per domain per process;
+    none where the user configures cyclonedds (CYCLONEDDS_URI), whose log then keeps the drops."""
+
+    _by_domain: ClassVar[dict[int, RejectLog | None]] = {}
+    _DROP = re.compile(r"deserialization (\S+) failed")
+
+    def __init__(self, domain_id: int):
+        self.path = Path(tempfile.mkstemp(prefix=f"tracktwin_dds_{domain_id}_", suffix=".log")[1])
+        atexit.register(self.path.unlink, missing_ok=True)
+        config = (f'<CycloneDDS><Domain id="{domain_id}"><Tracing><Verbosity>warning</Verbosity>'
+                  f"<OutputFile>{self.path}</OutputFile></Tracing></Domain></CycloneDDS>")
+        self.domain = Domain(domain_id, config=config)
+        self._offset = 0
+        self.totals: dict[str, int] = {}
+
+    @classmethod
+    def for_domain(cls, domain_id: int) -> RejectLog | None:
+        if domain_id not in cls._by_domain:
+            cls._by_domain[domain_id] = None if os.environ.get("CYCLONEDDS_URI") else cls(domain_id)
+        return cls._by_domain[domain_id]
+
+    def read(self) -> dict[str, int]:
+        """Drops so far by ROS topic (reads what the log gained since the last call)."""
+        with open(self.path, "rb") as f:
+            f.seek(self._offset)
+            text = f.read()
+        cut = text.rfind(b"\n") + 1  # a line still being written waits for the next call
+        self._offset += cut
+        for m in self._DROP.finditer(text[:cut].decode("utf-8", "replace")):
+            dds_topic = m[1].rsplit("/", 1)[0]  # rt/cmd_vel/geometry_msgs::msg::dds_::Twist_
+            topic = "/" + dds_topic[3:] if dds_topic.startswith("rt/") else dds_topic
+            self.totals[topic] = self.totals.get(topic, 0) + 1
+        return self.totals
+
+
 class DdsTransport(Transport):
     """A ROS 2 participant in one DDS domain, with no ROS installed.
 
@@ -136,6 +179,9 @@ class DdsTransport(Transport):
 
     def __init__(self, domain_id: int = 0, node_name: str = "tracktwin"):
         self.domain_id, self.node_name = domain_id, node_name
+        self._reject_log = RejectLog.for_domain(domain_id)
+        self._rejected_before = dict(self._reject_log.read()) if self._reject_log else {}
+        self._next_reject_read = 0.0
         self.participant = DomainParticipant(domain_id)
         self._topics: dict[str, tuple[DdsTopic, str]] = {}
         self._writers: dict[str, DataWriter] = {}
@@ -169,6 +215,9 @@ class DdsTransport(Transport):
                                                                                             DISCOVERY_INFO_TYPE))))
 
     def _incompatible(self, entity, status) -> None:
+        if entity is None:  # reported while the endpoint is still being created: the graph check names it
+            self._next_check = time.monotonic()
+            return
         topic = self._names.get(entity._ref, "?")
         side = "subscription" if isinstance(entity, DataReader) else "publisher"
         policy = QOS_POLICY_NAMES.get(status.last_policy_id, f"policy id {status.last_policy_id}")
@@ -241,6 +290,17 @@ class DdsTransport(Transport):
         writer.write(raw_sample(self._topics[topic][1], data), timestamp=int(time_ns))
         self._maybe_check()
 
+    def rejected(self) -> dict[str, int]:
+        """Samples cyclonedds dropped on our subscribed topics because their CDR did not fit the type."""
+        if self._reject_log is None:
+            return {}
+        totals = self._reject_log.read()
+        out = {t: n - self._rejected_before.get(t, 0) for t, n in totals.items() if t in self._readers}
+        for t, n in out.items():
+            if n:
+                self._warn(t, "malformed CDR from a peer: its samples do not fit the type and are dropped")
+        return {t: n for t, n in out.items() if n}
+
     def matched(self, topic: str) -> int:
         """Subscribers matched to our writer on `topic` (or publishers matched to our reader)."""
         if topic in self._writers:
@@ -251,6 +311,9 @@ class DdsTransport(Transport):
 
     def receive(self, timeout_s: float) -> list[Sample]:
         self._maybe_check()
+        if self._reject_log is not None and time.monotonic() >= self._next_reject_read:
+            self._next_reject_read = time.monotonic() + 1.0
+            self.rejected()  # warns as soon as a peer's malformed samples are dropped
         out = self._take_all()
         if not out and self._readers:
             self._waitset.wait(duration(seconds=max(timeout_s, 0.0)))

@@ -55,6 +55,13 @@ def discrepancy_mask(real: np.ndarray, twin: np.ndarray, min_jump_m: float = PER
     return keep
 
 
+def person_region(pair: Pair) -> np.ndarray:
+    """The dynamic scenario's person pixels: the twin's person mask where the twin has a person there,
+    else where the real surface stands well in front of the twin's (a person the twin lacks)."""
+    mask = getattr(pair, "twin_person", None)
+    return mask if mask is not None and mask.any() else discrepancy_mask(pair.real, pair.twin)
+
+
 @dataclass
 class RecordingResult:
     """Everything measured on one recording."""
@@ -116,8 +123,7 @@ def assess_pairs(label: str, pairs: list[Pair], scenario: Scenario, source: str,
                                 f"{shape[1]}x{shape[0]}: mismatched resolutions")
         person = None
         if scenario == "dynamic":
-            person = p.twin_person if getattr(p, "twin_person", None) is not None and p.twin_person.any() \
-                else discrepancy_mask(p.real, p.twin)
+            person = person_region(p)
             coverage.append(float(person.mean()))
             both = person & (p.real > 0) & (p.twin > 0)
             if both.any():

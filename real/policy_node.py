@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from real.config import BridgeConfig
-from real.messages import DepthImage, MessageError, Twist, TwistStamped, deserialize
-from real.transport import Transport
+from real.messages import Decoder, DepthImage, Twist, TwistStamped
+from real.transport import Transport, silence_report
 from twin.actions import ActionTable
 from twin.preprocess import preprocess_depth
 
@@ -35,6 +35,8 @@ class PolicyNodeConfig:
     """Decisions (and /cmd_vel messages) per second; the policy was trained at 5 Hz."""
     depth_timeout_s: float = 0.5
     """Depth older than this is stale: the robot is stopped."""
+    silence_report_s: float = 5.0
+    """While depth is missing or stale, say every this many seconds what the graph shows instead."""
     min_valid_fraction: float = 0.05
     """A frame with fewer valid pixels than this is invalid: the robot is stopped."""
     max_depth: float = 10.0
@@ -83,15 +85,17 @@ class PolicyNode:
         self.latest_invalid = False
         self.v, self.w = self.actions.initial_v, self.actions.initial_w
         self.decisions: list[Decision] = []
+        self.decoder = Decoder()
+        self._started = time.monotonic()
+        self._next_report = self._started + c.silence_report_s
         self._log = open(decision_log, "a") if decision_log else None  # noqa: SIM115 (closed in close())
 
     # --- input ------------------------------------------------------------------------------------
-    def on_depth(self, data: bytes, ros_type: str, topic: str) -> None:
-        try:
-            img = deserialize(data, ros_type, topic)
-        except MessageError as e:
-            log.warning("%s: ignored", e)
+    def on_depth(self, sample) -> None:
+        img = self.decoder.decode(sample)
+        if img is None:
             return
+        topic = sample.topic
         metres = img.metres()
         valid = float((metres > 0).mean())
         self.latest_received = time.monotonic()
@@ -105,7 +109,7 @@ class PolicyNode:
     def poll(self, timeout_s: float) -> None:
         for s in self.transport.receive(timeout_s) or []:
             if s.topic == self.config.bridge.depth.name:
-                self.on_depth(s.data, s.ros_type, s.topic)
+                self.on_depth(s)
 
     # --- decisions --------------------------------------------------------------------------------
     def tick(self) -> Decision:
@@ -131,6 +135,13 @@ class PolicyNode:
         return decision
 
     def _stop(self, reason: str) -> Decision:
+        now = time.monotonic()
+        if reason in ("no depth", "stale depth") and now >= self._next_report:
+            self._next_report = now + self.config.silence_report_s
+            b = self.config.bridge
+            since = now - (self.latest_received if self.latest_received > -np.inf else self._started)
+            log.warning("%s: no depth for %.0f s, the robot is held still. %s", b.depth.name, since,
+                        silence_report(b.depth.name, DepthImage.ROS_TYPE, self.transport.graph(), b.domain_id))
         self.stack.clear()  # a new start rebuilds the stack
         self.v, self.w = self.actions.initial_v, self.actions.initial_w
         return Decision(time.time_ns(), self.latest_stamp, None, None, 0.0, 0.0, reason)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from tqdm import tqdm
@@ -41,6 +41,8 @@ class RelayStats:
     """Messages moved, by topic."""
     malformed: dict[str, int] = field(default_factory=dict)
     """Messages that did not decode, by topic: stored as received (record)."""
+    rejected: dict[str, int] = field(default_factory=dict)
+    """Malformed messages the middleware dropped before they reached us, by topic (record over DDS)."""
     loops: int = 0
     """Completed passes over the bag (replay)."""
     seconds: float = 0.0
@@ -52,9 +54,9 @@ class RelayStats:
         """'N messages: /a 10, /b 3' (and the malformed ones)."""
         text = f"{self.messages} messages" + (": " + ", ".join(f"{t} {n}" for t, n in sorted(self.per_topic.items()))
                                               if self.per_topic else "")
-        if self.malformed:
-            text += "; malformed (kept as received): " + ", ".join(
-                f"{t} {n}" for t, n in sorted(self.malformed.items()))
+        for counts, fate in ((self.malformed, "kept as received"), (self.rejected, "dropped by DDS")):
+            if counts:
+                text += f"; malformed ({fate}): " + ", ".join(f"{t} {n}" for t, n in sorted(counts.items()))
         return text
 
 
@@ -63,6 +65,8 @@ def canonical(data: bytes, ros_type: str, topic: str) -> bytes:
     return serialize_msg(deserialize(data, ros_type, topic))
 
 
+RECORD_DEPTH = 100
+"""History of record's subscriptions (matching ignores depth; a short one drops data while a write stalls)."""
 PUBLISHERS_CHECK_S = 0.5
 """How often record looks whether the publishers it records are still there."""
 
@@ -76,8 +80,6 @@ def record(transport: Transport, out: Path, streams: list[tuple[Topic, str]], du
     The bag is closed properly in every case and `stats.ended` says why it stopped."""
     stats, start = RelayStats(), time.perf_counter()
     decoder = Decoder(stats.malformed)
-    for topic, ros_type in streams:
-        transport.subscribe(topic, ros_type)
     names = [topic.name for topic, _ in streams]
     seen_publishers: set[str] = set()
     last_message, next_check = None, start + PUBLISHERS_CHECK_S
@@ -85,6 +87,9 @@ def record(transport: Transport, out: Path, streams: list[tuple[Topic, str]], du
     with BagWriter(out, storage, config) as bag:
         for topic, ros_type in streams:
             bag.add_topic(topic, ros_type)
+        for topic, ros_type in streams:  # once the bag is ready; a deep history so a slow write loses nothing
+            transport.subscribe(Topic(topic.name, replace(topic.qos, depth=max(topic.qos.depth, RECORD_DEPTH))),
+                                ros_type)
 
         def store(samples: list) -> None:
             for s in samples:
@@ -131,6 +136,7 @@ def record(transport: Transport, out: Path, streams: list[tuple[Topic, str]], du
             log.info("recording stopped; closing %s", out)
         finally:
             bar.close()
+    stats.rejected = transport.rejected()
     stats.seconds = time.perf_counter() - start
     return stats
 

@@ -27,7 +27,7 @@ from real.messages import (
     Twist,
     TwistStamped,
 )
-from real.transport import Transport
+from real.transport import Transport, add_counts
 from scenes.spec import Pose2D, SceneSpec
 from twin.camera import D435_DEPTH, DepthCameraConfig
 from twin.sensors import make_sensor
@@ -140,6 +140,8 @@ class SimRobot:
         transport.advertise(b.tf, TFMessage.ROS_TYPE)
         transport.subscribe(b.cmd_vel, self.cmd_type)
         self.rng = np.random.default_rng(c.seed)
+        self.sim.render()  # the first picture builds the renderer's pipelines (seconds): not on the live clock
+        self.sensor.measure({}, np.random.default_rng(c.seed))
         self.origin = self.sim.robot.pose()  # the odom frame
         self.stats = SimRobotStats()
         self.step_index = 0
@@ -275,6 +277,7 @@ class SimRobot:
         finally:
             bar.close()
             self.stats.wall_s = time.perf_counter() - start
+            add_counts(self.stats.malformed, self.transport.rejected())
         return self.stats
 
     def close(self) -> None:

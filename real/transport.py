@@ -41,6 +41,32 @@ class TopicInfo:
     """Subscribers seen (ours included)."""
 
 
+def silence_report(topic: str, ros_type: str, graph: list[TopicInfo], domain_id: int | None) -> str:
+    """Why `topic` may be silent, from what the graph shows: its publishers and types, else what is there."""
+    where = f" on domain {domain_id}" if domain_id is not None else ""
+    mine = next((t for t in graph if t.name == topic), None)
+    if mine is not None and mine.publishers:
+        others = [t for t in mine.types if t != ros_type]
+        if others:
+            return (f"{topic} has {mine.publishers} publisher(s){where} but of type {', '.join(others)}, not "
+                    f"{ros_type}: they never match")
+        return (f"{topic} has {mine.publishers} publisher(s){where} and none of their data arrives: a QoS mismatch "
+                f"(a best-effort publisher and a reliable subscriber) or images too large for the receive buffers; "
+                f"`twin ros doctor` shows which")
+    heard = [f"{t.name} [{', '.join(t.types)}] ({t.publishers} pub)" for t in graph
+             if t.publishers and t.name not in ("/rosout", "/parameter_events")]
+    if not heard:
+        return f"nothing is published{where}: is the robot's driver running, on this ROS_DOMAIN_ID?"
+    return f"no publisher of {topic}{where}; heard: " + "; ".join(heard[:12]) + (" ..." if len(heard) > 12 else "")
+
+
+def add_counts(into: dict[str, int], more: dict[str, int]) -> dict[str, int]:
+    """Adds per-topic counts into `into` (returned)."""
+    for topic, n in more.items():
+        into[topic] = into.get(topic, 0) + n
+    return into
+
+
 class Transport(ABC):
     """Publish and receive CDR by topic. `receive` returns None once a finite stream (a bag) has ended."""
 
@@ -68,6 +94,11 @@ class Transport(ABC):
         """Peers matched to our endpoint on `topic` (subscribers of a publisher, publishers of a
         subscription); None where the transport has no such notion (a bag)."""
         return None
+
+    def rejected(self) -> dict[str, int]:
+        """Samples on our subscriptions the middleware itself dropped as malformed, by topic (cyclonedds
+        checks CDR against the type before we see it); empty where nothing is checked below us."""
+        return {}
 
     def graph(self) -> list[TopicInfo]:
         """The topics discovered on the graph, ours included; empty where there is no graph (a bag)."""

@@ -55,7 +55,8 @@ install_python_packages() {
     # The CPU wheel; a plain `torch` would pull a multi-GB CUDA build.
     "$py" -m pip install -q "torch==2.13.0" || "$py" -m pip install -q torch --index-url https://download.pytorch.org/whl/cpu
   fi
-  "$py" -m pip install -q -e ".[dev,ray]"
+  "$py" -m pip install -q -e ".[dev,ray,ros]"
+  "$py" -c 'import rclpy' 2>/dev/null || log "note: rclpy wheels exist for Python 3.11 only; --transport rclpy and the rclpy tests need them"
   # sapien pulls opencv-python (GUI build) which shadows the headless one: keep only headless.
   if "$py" -m pip show -q opencv-python >/dev/null 2>&1; then
     "$py" -m pip uninstall -q -y opencv-python
@@ -65,5 +66,20 @@ install_python_packages() {
   log "python packages installed"
 }
 
+# Stock Fast DDS subscribers (rclpy) get the kernel's default UDP receive buffer, and a 848x480 depth image
+# (814 KB) arriving in one burst overflows the usual 208 KiB: the ROS 2 DDS tuning guide raises it.
+tune_udp_buffers() {
+  local want=16777216 have
+  have=$(cat /proc/sys/net/core/rmem_default 2>/dev/null || echo 0)
+  if [ "$have" -ge "$want" ]; then return; fi
+  if [ -n "${TRACKTWIN_NO_SYSCTL:-}" ] || [ "$(id -u)" != 0 ] || \
+     ! sysctl -q -w net.core.rmem_max=$want net.core.rmem_default=$want >/dev/null 2>&1; then
+    log "note: net.core.rmem_default is $have; large images to stock ROS 2 nodes need more (twin ros doctor says how)"
+    return
+  fi
+  log "raised UDP receive buffers for large DDS samples: net.core.rmem_max = rmem_default = $want"
+}
+
 install_system_packages
 install_python_packages
+tune_udp_buffers

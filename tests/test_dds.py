@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 import pytest
+from live_helpers import domain, wait_until
 from test_messages import STAMP, depth_m
 
 from real.bag import BagReader, BagTransport, BagWriter
@@ -23,21 +24,6 @@ from real.sim_robot import SimRobot, SimRobotConfig
 from scenes.catalog import resolve_scene
 
 DEPTH = Topic("/camera/depth/image_rect_raw", SENSOR_DATA)
-
-
-def domain() -> int:
-    """A DDS domain of this test alone (tests run one at a time in this process)."""
-    domain.n = getattr(domain, "n", 0) + 1
-    return 100 + (os.getpid() * 7 + domain.n) % 100
-
-
-def wait_until(predicate, timeout_s: float = 15.0, step_s: float = 0.05) -> bool:
-    end = time.time() + timeout_s
-    while time.time() < end:
-        if predicate():
-            return True
-        time.sleep(step_s)
-    return False
 
 
 def test_ros2_wire_names():

@@ -152,7 +152,7 @@ STAMP_TF = 5_000_000_000
 
 
 def test_twin_follow_live_pairs_a_sim_robot_in_another_process(tmp_path):
-    from test_dds import domain
+    from live_helpers import domain
 
     d = domain()
     robot = subprocess.Popen([sys.executable, "-m", "twin.cli", "sim-robot", SCENE, "--domain-id", str(d),

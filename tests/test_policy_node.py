@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 import torch
-from test_dds import domain
+from live_helpers import domain
 from test_messages import STAMP, depth_m
 
 from policy.agent import Agent, preset
@@ -20,6 +20,7 @@ from real.config import BridgeConfig
 from real.dds import DdsTransport
 from real.messages import DepthImage, Twist, deserialize, serialize
 from real.policy_node import PolicyNode, PolicyNodeConfig
+from real.transport import Sample
 from twin.preprocess import preprocess_depth
 
 
@@ -38,12 +39,13 @@ def node(tmp_path):
     transport.close()
 
 
-def frame(seed: int = 0, encoding: str = "16UC1") -> bytes:
-    return serialize(DepthImage.from_metres(depth_m(480, 848, seed=seed), STAMP + seed, "cam", encoding))
+def frame(seed: int = 0, encoding: str = "16UC1") -> Sample:
+    data = serialize(DepthImage.from_metres(depth_m(480, 848, seed=seed), STAMP + seed, "cam", encoding))
+    return Sample("/camera/depth/image_rect_raw", DepthImage.ROS_TYPE, data, STAMP + seed)
 
 
 def test_depth_goes_through_the_training_preprocessing(node):
-    node.on_depth(frame(1, "32FC1"), DepthImage.ROS_TYPE, "/camera/depth/image_rect_raw")
+    node.on_depth(frame(1, "32FC1"))
     expected = preprocess_depth(DepthImage.from_metres(depth_m(480, 848, seed=1), 0, "cam", "32FC1").metres())
     np.testing.assert_array_equal(node.latest, expected)
     assert node.latest.shape == (128, 160)
@@ -51,15 +53,15 @@ def test_depth_goes_through_the_training_preprocessing(node):
 
 def test_no_depth_stale_depth_and_invalid_depth_all_stop_the_robot(node, tmp_path):
     assert node.tick().reason == "no depth" and node.decisions[-1].v == 0.0
-    node.on_depth(frame(2), DepthImage.ROS_TYPE, "/d")
+    node.on_depth(frame(2))
     moving = node.tick()
     assert moving.reason == "policy" and moving.v in (0.4, 1.2) and len(moving.q_values) == 7
     assert moving.action == int(np.argmax(moving.q_values))
     time.sleep(0.4)  # past the 0.3 s timeout
     stale = node.tick()
     assert stale.reason == "stale depth" and (stale.v, stale.w) == (0.0, 0.0)
-    node.on_depth(serialize(DepthImage.from_metres(np.zeros((480, 848), np.float32), STAMP, "cam")),
-                  DepthImage.ROS_TYPE, "/d")
+    zeros = serialize(DepthImage.from_metres(np.zeros((480, 848), np.float32), STAMP, "cam"))
+    node.on_depth(Sample("/d", DepthImage.ROS_TYPE, zeros, STAMP))
     assert node.tick().reason == "invalid depth"
     lines = [json.loads(x) for x in (tmp_path / "decisions.jsonl").read_text().splitlines()]
     assert [x["reason"] for x in lines] == ["no depth", "policy", "stale depth", "invalid depth"]
@@ -72,7 +74,7 @@ def test_every_decision_is_published_on_cmd_vel(node):
     end = time.time() + 15
     while node.transport.matched(node.config.bridge.cmd_vel.name) == 0 and time.time() < end:
         time.sleep(0.05)
-    node.on_depth(frame(3), DepthImage.ROS_TYPE, "/d")
+    node.on_depth(frame(3))
     sent = [node.tick() for _ in range(3)]
     got = []
     while len(got) < 3 and time.time() < end:
@@ -82,11 +84,11 @@ def test_every_decision_is_published_on_cmd_vel(node):
 
 
 def test_the_stack_restarts_after_a_stop_as_the_env_fills_it_at_reset(node):
-    node.on_depth(frame(4), DepthImage.ROS_TYPE, "/d")
+    node.on_depth(frame(4))
     node.tick()
     first = node.latest
     assert len(node.stack) == 4 and all((f == first).all() for f in node.stack)
-    node.on_depth(frame(5), DepthImage.ROS_TYPE, "/d")
+    node.on_depth(frame(5))
     node.tick()
     assert (node.stack[-1] == node.latest).all() and (node.stack[0] == first).all()
 

@@ -31,6 +31,11 @@ class PoseRenderer:
         self.world.scene.add_entity(self.mount)
         self._cameras: dict[Intrinsics, DepthCamera] = {}
         self._person_ids = np.array(sorted({e.per_scene_id for p in self.world.persons for e in p.entities}))
+        # The first picture builds the renderer's pipelines (seconds on lavapipe); take it now, not when the
+        # first live frame is waiting.
+        warm = self.camera_config.native.scaled(16, 16)
+        self.render(np.eye(4), warm)
+        del self._cameras[warm]
 
     @property
     def has_persons(self) -> bool:

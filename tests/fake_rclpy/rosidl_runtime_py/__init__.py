@@ -1,1 +1,0 @@
-"""FAKE rosidl_runtime_py (see ../README.md)."""
