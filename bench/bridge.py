@@ -6,8 +6,10 @@
   arrives, and how fast) and latency at 30 Hz (best effort, as the camera publishes; p50 / p95 from the
   publisher's stamp to the subscriber's take); baseline: the same publisher using cyclonedds' own
   per-element serialiser for the image (what the typestore-bytes trick avoids);
-- twin-follows-real pairs/s at 848x480 and 128x160; baseline: the twin's raw render at that size.
-Prints one JSON object. Usage: python bench/bridge.py [--frames 300]
+- twin-follows-real pairs/s at 848x480 and 128x160; baseline: the twin's raw render at that size;
+- cross-vendor (bench/cross_vendor.py): 848x480 16UC1 between tracktwin's DDS and a stock rclpy node both
+  ways, unpaced and at 30 Hz, beside tracktwin-to-tracktwin.
+Prints one JSON object. Usage: python bench/bridge.py [--frames 300] [--cross-vendor-seconds 60]
 """
 
 from __future__ import annotations
@@ -216,11 +218,17 @@ def bench_follow(tmp: Path) -> dict:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--frames", type=int, default=300, help="640x480 frames for the bag and DDS runs")
+    p.add_argument("--cross-vendor-seconds", type=float, default=60.0,
+                   help="length of each 30 Hz cross-vendor run (default 60; 0 skips the cross-vendor part)")
     a = p.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="bench_bridge_"))
     try:
         result = {"bench": "bridge", "cpus": os.cpu_count(), "bags_640x480": bench_bags(tmp, a.frames),
                   "dds_640x480": bench_dds(a.frames), "follow": bench_follow(tmp)}
+        if a.cross_vendor_seconds:
+            import cross_vendor  # a sibling script
+
+            result["cross_vendor_848x480"] = cross_vendor.run(a.cross_vendor_seconds, a.frames)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     print(json.dumps(result, indent=2))

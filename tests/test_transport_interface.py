@@ -105,8 +105,9 @@ def test_every_message_kind_goes_through_every_transport_unchanged(pair):
             pair.rx.subscribe(topic, kind)
         for topic, kind in topics:
             pair.tx.advertise(topic, kind)
-        end = time.time() + 15  # volatile topics: only what is sent after the match arrives
-        while any(pair.tx.matched(t.name) == 0 for t, _ in topics) and time.time() < end:
+        end = time.time() + 15  # volatile topics: only what is sent once both sides have matched arrives
+        while any(pair.tx.matched(t.name) == 0 or pair.rx.matched(t.name) == 0 for t, _ in topics) and \
+                time.time() < end:
             time.sleep(0.05)
     for i, msg in messages:
         pair.tx.publish(topic_of(i, msg), msg, STAMP + i)
