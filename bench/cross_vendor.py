@@ -6,7 +6,10 @@ Per pairing (publisher -> subscriber, each in its own process), reliable QoS:
   received per second and how many arrived;
 - paced at 30 Hz for --seconds (default 60, keep-last 10 as a camera driver would): frames received, drops,
   and latency p50 / p95 from the header stamp (set just before publishing) to the subscriber's take.
-Targets (issue 12): 30 Hz sustained with 0 drops when reliable, p95 < 10 ms.
+Targets (issue 12): 30 Hz sustained with 0 drops when reliable, p95 < 10 ms. A dropped frame at the very start
+of an rclpy -> tracktwin stream is cyclonedds' volatile-reader rule: the first (fragmented) sample is still in
+flight when Fast DDS's piggybacked heartbeat syncs the new reader, so it counts as history and is skipped;
+`dropped_after_first_received` counts the gaps after that.
 The rclpy side is plain rclpy code in this file (its own node, message classes and QoS), run as a role.
 Prints one JSON object. Usage: python bench/cross_vendor.py [--seconds 60] [--frames 300]
 """
@@ -161,10 +164,12 @@ def pairing(pub: str, sub: str, domain: int, n: int, hz: float, depth: int) -> d
     got = json.loads(receiver.stdout.readline())
     sender.wait(timeout=60)
     receiver.wait(timeout=60)
+    stamps = sorted({s for s, _ in got})
     takes = np.array([t for _, t in got], float)
     lat = np.array([(t - s) / 1e6 for s, t in got]) if got else np.array([np.nan])
     span = (takes.max() - takes.min()) / 1e9 if len(got) > 1 else 0.0
-    return {"sent": n, "received": len(got), "dropped": n - len({s for s, _ in got}),
+    return {"sent": n, "received": len(got), "dropped": n - len(stamps),
+            "dropped_after_first_received": int(sum(np.round(np.diff(stamps) * hz / 1e9) - 1)) if hz and stamps else 0,
             "publish_fps": round(n / publish_s, 1), "received_fps": round((len(got) - 1) / span, 1) if span else 0.0,
             "latency_p50_ms": round(float(np.percentile(lat, 50)), 2),
             "latency_p95_ms": round(float(np.percentile(lat, 95)), 2)}
@@ -178,15 +183,17 @@ def run(seconds: float, frames: int) -> dict:
     out["net.core.rmem_default"] = int(rmem.read_text()) if rmem.exists() else None
     for i, (pub, sub) in enumerate(pairs):
         out[f"unpaced_{pub}_to_{sub}"] = pairing(pub, sub, base + 2 * i, frames, 0.0, frames)
+        print(f"unpaced {pub} -> {sub}: {out[f'unpaced_{pub}_to_{sub}']}", file=sys.stderr, flush=True)
     for i, (pub, sub) in enumerate(pairs):
         out[f"paced_30hz_{pub}_to_{sub}"] = pairing(pub, sub, base + 2 * i + 1, round(30 * seconds), 30.0, 10)
+        print(f"30 Hz {pub} -> {sub}: {out[f'paced_30hz_{pub}_to_{sub}']}", file=sys.stderr, flush=True)
     ref = out["paced_30hz_dds_to_dds"]
     for pub, sub in pairs[1:]:
         run_ = out[f"paced_30hz_{pub}_to_{sub}"]
         run_["p95_vs_tracktwin_to_tracktwin"] = round(run_["latency_p95_ms"] / max(ref["latency_p95_ms"], 1e-9), 2)
         un, un_ref = out[f"unpaced_{pub}_to_{sub}"], out["unpaced_dds_to_dds"]
         un["fps_vs_tracktwin_to_tracktwin"] = round(un["received_fps"] / max(un_ref["received_fps"], 1e-9), 2)
-    out["targets_met"] = {k: v["dropped"] == 0 and v["latency_p95_ms"] < 10.0 and v["received_fps"] >= 29.0
+    out["targets_met"] = {k: bool(v["dropped"] == 0 and v["latency_p95_ms"] < 10.0 and v["received_fps"] >= 29.0)
                           for k, v in out.items() if k.startswith("paced_30hz")}
     return out
 

@@ -31,6 +31,20 @@ def test_ros2_wire_names():
     assert dds_type_name("sensor_msgs/msg/Image") == "sensor_msgs::msg::dds_::Image_"
 
 
+def test_discovery_sees_the_ros_type_name_on_the_wire_not_a_python_class_name():
+    from real.discovery import discover
+
+    d = domain()
+    t = DdsTransport(d, "wire_names")
+    t.advertise(DEPTH, DepthImage.ROS_TYPE)
+    t.subscribe(Topic("/cmd_vel"), Twist.ROS_TYPE)
+    graph = discover(d, 1.5)
+    t.close()
+    announced = {(e.topic, e.kind): e.type_name for e in graph.endpoints if e.topic in (DEPTH.name, "/cmd_vel")}
+    assert announced == {(DEPTH.name, "publisher"): "sensor_msgs::msg::dds_::Image_",
+                         ("/cmd_vel", "subscriber"): "geometry_msgs::msg::dds_::Twist_"}
+
+
 PUBLISHER = textwrap.dedent("""
     import sys, time
     import numpy as np

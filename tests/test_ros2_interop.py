@@ -32,6 +32,39 @@ def summary_numbers(stdout: str) -> dict:
     return {k: float(v) for k, v in zip(keys, m.groups(), strict=True)}
 
 
+def test_every_message_kind_goes_to_a_stock_rclpy_node_and_back_unchanged(tmp_path):
+    from test_messages import STAMP, every_kind
+
+    from real.config import RELIABLE, Topic
+    from real.dds import DdsTransport
+    from real.messages import DepthImage, serialize
+    from real.relay import canonical
+
+    kinds = {"Image": "image", "CameraInfo": "camera_info", "Odometry": "odometry", "Twist": "twist",
+             "TwistStamped": "twist_stamped"}  # every kind the bridge uses but TFMessage (tf2_msgs: not on PyPI)
+    sent = [m for m in every_kind() if m.ROS_TYPE.rsplit("/", 1)[1] in kinds]
+    assert {type(m) for m in sent} >= {DepthImage} and sum(isinstance(m, DepthImage) for m in sent) == 2  # 16UC1, 32FC1
+    d = domain()
+    node = Peer("echo", d, tmp_path / "echo.json", "--seconds", 20)
+    t = DdsTransport(d, "echo_test")
+    names = {m.ROS_TYPE: kinds[m.ROS_TYPE.rsplit("/", 1)[1]] for m in sent}
+    for ros_type, kind in names.items():
+        t.subscribe(Topic(f"/echo_out/{kind}", RELIABLE), ros_type)
+        t.advertise(Topic(f"/echo_in/{kind}", RELIABLE), ros_type)
+    assert wait_until(lambda: all(t.matched(f"/echo_in/{k}") and t.matched(f"/echo_out/{k}") for k in names.values()),
+                      30)
+    time.sleep(0.5)
+    for i, msg in enumerate(sent):
+        t.publish(Topic(f"/echo_in/{names[msg.ROS_TYPE]}", RELIABLE), msg, STAMP + i)
+        time.sleep(0.05)  # one at a time: the two depth images share a topic, in order
+    got: list = []
+    wait_until(lambda: got.extend(t.receive(0.1)) or len(got) >= len(sent), 20)
+    t.close()
+    node.proc.terminate()
+    back = sorted(canonical(s.data, s.ros_type, s.topic) for s in got)
+    assert back == sorted(serialize(m) for m in sent)
+
+
 def test_sim_robot_over_dds_streams_to_a_stock_rclpy_node_and_obeys_its_cmd_vel(tmp_path):
     d = domain()
     node = Peer("listen", d, tmp_path / "seen.json", "--seconds", 16, "--cmd-v", 0.3, "--cmd-seconds", 2.5)

@@ -7,6 +7,8 @@ do. Each mode runs for a while and writes what it saw as JSON.
           optionally publishing /cmd_vel once depth arrives
   camera  play a real robot: publish depth frames from an .npz with camera_info and odom; count /cmd_vel
   garbage publish malformed CDR bytes on a topic, then valid messages
+  echo    take every kind the bridge uses on /echo_in/<kind> into rclpy's own message classes and publish
+          it again on /echo_out/<kind>
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import time
 import numpy as np
 import rclpy
 import rclpy.executors
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
@@ -172,9 +174,29 @@ def garbage(a, node, executor) -> dict:
     return {"malformed_sent": a.count, "valid_sent": a.count}
 
 
+ECHO_KINDS = {"image": Image, "camera_info": CameraInfo, "odometry": Odometry, "twist": Twist,
+              "twist_stamped": TwistStamped}
+
+
+def echo(a, node, executor) -> dict:
+    qos = QoSProfile(depth=50)
+    counts = dict.fromkeys(ECHO_KINDS, 0)
+    for kind, cls in ECHO_KINDS.items():
+        pub = node.create_publisher(cls, f"/echo_out/{kind}", qos)
+
+        def on_message(m, kind=kind, pub=pub):
+            assert isinstance(m, ECHO_KINDS[kind])  # decoded into rclpy's own class, then encoded again
+            counts[kind] += 1
+            pub.publish(m)
+
+        node.create_subscription(cls, f"/echo_in/{kind}", on_message, qos)
+    spin_for(node, executor, a.seconds)
+    return counts
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("mode", choices=("listen", "camera", "garbage"))
+    p.add_argument("mode", choices=("listen", "camera", "garbage", "echo"))
     p.add_argument("--domain", type=int, required=True)
     p.add_argument("--out", required=True, help="JSON file to write what was seen")
     p.add_argument("--seconds", type=float, default=10.0)
@@ -199,7 +221,7 @@ def main() -> None:
     executor = rclpy.executors.SingleThreadedExecutor(context=context)
     executor.add_node(node)
     print("ready", flush=True)
-    result = {"listen": listen, "camera": camera, "garbage": garbage}[a.mode](a, node, executor)
+    result = {"listen": listen, "camera": camera, "garbage": garbage, "echo": echo}[a.mode](a, node, executor)
     with open(a.out, "w") as f:
         json.dump(result, f)
     node.destroy_node()
