@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
-from cyclonedds.core import Listener, Policy, Qos, WaitSet
+from cyclonedds.core import DDSException, Listener, Policy, Qos, WaitSet
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.idl import IdlStruct, make_idl_struct
 from cyclonedds.idl import annotations as idl_annotations
@@ -152,8 +152,16 @@ class RejectLog:
 
     @classmethod
     def for_domain(cls, domain_id: int) -> RejectLog | None:
+        """The domain's log reader; None where cyclonedds is the user's to configure or the domain already
+        runs in this process without it (then cyclonedds' own stderr keeps the drops)."""
         if domain_id not in cls._by_domain:
-            cls._by_domain[domain_id] = None if os.environ.get("CYCLONEDDS_URI") else cls(domain_id)
+            log_reader = None
+            if not os.environ.get("CYCLONEDDS_URI"):
+                try:
+                    log_reader = cls(domain_id)
+                except DDSException:  # a participant of this process made the domain first
+                    log.info("domain %d: malformed samples are reported by cyclonedds only", domain_id)
+            cls._by_domain[domain_id] = log_reader
         return cls._by_domain[domain_id]
 
     def read(self) -> dict[str, int]:
@@ -222,11 +230,13 @@ class DdsTransport(Transport):
         side = "subscription" if isinstance(entity, DataReader) else "publisher"
         policy = QOS_POLICY_NAMES.get(status.last_policy_id, f"policy id {status.last_policy_id}")
         self._warn(topic, f"a peer's QoS is incompatible with our {side} ({policy}): they do not match; "
-                          f"`twin ros doctor` shows both sides")
+                          f"`twin ros doctor` shows both sides", "incompatible_qos")
 
-    def _warn(self, topic: str, text: str) -> None:
-        if (topic, text) not in self._warned:
-            self._warned.add((topic, text))
+    def _warn(self, topic: str, text: str, code: str = "") -> None:
+        """Logs once per topic and kind of fault (`code`; the text where none is given)."""
+        key = (topic, code or text)
+        if key not in self._warned:
+            self._warned.add(key)
             log.warning("%s: %s", topic, text)
 
     def _check_graph(self) -> None:
@@ -236,8 +246,8 @@ class DdsTransport(Transport):
         for topic, endpoints in graph.ros_topics().items():
             if topic in ours:
                 for finding in topic_findings(graph, topic, endpoints):
-                    if finding.level != "info" and "nobody publishes" not in finding.text:
-                        self._warn(topic, finding.text)
+                    if finding.code != "no_publisher":  # a silent topic is the consumer's to report
+                        self._warn(topic, finding.text, finding.code)
 
     def discovery(self) -> GraphWatcher:
         """This participant's view of the domain (started on first use)."""
@@ -298,7 +308,7 @@ class DdsTransport(Transport):
         out = {t: n - self._rejected_before.get(t, 0) for t, n in totals.items() if t in self._readers}
         for t, n in out.items():
             if n:
-                self._warn(t, "malformed CDR from a peer: its samples do not fit the type and are dropped")
+                self._warn(t, "malformed CDR from a peer: its samples do not fit the type and are dropped", "malformed")
         return {t: n for t, n in out.items() if n}
 
     def matched(self, topic: str) -> int:

@@ -265,6 +265,9 @@ class Finding:
 
     level: Literal["error", "warning", "info"]
     """error: no data can flow as things stand; warning: some will not; info: worth knowing."""
+    code: str
+    """What kind of fault: type_mismatch, not_ros_type, reliability, durability, no_publisher, wrong_domain,
+    no_peers or buffers."""
     topic: str
     """The ROS topic it is about ('' for the domain)."""
     text: str
@@ -281,30 +284,33 @@ def topic_findings(graph: DomainGraph, topic: str, endpoints: list[Endpoint]) ->
     subs = [e for e in endpoints if e.kind == "subscriber"]
     types = sorted({e.type_name for e in endpoints})
     if len(types) > 1:
-        sides = "; ".join(f"{t} by " + ", ".join(sorted({f'{e.kind} {graph.owner(e)}' for e in endpoints
+        sides = "; ".join(f"{t} by " + ", ".join(sorted({f"{e.kind} {graph.owner(e)}" for e in endpoints
                                                          if e.type_name == t})) for t in types)
-        out.append(Finding("error", topic, f"type-name mismatch: {sides}. Endpoints with different type names "
-                                           f"never match; every side must announce the ROS name "
-                                           f"(pkg::msg::dds_::Name_)"))
+        out.append(Finding("error", "type_mismatch", topic,
+                           f"type-name mismatch: {sides}. Endpoints with different type names never match; "
+                           f"every side must announce the ROS name (pkg::msg::dds_::Name_)"))
     for t in types:
         if ros_type_name(t) is None:
-            out.append(Finding("error", topic, f"type name {t!r} is not a ROS 2 type name (pkg::msg::dds_::Name_): "
-                                               f"ROS 2 nodes will not match it"))
+            out.append(Finding("error", "not_ros_type", topic,
+                               f"type name {t!r} is not a ROS 2 type name (pkg::msg::dds_::Name_): ROS 2 nodes "
+                               f"will not match it"))
     for s in subs:
         for p in pubs:
             if s.type_name != p.type_name:
                 continue
             if s.reliability == "reliable" and p.reliability == "best_effort":
-                out.append(Finding("warning", topic, f"reliable subscriber {graph.owner(s)} cannot match best-effort "
-                                                     f"publisher {graph.owner(p)}: subscribe best effort "
-                                                     f"(qos_profile_sensor_data) or publish reliable"))
+                out.append(Finding("warning", "reliability", topic,
+                                   f"reliable subscriber {graph.owner(s)} cannot match best-effort publisher "
+                                   f"{graph.owner(p)}: subscribe best effort (qos_profile_sensor_data) or "
+                                   f"publish reliable"))
             if s.durability == "transient_local" and p.durability == "volatile":
-                out.append(Finding("warning", topic, f"transient-local subscriber {graph.owner(s)} cannot match "
-                                                     f"volatile publisher {graph.owner(p)}"))
+                out.append(Finding("warning", "durability", topic,
+                                   f"transient-local subscriber {graph.owner(s)} cannot match volatile publisher "
+                                   f"{graph.owner(p)}"))
     if subs and not pubs:
-        out.append(Finding("warning", topic, "subscribed to (" + ", ".join(sorted({graph.owner(s) for s in subs}))
-                                             + ") but nobody publishes it on domain "
-                                             f"{graph.domain_id}"))
+        who = ", ".join(sorted({graph.owner(s) for s in subs}))
+        out.append(Finding("warning", "no_publisher", topic,
+                           f"subscribed to ({who}) but nobody publishes it on domain {graph.domain_id}"))
     return out
 
 
@@ -318,11 +324,11 @@ def receive_buffer_findings(proc: Path = Path("/proc/sys/net/core")) -> list[Fin
         return []
     if default >= 4 * 1024 * 1024:
         return []
-    return [Finding("warning", "", f"net.core.rmem_default is {default // 1024} KiB (rmem_max {maximum // 1024} KiB): "
-                                   f"ROS 2 subscribers on this machine that use Fast DDS over UDP (any peer not in "
-                                   f"their own DDS vendor's shared memory) drop most images larger than that. Raise "
-                                   f"it as the ROS 2 DDS tuning guide says: sudo sysctl -w "
-                                   f"net.core.rmem_max=16777216 net.core.rmem_default=16777216")]
+    return [Finding("warning", "buffers", "",
+                    f"net.core.rmem_default is {default // 1024} KiB (rmem_max {maximum // 1024} KiB): ROS 2 "
+                    f"subscribers on this machine that use Fast DDS over UDP (any peer not in their own DDS "
+                    f"vendor's shared memory) drop most images larger than that. Raise it as the ROS 2 DDS tuning "
+                    f"guide says: sudo sysctl -w net.core.rmem_max=16777216 net.core.rmem_default=16777216")]
 
 
 def diagnose(graph: DomainGraph, wanted: Iterable[str] = (), others: dict[int, DomainGraph] | None = None,
@@ -337,22 +343,23 @@ def diagnose(graph: DomainGraph, wanted: Iterable[str] = (), others: dict[int, D
     missing = [t for t in wanted if not any(e.kind == "publisher" for e in topics.get(t, []))]
     for t in missing:
         if not any(f.topic == t for f in out):
-            out.append(Finding("warning", t, f"no publisher on domain {graph.domain_id}"))
+            out.append(Finding("warning", "no_publisher", t, f"no publisher on domain {graph.domain_id}"))
     if others:
         elsewhere = {d: g for d, g in others.items() if d != graph.domain_id and g.remote()}
         if elsewhere and (not graph.remote() or missing):
             for d, g in sorted(elsewhere.items()):
                 has = sorted(t for t, eps in g.ros_topics().items() if t in (missing or wanted) and
                              any(e.kind == "publisher" for e in eps))
-                what = f"publishes {', '.join(has)}" if has else "has " + ", ".join(
-                    sorted(t for t in g.ros_topics())[:6]) or "no topics"
+                what = (f"publishes {', '.join(has)}" if has else
+                        "has " + (", ".join(sorted(g.ros_topics())[:6]) or "no topics"))
                 level = "error" if has else "warning" if not graph.remote() else "info"
-                out.append(Finding(level, "",
+                out.append(Finding(level, "wrong_domain", "",
                                    f"domain {d} has {len(g.remote())} participant(s) and {what}: wrong domain? "
                                    f"use --domain-id {d} (or export ROS_DOMAIN_ID={d})"))
     if not graph.remote():
-        out.append(Finding("info", "", f"no other participant on domain {graph.domain_id} (is the peer running, on "
-                                       f"this domain, and reachable by multicast?)"))
+        out.append(Finding("info", "no_peers", "",
+                           f"no other participant on domain {graph.domain_id} (is the peer running, on this domain, "
+                           f"and reachable by multicast?)"))
     if check_buffers:
         out += receive_buffer_findings()
     return out

@@ -221,3 +221,30 @@ def test_twin_record_and_twin_replay_move_a_bag_over_the_wire(tmp_path):
     originals = {s.data for s in BagReader(src).records()}
     copied = [s for s in BagReader(tmp_path / "copy").records()]
     assert len(copied) == 12 and all(s.data in originals for s in copied)  # byte-exact, looped
+
+
+def test_record_ends_when_a_matched_publisher_falls_silent_and_says_what_it_has(tmp_path):
+    import threading
+
+    d = domain()
+    odom = BridgeConfig().odom
+    tx = DdsTransport(d, "silent_publisher")
+    tx.advertise(odom, Odometry.ROS_TYPE)
+    rx = DdsTransport(d, "recorder")
+
+    def publish_then_fall_silent():
+        wait_until(lambda: tx.matched(odom.name) > 0 and rx.matched(odom.name) > 0, 15)
+        time.sleep(0.3)
+        for i in range(5):
+            tx.publish(odom, Odometry.planar(STAMP + i, 0.1 * i, 0.0, 0.0), STAMP + i)
+            time.sleep(0.05)
+
+    feeder = threading.Thread(target=publish_then_fall_silent)
+    feeder.start()
+    stats = record(rx, tmp_path / "bag", bridge_streams(BridgeConfig()), idle_timeout_s=1.0, progress=False)
+    feeder.join()
+    tx.close()
+    rx.close()
+    # The publisher is still matched (it never left) but sent nothing for 1 s: the bag is closed with its 5.
+    assert stats.ended.startswith("nothing arrived for 1 s") and stats.per_topic == {odom.name: 5}
+    assert BagReader(tmp_path / "bag").topics()[odom.name].count == 5

@@ -278,7 +278,9 @@ def test_the_doctor_flags_a_type_name_mismatch_a_qos_mismatch_and_a_topic_withou
     assert re.search(r"/twin/depth: subscribed to \(/stock_peer_listen\) but nobody publishes it", out), out
     assert "/stock_peer_listen" in out and "/tracktwin_sim_robot" in out  # nodes named from ros_discovery_info
     # The twin itself warned about the peer it cannot match instead of staying silent.
-    assert sim_code == 0 and "incompatible" in sim_err and "RELIABILITY" in sim_err, sim_err
+    assert sim_code == 0 and re.search(r"/camera/depth/image_rect_raw: (reliable subscriber .* cannot match "
+                                       r"best-effort publisher /tracktwin_sim_robot|a peer's QoS is "
+                                       r"incompatible with our publisher \(RELIABILITY\))", sim_err), sim_err
 
 
 def test_reliable_sensors_reach_a_node_with_default_qos(tmp_path):
