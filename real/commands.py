@@ -36,7 +36,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "publisher, a subscriber with no publisher, the bridge's topics (or --topic) without a "
                     "publisher, the topics on another domain (--scan), and UDP receive buffers too small for "
                     "large images. Exit 1 if an error is found, else 0.")
-    doc.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's, or 0)")
+    _domain_option(doc)
     doc.add_argument("--wait", type=_positive, default=4.0,
                      help="seconds to listen (default 4: Fast DDS sends node names after its first heartbeat)")
     doc.add_argument("--topic", action="append", default=None, metavar="NAME",
@@ -198,10 +198,15 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     pol.set_defaults(func=cmd_drive_policy)
 
 
+def _domain_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's, or 0)")
+
+
 def _live_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--transport", choices=("dds", "rclpy"), default="dds",
-                   help="dds: pure DDS, no ROS needed (default); rclpy: inside a sourced ROS 2 installation")
-    p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's, or 0)")
+                   help="dds: the cyclonedds wheel, no ROS needed (default); rclpy: rclpy from `tracktwin[ros]` "
+                        "or a sourced ROS 2 Jazzy")
+    _domain_option(p)
 
 
 def _number(text: str) -> float:

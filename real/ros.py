@@ -82,21 +82,23 @@ class RclpyTransport(Transport):
             durability=q.DurabilityPolicy.TRANSIENT_LOCAL if profile.durability == "transient_local"
             else q.DurabilityPolicy.VOLATILE)
 
-    def advertise(self, topic: Topic, ros_type: str) -> None:
-        if topic.name in self._publishers or topic.name in self._skipped:
-            return
+    def _new_endpoint_class(self, topic: str, ros_type: str, existing: dict) -> Any | None:
+        """The message class for a new endpoint on `topic`; None if it exists or its package is missing."""
+        if topic in existing or topic in self._skipped:
+            return None
         cls = message_class(ros_type)
         if cls is None:
-            self._skipped.add(topic.name)
-            return
-        self._publishers[topic.name] = self.node.create_publisher(cls, topic.name, self._qos(topic.qos))
+            self._skipped.add(topic)
+        return cls
+
+    def advertise(self, topic: Topic, ros_type: str) -> None:
+        cls = self._new_endpoint_class(topic.name, ros_type, self._publishers)
+        if cls is not None:
+            self._publishers[topic.name] = self.node.create_publisher(cls, topic.name, self._qos(topic.qos))
 
     def subscribe(self, topic: Topic, ros_type: str) -> None:
-        if topic.name in self._subscriptions or topic.name in self._skipped:
-            return
-        cls = message_class(ros_type)
+        cls = self._new_endpoint_class(topic.name, ros_type, self._subscriptions)
         if cls is None:
-            self._skipped.add(topic.name)
             return
 
         def on_bytes(data: bytes, info: dict) -> None:
