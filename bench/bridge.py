@@ -179,7 +179,7 @@ def bench_follow(tmp: Path) -> dict:
     from real.bag import BagTransport
     from real.sim_robot import SimRobot, SimRobotConfig
     from scenes.catalog import resolve_scene
-    from twin.camera import D435_DEPTH
+    from scenes.contract import D435_DEPTH
     from twin.pose_render import PoseRenderer
 
     scene = resolve_scene("real_a_two_boxes_wall")

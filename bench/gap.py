@@ -24,7 +24,7 @@ from real.follow import Pair
 from real.gap_html import write_report
 from real.gap_metrics import GapAccumulator
 from real.gap_report import DEFAULT_THRESHOLDS, assess_pairs
-from twin.camera import D435_DEPTH
+from scenes.contract import D435_DEPTH
 
 
 def room(h: int, w: int, seed: int) -> np.ndarray:
@@ -40,7 +40,7 @@ def pairs(h: int, w: int, n: int) -> list[Pair]:
     out = []
     for i in range(n):
         twin = room(h, w, i)
-        real = model.apply(DepthFrame(twin, k.fx, k.fy, k.cx, k.cy), rng)
+        real = model.apply(DepthFrame(twin, k), rng)
         out.append(Pair(i, real, twin, np.eye(4), k))
     return out
 

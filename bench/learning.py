@@ -22,9 +22,10 @@ import time
 from pathlib import Path
 
 from policy.agent import aggregation_network
+from policy.config import make_config
 from policy.evaluate import EvalConfig, evaluate, headline, write_summary
 from policy.report import report
-from policy.train import make_config, train
+from policy.run import train
 
 
 def main() -> None:

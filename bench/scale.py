@@ -17,7 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from policy.train import make_config, trainer_for
+from policy.config import make_config
+from policy.run import trainer_for
 
 
 def run(steps: int, actors: int, tmp: Path) -> dict:

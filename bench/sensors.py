@@ -44,7 +44,7 @@ def main() -> None:
             return cam.depth()
 
         depth = render()
-        frame = DepthFrame(depth, k.fx, k.fy, k.cx, k.cy)
+        frame = DepthFrame(depth, k)
         t_render = per_call(render, n if view == "policy" else n // 4)
         t_noise = per_call(lambda frame=frame: model.apply(frame, rng), n if view == "policy" else n // 4)
         size = f"{k.height}x{k.width}"

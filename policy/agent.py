@@ -51,6 +51,17 @@ class AgentConfig:
     grad_clip: float = 0.0
     """Gradient norm clip; 0 = none, as in the paper."""
 
+    def __post_init__(self) -> None:
+        checks = {"lr": self.lr > 0, "gamma": 0 <= self.gamma <= 1, "tau": 0 < self.tau <= 1,
+                  "batch_size": self.batch_size >= 1, "epsilon_start": 0 <= self.epsilon_start <= 1,
+                  "epsilon_end": 0 <= self.epsilon_end <= 1, "epsilon_decay_steps": self.epsilon_decay_steps >= 1,
+                  "grad_clip": self.grad_clip >= 0}
+        bad = [name for name, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError(f"AgentConfig.{bad[0]} is out of range: {getattr(self, bad[0])} (lr > 0, gamma and "
+                             f"epsilons in [0, 1], tau in (0, 1], batch_size and epsilon_decay_steps >= 1, "
+                             f"grad_clip >= 0)")
+
 
 def preset(algo: Algo, **overrides) -> AgentConfig:
     """The paper's algorithm: what each baseline drops from LND3QN."""

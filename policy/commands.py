@@ -88,7 +88,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from policy.train import make_config, resume, train  # torch loads only when training
+    from policy.config import make_config  # torch loads only when training
+    from policy.run import resume, train
 
     if args.resume is not None:
         budget = {k: v for k, v in (("episodes", args.episodes), ("steps", args.steps)) if v}
@@ -122,13 +123,13 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_eval(args: argparse.Namespace) -> int:
     import json
 
+    from policy.env_setup import EnvSetup
     from policy.evaluate import EvalConfig, evaluate, write_summary
 
-    if args.episodes < 1:
-        raise ValueError("--episodes must be >= 1")
-    config = EvalConfig(scenes=args.scenes, scene_seed=args.scene_seed, episodes=args.episodes,
-                        sensor=args.sensor, randomize=args.randomize, sensor_profile=args.sensor_profile,
-                        max_steps=args.max_steps, seed=args.seed)
+    env = EnvSetup(max_steps=args.max_steps, sensor=args.sensor, randomize=args.randomize,
+                   sensor_profile=args.sensor_profile)
+    config = EvalConfig(scenes=args.scenes, scene_seed=args.scene_seed, episodes=args.episodes, env=env,
+                        seed=args.seed)
     args.out.mkdir(parents=True, exist_ok=True)
     checkpoint = None if args.checkpoint == "random" else args.checkpoint
     summary = evaluate(checkpoint, config, video_path=args.out / "episode.mp4" if args.video else None)

@@ -95,7 +95,7 @@ class DistributedTrainer(Trainer):
         self.actors = []
         for i in range(c.actors):
             subset = self.scenes[i::c.actors] or self.scenes  # each actor its own share of the scenes
-            agent_cfg = c.agent
+            agent_cfg = self.agent_config
             if agent_cfg.epsilon_greedy:
                 eps = actor_epsilon(i, c.actors)
                 agent_cfg = dataclasses.replace(agent_cfg, epsilon_start=eps, epsilon_end=eps)
@@ -140,6 +140,13 @@ class DistributedTrainer(Trainer):
                     raise
                 time.sleep(0.5)
 
+    def _broadcast_every_k(self, updates_done: int) -> None:
+        """After a learning step: every `weights_every` updates the actors get the new weights."""
+        if updates_done % self.config.weights_every == 0:
+            weights = self._weights()
+            for a in self.actors:
+                a.set_weights.remote(weights)
+
     def _weights(self):
         state = {k: v.detach().cpu() for k, v in self.agent.online.state_dict().items()}
         return self.ray.put(state)
@@ -149,7 +156,7 @@ class DistributedTrainer(Trainer):
         weights = self._weights()
         ray.get([a.set_weights.remote(weights) for a in self.actors])
         inflight = {a.collect.remote(c.collect_chunk): i for i, a in enumerate(self.actors)}
-        updates_done = max(0, self.env_steps - c.learning_starts) // c.train_every
+        updates_done = self.updates_due()
         t_learn, n_learn = 0.0, 0
         try:
             while not self.done():
@@ -183,15 +190,9 @@ class DistributedTrainer(Trainer):
                                                                                      if k != "actor"}}
                     if self.done():
                         return
-                t = time.perf_counter()
-                while max(0, self.env_steps - c.learning_starts) // c.train_every > updates_done:
-                    self.losses.append(self.agent.update(self.replay.sample(c.agent.batch_size, self.rng)))
-                    updates_done += 1
-                    n_learn += 1
-                    if updates_done % c.weights_every == 0:
-                        weights = self._weights()
-                        for a in self.actors:
-                            a.set_weights.remote(weights)
+                t, before = time.perf_counter(), updates_done
+                updates_done = self.learn(updates_done, self._broadcast_every_k)
+                n_learn += updates_done - before
                 t_learn += time.perf_counter() - t
                 self.updates_per_s = n_learn / max(t_learn, 1e-9)
         finally:
@@ -200,7 +201,7 @@ class DistributedTrainer(Trainer):
             self.write_distributed_stats()
 
     def write_distributed_stats(self) -> None:
-        from policy.train import write_json_atomic
+        from scenes.atomic import write_json_atomic
 
         marks = self.ingest_marks[len(self.actors):]  # past every actor's warm-up chunk
         total = (marks[-1][1] - marks[0][1]) / max(marks[-1][0] - marks[0][0], 1e-9) if len(marks) > 1 else 0.0

@@ -8,15 +8,15 @@ off, no epsilon). Sensor and scenes can differ from training: that is the zero-s
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import torch
 from tqdm import tqdm
 
-from policy.agent import Agent, agent_config_from_dict
-from policy.train import env_config, load_scenes, write_json_atomic
+from policy.checkpoint import load_policy
+from policy.env_setup import EnvSetup, load_scenes
+from scenes.atomic import write_json_atomic
 from twin.env import TrackedNavEnv
 
 
@@ -32,46 +32,24 @@ class EvalConfig:
     """Scenes to generate for a family."""
     episodes: int = 20
     """Episodes in all (spread over the scenes)."""
-    sensor: str = "clean"
-    """Depth sensor model: clean, realsense, kinect or stereo."""
-    randomize: bool = False
-    """Domain randomisation during evaluation."""
-    sensor_profile: str = ""
-    """A calibrated sensor profile; replaces `sensor` (see TrainConfig.sensor_profile)."""
-    max_steps: int = 500
-    """Episode length limit."""
+    env: EnvSetup = field(default_factory=EnvSetup)
+    """Episode length, sensor (another than training's is the transfer test), randomisation; the observation
+    (stack, rate, range, actions) comes from the checkpoint's contract."""
     seed: int = 0
     """Episode seeds."""
 
-
-def load_agent(checkpoint: str | Path, device: torch.device | None = None) -> Agent:
-    path = Path(checkpoint)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: checkpoint not found")
-    state = torch.load(path, map_location="cpu", weights_only=False)
-    online = state["agent"]["online"]
-    agent = Agent(agent_config_from_dict(state["agent"]["config"]), _n_actions(online), device=device)
-    agent.online.load_state_dict(online)
-    agent.online.eval()
-    return agent
-
-
-def _n_actions(online_state: dict) -> int:
-    """The output width of the network's last layer (advantage stream or plain head)."""
-    for prefix in ("advantage.2", "q.2"):
-        for suffix in ("bias_mu", "bias"):
-            key = f"{prefix}.{suffix}"
-            if key in online_state:
-                return int(online_state[key].shape[0])
-    raise ValueError("checkpoint has no recognisable Q head")
+    def __post_init__(self) -> None:
+        if self.episodes < 1:
+            raise ValueError(f"EvalConfig.episodes must be >= 1, got {self.episodes}")
 
 
 def evaluate(checkpoint: str | Path | None, config: EvalConfig, progress: bool = True,
              video_path: Path | None = None) -> dict:
     """Runs the episodes; `checkpoint=None` evaluates the uniform random policy (a baseline)."""
     scenes = load_scenes(config.scenes, config.scene_seed, config.family_count)
-    env_cfg = env_config(config.max_steps, config.sensor, config.randomize, config.sensor_profile)
-    agent = load_agent(checkpoint) if checkpoint is not None else None
+    policy = load_policy(checkpoint) if checkpoint is not None else None
+    agent = policy.agent if policy else None
+    env_cfg = (config.env.for_contract(policy.contract) if policy else config.env).env_config()
     rng = np.random.default_rng(config.seed)
     episodes = []
     video = None
@@ -101,6 +79,7 @@ def evaluate(checkpoint: str | Path | None, config: EvalConfig, progress: bool =
     return {
         "checkpoint": str(checkpoint) if checkpoint else "random",
         "config": dataclasses.asdict(config),
+        "contract": policy.contract.to_dict() if policy else None,
         "episodes": len(episodes),
         "success_rate": float(np.mean([e["success"] for e in episodes])),
         "reward_mean": float(rewards.mean()),

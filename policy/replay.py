@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from twin.recording import depth_to_mm
+from scenes.contract import depth_to_mm
 
 
 class ReplayMemoryError(MemoryError):

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from scenes.atomic import atomic_path, write_text_atomic
+
 
 @dataclass
 class Run:
@@ -70,9 +72,8 @@ def summary_rows(runs: list[Run]) -> list[dict]:
 
 def figure_png(fig, path: Path) -> bytes:
     """Saves a matplotlib figure as PNG atomically; returns its bytes (for embedding)."""
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
     return path.read_bytes()
 
 
@@ -95,9 +96,7 @@ def write_page(path: Path, title: str, body: str) -> Path:
             f"<style>body{{font-family:sans-serif;margin:2em}}td,th{{padding:4px 10px;border-bottom:1px solid #ccc}}"
             f".pass{{color:#070}}.fail{{color:#b00;font-weight:bold}}</style></head><body><h1>{html.escape(title)}</h1>"
             f"{body}</body></html>")
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(page)
-    tmp.replace(path)
+    write_text_atomic(path, page)
     return path
 
 

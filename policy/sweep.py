@@ -13,7 +13,8 @@ from pathlib import Path
 
 import yaml
 
-from policy.train import TrainConfig, make_config, write_json_atomic
+from policy.config import TRAIN_FIELDS, TrainConfig, make_config
+from scenes.atomic import write_json_atomic
 
 
 class SweepConfigError(ValueError):
@@ -61,7 +62,7 @@ def load_sweep(path: Path | str) -> SweepConfig:
     for name in ("algos", "scenes", "seeds"):
         if not getattr(cfg, name):
             raise SweepConfigError(f"{path}: {name}: needs at least one value")
-    bad = set(cfg.train) - set(TrainConfig.__dataclass_fields__)
+    bad = set(cfg.train) - set(TRAIN_FIELDS)
     if bad:
         raise SweepConfigError(f"{path}: train.{sorted(bad)[0]}: not a TrainConfig field")
     return cfg
@@ -80,7 +81,7 @@ def trials(cfg: SweepConfig) -> list[tuple[str, TrainConfig]]:
 
 def run_trial(config: TrainConfig, run_dir: Path) -> str:
     """Trains (or resumes) one trial; returns its checkpoint path."""
-    from policy.train import resume, train
+    from policy.run import resume, train
 
     if (run_dir / "checkpoint.pt").exists():
         ckpt = resume(run_dir, progress=False, steps=config.steps)

@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from randomization.params import Uniform, apply
+from scenes.contract import D435_MAX_DEPTH_M, Intrinsics
 
 
 @dataclass(frozen=True)
@@ -27,20 +28,22 @@ class DepthFrame:
 
     depth: np.ndarray
     """(H, W) float32 metres along the optical axis, 0 = invalid."""
-    fx: float
-    """Focal length x (px) at this resolution."""
-    fy: float
-    """Focal length y (px)."""
-    cx: float
-    """Principal point x (px)."""
-    cy: float
-    """Principal point y (px)."""
+    intrinsics: Intrinsics
+    """The camera at this resolution."""
     segmentation: np.ndarray | None = None
     """(H, W) int entity ids, for per-object reflectivity."""
     reflectivity: Mapping[int, float] = field(default_factory=dict)
     """Infrared reflectivity in [0, 1] per entity id; missing ids count as `default_reflectivity`."""
     default_reflectivity: float = 0.6
     """Reflectivity of surfaces not in `reflectivity`."""
+
+    @property
+    def fx(self) -> float:
+        return self.intrinsics.fx
+
+    @property
+    def fy(self) -> float:
+        return self.intrinsics.fy
 
 
 # --- geometry helpers ------------------------------------------------------------------------------
@@ -61,7 +64,8 @@ def incidence_cosine(frame: DepthFrame) -> np.ndarray:
     This closed form avoids building 3-D point and normal images (about 20x faster).
     """
     z = frame.depth.astype(np.float32, copy=False)
-    rx, ry, norm_r = _rays(*z.shape, float(frame.fx), float(frame.fy), float(frame.cx), float(frame.cy))
+    k = frame.intrinsics
+    rx, ry, norm_r = _rays(*z.shape, float(k.fx), float(k.fy), float(k.cx), float(k.cy))
     # Central differences (ksize=1 Sobel gives z[x+1] - z[x-1]), in C rather than np.gradient.
     zu = cv2.Sobel(z, cv2.CV_32F, 1, 0, ksize=1, scale=0.5 * frame.fx, borderType=cv2.BORDER_REPLICATE)
     zv = cv2.Sobel(z, cv2.CV_32F, 0, 1, ksize=1, scale=0.5 * frame.fy, borderType=cv2.BORDER_REPLICATE)
@@ -183,7 +187,7 @@ class CleanParams:
 
     min_depth: float = 0.2
     """Nearer returns are invalid (m)."""
-    max_depth: float = 10.0
+    max_depth: float = D435_MAX_DEPTH_M
     """Farther returns are invalid (m)."""
 
 
@@ -219,7 +223,7 @@ class RealSenseParams:
     """Disparity quantisation step (px); an assumed 5 fractional bits."""
     min_depth: float = 0.2
     """Nearer returns are invalid (m); about a D435's MinZ at 848x480."""
-    max_depth: float = 10.0
+    max_depth: float = D435_MAX_DEPTH_M
     """Farther returns are invalid (m)."""
     edge_relative_jump: float = 0.05
     """A depth step larger than this fraction of the depth is a discontinuity."""

@@ -13,6 +13,7 @@ import yaml
 
 from randomization.depth_models import MODELS, params_with_overrides
 from randomization.params import Uniform
+from scenes.atomic import write_text_atomic
 
 PROFILE_SCHEMA = "tracktwin/sensor-profile@1"
 
@@ -35,9 +36,7 @@ def write_profile(path: Path, model: str, params: Mapping[str, float], fit: dict
            "params": {k: float(v) for k, v in params.items()},
            "ranges": {k: {"low": float(r.low), "high": float(r.high), "tier": r.tier} for k, r in ranges.items()},
            "fit": fit}
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(yaml.safe_dump(doc, sort_keys=False))
-    tmp.replace(path)
+    write_text_atomic(path, yaml.safe_dump(doc, sort_keys=False))
     return path
 
 

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from scenes.contract import D435_MAX_DEPTH_M
+
 D435_BASELINE_M = 0.050
 """Distance between a D435's infrared imagers."""
 
@@ -42,7 +44,7 @@ class StereoParams:
     """Imager read noise (grey levels of 255)."""
     min_depth: float = 0.2
     """Nearer returns are invalid (m)."""
-    max_depth: float = 10.0
+    max_depth: float = D435_MAX_DEPTH_M
     """Farther returns are invalid (m)."""
     block_size: int = 7
     """SGBM matching window (odd)."""

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from real.frames import planar_part
-from twin.camera import Intrinsics
+from scenes.contract import Intrinsics
 
 
 def backproject(depth: np.ndarray, k: Intrinsics, stride: int = 4) -> np.ndarray:

@@ -20,7 +20,8 @@ import numpy as np
 
 from randomization.depth_models import DepthFrame, RealSenseModel, RealSenseParams
 from real.gap_metrics import depth_edges, fit_quadratic_noise, hole_statistics, sigma_by_range
-from twin.camera import Intrinsics
+from scenes.atomic import write_text_atomic
+from scenes.contract import Intrinsics
 
 FITTED = ("disparity_sigma_px", "hole_rate", "edge_hole_prob", "min_depth", "max_depth")
 EDGE_WIDTH = 1
@@ -66,7 +67,7 @@ class Statistics:
 
 def _simulate(params: RealSenseParams, clean: list[np.ndarray], k: Intrinsics, seed: int = 0) -> list[np.ndarray]:
     model, rng = RealSenseModel(params), np.random.default_rng(seed)
-    return [model.apply(DepthFrame(c, k.fx, k.fy, k.cx, k.cy), rng) for c in clean]
+    return [model.apply(DepthFrame(c, k), rng) for c in clean]
 
 
 def _search(lo: float, hi: float, error: Callable[[float], float], steps: int = 9, rounds: int = 2) -> float:
@@ -199,7 +200,5 @@ def write_report(out: Path, real: list[np.ndarray], clean: list[np.ndarray] | No
     body = (f"<p>Method: {report['method']}. {len(real)} real frames at {k.width}x{k.height}.</p>"
             f"<h2>Parameters</h2>{html_table(rows)}<h2>Statistics: real against the models</h2>{html_table(stats)}"
             f"{embedded_png(png, 'calibration')}")
-    tmp = out / ".calibration.json.tmp"
-    tmp.write_text(json.dumps(report, indent=2, default=float) + "\n")
-    tmp.replace(out / "calibration.json")
+    write_text_atomic(out / "calibration.json", json.dumps(report, indent=2, default=float) + "\n")
     return write_page(out / "calibration.html", "Sensor calibration (RealSense model)", body)

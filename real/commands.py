@@ -480,12 +480,12 @@ def cmd_drive_policy(args: argparse.Namespace) -> int:
     import sys
     import time
 
-    from policy.evaluate import load_agent
+    from policy.checkpoint import load_policy
     from real.live import open_live
     from real.policy_node import PolicyNode, PolicyNodeConfig
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(message)s")
-    agent = load_agent(args.checkpoint)
+    policy = load_policy(args.checkpoint)
     bridge = _bridge(args)
     sim = None
     if args.sim:
@@ -502,7 +502,7 @@ def cmd_drive_policy(args: argparse.Namespace) -> int:
     config = PolicyNodeConfig(depth_timeout_s=args.depth_timeout, bridge=bridge)
     try:
         with open_live(args.transport, bridge.domain_id, "tracktwin_policy") as transport:
-            node = PolicyNode(agent, transport, config, decision_log=args.log)
+            node = PolicyNode(policy, transport, config, decision_log=args.log)
             if sim is not None:  # wait for the twin's first frames before the clock starts
                 end = time.monotonic() + 120
                 while node.latest is None and time.monotonic() < end and sim.poll() is None:
@@ -522,7 +522,7 @@ def cmd_drive_policy(args: argparse.Namespace) -> int:
 
 
 def cmd_gap(args: argparse.Namespace) -> int:
-    from policy.evaluate import load_agent
+    from policy.checkpoint import load_policy
     from real.gap_html import report_json, write_report
     from real.gap_report import (
         DEFAULT_THRESHOLDS,
@@ -534,7 +534,7 @@ def cmd_gap(args: argparse.Namespace) -> int:
     )
 
     failing = parse_fail_above(args.fail_above)
-    agent = load_agent(args.checkpoint) if args.checkpoint else None
+    policy = load_policy(args.checkpoint) if args.checkpoint else None
     results = []
     for spec in args.recordings:
         label, _, path = spec.rpartition("=") if "=" in spec else ("", "", spec)
@@ -543,7 +543,7 @@ def cmd_gap(args: argparse.Namespace) -> int:
         dynamic = label in args.dynamic or any(w in label.lower() for w in ("dynamic", "person"))
         kind, content, _ = load_recording(path)
         if kind == "pairs":
-            results.append(assess_pairs(label, content, "dynamic" if dynamic else "static", str(path), agent))
+            results.append(assess_pairs(label, content, "dynamic" if dynamic else "static", str(path), policy))
         else:
             results.append(assess_unpaired(label, content, str(path)))
     page = write_report(results, {**DEFAULT_THRESHOLDS, **failing}, args.out)

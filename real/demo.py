@@ -64,7 +64,7 @@ def follow(bag_path: Path, twin_scene: SceneSpec, out: Path) -> Path:
 
 def validate(out: Path, checkpoint: Path | None = None, seed: int = 0) -> Path:
     """Records, follows, reports and calibrates; returns the gap report's HTML page."""
-    from policy.evaluate import load_agent
+    from policy.checkpoint import load_policy
     from randomization.sensor_profile import write_profile
     from real.calibrate import fit_realsense
     from real.calibrate import write_report as write_calibration
@@ -80,11 +80,11 @@ def validate(out: Path, checkpoint: Path | None = None, seed: int = 0) -> Path:
     dynamic_bag = record(dynamic_real, out / "synthetic_real_dynamic", "a walking person", seed=seed + 1)
     static_pairs = list(read_pairs(follow(static_bag, static_twin, out / "pairs_static")))
     dynamic_pairs = list(read_pairs(follow(dynamic_bag, dynamic_twin, out / "pairs_dynamic")))
-    agent = load_agent(checkpoint) if checkpoint is not None else None
+    policy = load_policy(checkpoint) if checkpoint is not None else None
     results = [assess_pairs("static (synthetic real: stereo + clutter)", static_pairs, "static",
-                            str(static_bag), agent),
+                            str(static_bag), policy),
                assess_pairs("dynamic person (synthetic real: stereo + walker)", dynamic_pairs, "dynamic",
-                            str(dynamic_bag), agent)]
+                            str(dynamic_bag), policy)]
     sample = read_tum(bundled_sample())
     results.append(assess_unpaired("bundled real Kinect frames (TUM RGB-D)", [f.depth for f in sample],
                                    "assets/realdepth_sample"))

@@ -30,8 +30,8 @@ from real.messages import (
     format_stamp,
 )
 from real.transport import Sample
+from scenes.contract import Intrinsics
 from scenes.spec import Pose2D, SceneSpec
-from twin.camera import Intrinsics
 from twin.pose_render import PoseRenderer
 
 log = logging.getLogger(__name__)

@@ -14,6 +14,7 @@ import numpy as np
 from policy.report import embedded_png, figure_png, html_table, write_page
 from real.gap_metrics import HIST_EDGES
 from real.gap_report import RecordingResult, check_thresholds
+from scenes.atomic import write_text_atomic
 
 
 def _clean(x):
@@ -50,9 +51,7 @@ def write_report(results: list[RecordingResult], thresholds: dict, out: Path, ex
 
     out.mkdir(parents=True, exist_ok=True)
     data = report_json(results, thresholds)
-    tmp = out / ".report.json.tmp"
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    tmp.replace(out / "report.json")
+    write_text_atomic(out / "report.json", json.dumps(data, indent=2) + "\n")
 
     body = [f"<p>{len(results)} recording(s). Paired metrics take the real frame as the reference; "
             "AbsRel = mean |twin - real| / real over pixels valid in both.</p>"]

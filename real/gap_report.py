@@ -21,7 +21,7 @@ import numpy as np
 
 from real.follow import Pair
 from real.gap_metrics import GapAccumulator, fit_quadratic_noise, unpaired_statistics, wasserstein
-from twin.camera import Intrinsics
+from scenes.contract import Intrinsics
 
 Scenario = Literal["static", "dynamic"]
 
@@ -105,7 +105,7 @@ class RecordingResult:
         return s
 
 
-def assess_pairs(label: str, pairs: list[Pair], scenario: Scenario, source: str, agent=None,
+def assess_pairs(label: str, pairs: list[Pair], scenario: Scenario, source: str, policy=None,
                  shown: int = 3, progress: bool = True) -> RecordingResult:
     """Paired and unpaired metrics of one paired recording."""
     from tqdm import tqdm
@@ -138,8 +138,8 @@ def assess_pairs(label: str, pairs: list[Pair], scenario: Scenario, source: str,
                          "mae_m": float(np.mean(person_err)) if person_err else float("nan")}
     result.unpaired_real = unpaired_statistics([p.real for p in pairs])
     result.unpaired_twin = unpaired_statistics([p.twin for p in pairs])
-    if agent is not None:
-        result.policy = policy_agreement(agent, [p.real for p in pairs], [p.twin for p in pairs])
+    if policy is not None:
+        result.policy = policy_agreement(policy, [p.real for p in pairs], [p.twin for p in pairs])
     return result
 
 
@@ -153,16 +153,15 @@ def assess_unpaired(label: str, frames: list[np.ndarray], source: str) -> Record
     return result
 
 
-def policy_agreement(agent, real: list[np.ndarray], twin: list[np.ndarray], frames: int = 4,
-                     batch: int = 32) -> dict:
-    """How often the policy picks the same action on the real and on the twin frame stack, and the gap
-    in Q-values, over every window of `frames` consecutive frames (preprocessed as in training)."""
-    from twin.preprocess import preprocess_depth
-
+def policy_agreement(policy, real: list[np.ndarray], twin: list[np.ndarray], batch: int = 32) -> dict:
+    """How often the policy (a policy.checkpoint.TrainedPolicy) picks the same action on the real and on
+    the twin frame stack, and the gap in Q-values, over every window of its contract's consecutive frames,
+    each frame preprocessed as in training."""
+    frames, agent = policy.contract.frames, policy.agent
     if len(real) < frames:
         return {}
-    r = np.stack([preprocess_depth(d) for d in real])
-    t = np.stack([preprocess_depth(d) for d in twin])
+    r = np.stack([policy.contract.preprocess(d) for d in real])
+    t = np.stack([policy.contract.preprocess(d) for d in twin])
     windows = np.arange(len(real) - frames + 1)
     q_real, q_twin = [], []
     for start in range(0, len(windows), batch):

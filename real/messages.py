@@ -16,8 +16,7 @@ import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
 from real.frames import quaternion_yaw, yaw_quaternion
-from twin.camera import Intrinsics
-from twin.recording import depth_to_mm
+from scenes.contract import Intrinsics, depth_to_mm
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 _T = TYPESTORE.types

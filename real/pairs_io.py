@@ -9,7 +9,6 @@ camera_pose, K, size, stamp) written atomically, and pairs.csv listing them.
 from __future__ import annotations
 
 import csv
-import os
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Literal
@@ -21,7 +20,8 @@ from real.config import SENSOR_DATA, Topic
 from real.follow import Pair
 from real.frames import quaternion_matrix, rotation_quaternion
 from real.messages import CameraInfo, DepthImage, TFMessage, Transform
-from twin.camera import Intrinsics
+from scenes.atomic import atomic_path
+from scenes.contract import Intrinsics
 
 PairFormat = Literal["bag", "folder"]
 REAL_DEPTH = Topic("/real/depth", SENSOR_DATA)
@@ -66,12 +66,11 @@ class PairWriter:
         else:
             name = f"{self.count:06d}.npz"
             k = pair.intrinsics
-            tmp = self.out / f".{name}.tmp.npz"
             extra = {} if pair.twin_person is None else {"twin_person": pair.twin_person}
-            np.savez_compressed(tmp, real=pair.real, twin=pair.twin, camera_pose=pair.camera_pose,
-                                k=np.array([k.fx, k.fy, k.cx, k.cy]), size=np.array([k.width, k.height]),
-                                stamp_ns=np.array(t, np.int64), **extra)
-            os.replace(tmp, self.out / name)
+            with atomic_path(self.out / name) as tmp:
+                np.savez_compressed(tmp, real=pair.real, twin=pair.twin, camera_pose=pair.camera_pose,
+                                    k=np.array([k.fx, k.fy, k.cx, k.cy]), size=np.array([k.width, k.height]),
+                                    stamp_ns=np.array(t, np.int64), **extra)
             self._csv.writerow([self.count, t, name])
             self._index.flush()
         self.count += 1

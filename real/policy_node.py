@@ -1,6 +1,6 @@
 """`twin drive-policy`: the trained policy as a ROS 2 node, on the real robot or on the twin.
 
-Depth goes through the same preprocessing as in training (twin.preprocess), one frame per decision at
+Depth goes through the same preprocessing as in training (scenes.contract), one frame per decision at
 5 Hz builds the 4-frame stack (the first frame repeated after a start or a stop, as the env does at
 reset), the network picks an action, and the action table turns it into /cmd_vel, keeping the other
 component exactly as in the twin. A watchdog sends zero velocity while depth is stale or invalid.
@@ -21,28 +21,21 @@ import numpy as np
 from real.config import BridgeConfig
 from real.messages import Decoder, DepthImage, Twist, TwistStamped
 from real.transport import Transport, silence_report
-from twin.actions import ActionTable
-from twin.preprocess import preprocess_depth
 
 log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
 class PolicyNodeConfig:
-    """The node's rates, watchdog and topics."""
+    """The node's watchdog and topics. The observation (depth range, size, stack, decision rate, actions)
+    is not configured here: it is the checkpoint's, as training made it."""
 
-    rate_hz: float = 5.0
-    """Decisions (and /cmd_vel messages) per second; the policy was trained at 5 Hz."""
     depth_timeout_s: float = 0.5
     """Depth older than this is stale: the robot is stopped."""
     silence_report_s: float = 5.0
     """While depth is missing or stale, say every this many seconds what the graph shows instead."""
     min_valid_fraction: float = 0.05
     """A frame with fewer valid pixels than this is invalid: the robot is stopped."""
-    max_depth: float = 10.0
-    """Clip range of the preprocessing (as in training)."""
-    frames: int = 4
-    """Frames per observation."""
     bridge: BridgeConfig = field(default_factory=BridgeConfig)
     """Topics and QoS."""
 
@@ -68,17 +61,18 @@ class Decision:
 
 
 class PolicyNode:
-    """Subscribes to depth, publishes /cmd_vel at `rate_hz`; `agent` is a policy.agent.Agent."""
+    """Subscribes to depth, publishes /cmd_vel at the contract's rate; `policy` is a
+    policy.checkpoint.TrainedPolicy (an agent and the ObservationContract it was trained with)."""
 
-    def __init__(self, agent, transport: Transport, config: PolicyNodeConfig | None = None,
-                 actions: ActionTable | None = None, decision_log: Path | None = None):
-        self.agent, self.transport = agent, transport
+    def __init__(self, policy, transport: Transport, config: PolicyNodeConfig | None = None,
+                 decision_log: Path | None = None):
+        self.agent, self.contract, self.transport = policy.agent, policy.contract, transport
         self.config = c = config or PolicyNodeConfig()
-        self.actions = actions or ActionTable()
+        self.actions = self.contract.actions
         b = c.bridge
         transport.subscribe(b.depth, DepthImage.ROS_TYPE)
         transport.advertise(b.cmd_vel, TwistStamped.ROS_TYPE if b.cmd_vel_stamped else Twist.ROS_TYPE)
-        self.stack: deque[np.ndarray] = deque(maxlen=c.frames)
+        self.stack: deque[np.ndarray] = deque(maxlen=self.contract.frames)
         self.latest: np.ndarray | None = None
         self.latest_stamp: int | None = None
         self.latest_received = -np.inf  # time.monotonic() of the newest frame, valid or not
@@ -103,7 +97,7 @@ class PolicyNode:
         if self.latest_invalid:
             log.warning("%s at %s: only %.1f%% valid depth", topic, img.stamp_ns, 100 * valid)
             return
-        self.latest = preprocess_depth(metres, self.config.max_depth)
+        self.latest = self.contract.preprocess(metres)
         self.latest_stamp = img.stamp_ns
 
     def poll(self, timeout_s: float) -> None:
@@ -123,7 +117,7 @@ class PolicyNode:
             decision = self._stop("invalid depth")
         else:
             if not self.stack:
-                self.stack.extend([self.latest] * self.config.frames)  # as the env fills its stack at reset
+                self.stack.extend([self.latest] * self.contract.frames)  # as the env fills its stack at reset
             else:
                 self.stack.append(self.latest)
             q = self.agent.q_values(np.stack(self.stack)[None], explore=False)[0]
@@ -157,8 +151,8 @@ class PolicyNode:
             self._log.flush()
 
     def run(self, duration_s: float = 0.0) -> list[Decision]:
-        """Decides at rate_hz until `duration_s` (0 = until Ctrl-C); returns the decisions."""
-        period, start = 1.0 / self.config.rate_hz, time.monotonic()
+        """Decides at the contract's rate until `duration_s` (0 = until Ctrl-C); returns the decisions."""
+        period, start = 1.0 / self.contract.rate_hz, time.monotonic()
         next_tick = start
         try:
             while not duration_s or time.monotonic() - start < duration_s:

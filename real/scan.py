@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from scenes.contract import Intrinsics
 from scenes.spec import Floor, Mesh, Pose2D, SceneSpec, save_spec
-from twin.camera import Intrinsics
 
 FLOOR_CUT_M = 0.02
 """Triangles entirely below this height are the floor and are dropped."""

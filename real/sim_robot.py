@@ -28,8 +28,9 @@ from real.messages import (
     TwistStamped,
 )
 from real.transport import Transport, add_counts
+from scenes.contract import D435_DEPTH
 from scenes.spec import Pose2D, SceneSpec
-from twin.camera import D435_DEPTH, DepthCameraConfig
+from twin.camera import DepthCameraConfig
 from twin.sensors import make_sensor
 from twin.sim import SimConfig, TwinSim
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from twin.camera import Intrinsics
+from scenes.contract import Intrinsics
 
 TUM_DEPTH_SCALE = 5000.0
 """Depth PNG units per metre in the TUM RGB-D benchmark."""

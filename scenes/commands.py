@@ -8,6 +8,7 @@ from pathlib import Path
 import cv2
 from tqdm import tqdm
 
+from scenes.atomic import atomic_path
 from scenes.catalog import builtin_names, resolve_scene
 from scenes.generate import FAMILIES, GeneratorConfig, GeneratorError, generate_one
 from scenes.spec import Box, Chair, Cylinder, Mesh, Table, save_spec
@@ -103,7 +104,6 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 def write_rgb_png(path: Path, rgb) -> None:
     """Atomic PNG write: a reader never sees half an image."""
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    if not cv2.imwrite(str(tmp), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
-        raise OSError(f"{path}: could not write PNG")
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(str(tmp), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
+            raise OSError(f"{path}: could not write PNG")

@@ -17,6 +17,8 @@ from typing import Any, Literal, Union
 
 import yaml
 
+from scenes.atomic import write_text_atomic
+
 SCHEMA = "tracktwin/scene@1"
 
 Vec2 = tuple[float, float]
@@ -405,10 +407,7 @@ def dump_spec(spec: SceneSpec) -> str:
 
 def save_spec(spec: SceneSpec, path: str | Path) -> None:
     """Writes atomically: a reader never sees half a file."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(dump_spec(spec))
-    tmp.replace(path)
+    write_text_atomic(path, dump_spec(spec))
 
 
 __all__ = [

@@ -17,7 +17,7 @@ from real.bag import BagError, BagReader, BagWriter
 from real.bag_summary import summarize
 from real.config import BridgeConfig
 from real.messages import CameraInfo, DepthImage, Odometry, serialize
-from twin.camera import D435_DEPTH
+from scenes.contract import D435_DEPTH
 
 CFG = BridgeConfig()
 

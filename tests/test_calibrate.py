@@ -15,7 +15,7 @@ from randomization.sensor_profile import load_profile, write_profile
 from real.calibrate import _simulate, fit_realsense
 from real.follow import Pair
 from real.pairs_io import PairWriter
-from twin.camera import D435_DEPTH
+from scenes.contract import D435_DEPTH
 
 K = D435_DEPTH.scaled(160, 128)
 
@@ -59,9 +59,9 @@ def test_twin_calibrate_writes_a_profile_that_training_uses(tmp_path):
     assert r.low < params["disparity_sigma_px"] < r.high
     assert (r.low + r.high) / 2 == pytest.approx(params["disparity_sigma_px"], abs=0.051)
 
-    from policy.train import env_config
+    from policy.env_setup import EnvSetup
 
-    cfg = env_config(50, "clean", True, str(tmp_path / "cal" / "sensor_profile.yaml"))
+    cfg = EnvSetup(50, "clean", True, str(tmp_path / "cal" / "sensor_profile.yaml")).env_config()
     assert cfg.sensor == "realsense" and cfg.sensor_params["disparity_sigma_px"] == params["disparity_sigma_px"]
     assert cfg.randomization.sensor["disparity_sigma_px"] == r
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from scenes.contract import D435_DEPTH, preprocess_depth
 from scenes.spec import Box, Pose2D
 from tests.conftest import open_floor, wall_ahead
-from twin.camera import D435_DEPTH, DepthCameraConfig
-from twin.preprocess import preprocess_depth
+from twin.camera import DepthCameraConfig
 from twin.sim import SimConfig, TwinSim
 
 CAMERA_X = 0.12  # camera_link ahead of base_link (URDF)

@@ -17,21 +17,22 @@ from randomization.depth_models import (
     occluded_from,
 )
 from randomization.params import RandomizationConfigError, Uniform, check_ranges, draw
+from scenes.contract import D435_DEPTH, Intrinsics
 from tests.conftest import open_floor, wall_ahead
 from twin.sim import TwinSim
 
-NATIVE = dict(fx=430.0, fy=430.0, cx=424.0, cy=240.0)
+NATIVE = D435_DEPTH
 QUIET = dict(hole_rate=0.0, edge_hole_prob=0.0, flying_pixel_prob=0.0, projector_shadow_dropout=0.0)
 
 
 def flat(z: float, shape=(480, 848)) -> DepthFrame:
-    return DepthFrame(np.full(shape, z, np.float32), **NATIVE)
+    return DepthFrame(np.full(shape, z, np.float32), NATIVE)
 
 
 def box_frame(fg=1.0, bg=3.0) -> DepthFrame:
     d = np.full((480, 848), bg, np.float32)
     d[150:330, 350:500] = fg
-    return DepthFrame(d, **NATIVE)
+    return DepthFrame(d, NATIVE)
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +54,7 @@ def test_realsense_noise_on_a_rendered_wall_follows_the_z_squared_law(rendered_w
     model = make_model("realsense", QUIET)
     zs, sigmas = [], []
     for distance, (depth, k) in rendered_walls.items():
-        frame = DepthFrame(depth, k.fx, k.fy, k.cx, k.cy)
+        frame = DepthFrame(depth, k)
         noisy = model.apply(frame, np.random.default_rng(0))
         region = np.s_[200:280, 380:470]
         assert np.median(depth[region]) == pytest.approx(distance, abs=1e-3)
@@ -70,7 +71,7 @@ def test_realsense_noise_on_a_rendered_wall_follows_the_z_squared_law(rendered_w
 def test_kinect_noise_follows_nguyen_et_al():
     model = KinectModel()
     for z in (0.8, 1.5, 2.5, 3.5):
-        frame = DepthFrame(np.full((240, 320), z, np.float32), 262.5, 262.5, 160, 120)
+        frame = DepthFrame(np.full((240, 320), z, np.float32), Intrinsics(320, 240, 262.5, 262.5, 160, 120))
         out = model.apply(frame, np.random.default_rng(1))
         valid = out[out > 0]
         assert valid.std() == pytest.approx(0.0012 + 0.0019 * (z - 0.4) ** 2, rel=0.05)
@@ -134,15 +135,15 @@ def test_dark_and_grazing_surfaces_lose_returns():
     frame = box_frame()
     seg = np.zeros((480, 848), np.int32)
     seg[150:330, 350:500] = 7
-    dark = DepthFrame(frame.depth, **NATIVE, segmentation=seg, reflectivity={7: 0.02})
+    dark = DepthFrame(frame.depth, NATIVE, segmentation=seg, reflectivity={7: 0.02})
     out = make_model("realsense", QUIET).apply(dark, np.random.default_rng(0))
     assert (out[170:310, 370:480] == 0).mean() > 0.7
     assert (out[20:100, 20:300] == 0).mean() < 0.05  # the bright background keeps its returns
     # A floor seen at a grazing angle: depth grows steeply along the image rows.
     v = (np.arange(480, dtype=np.float32) - 240) / 430
     floor = np.where(v > 0.01, 0.25 / np.maximum(v, 1e-3), 0).astype(np.float32)[:, None].repeat(848, 1)
-    cos = incidence_cosine(DepthFrame(floor, **NATIVE))
-    out = make_model("realsense", {**QUIET, "grazing_dropout": 1.0}).apply(DepthFrame(floor, **NATIVE),
+    cos = incidence_cosine(DepthFrame(floor, NATIVE))
+    out = make_model("realsense", {**QUIET, "grazing_dropout": 1.0}).apply(DepthFrame(floor, NATIVE),
                                                                            np.random.default_rng(0))
     # Where the floor's depth jumps more than 5% a row it counts as a discontinuity (edge terms) instead.
     grazing = (cos < np.cos(np.radians(RealSenseParams().grazing_angle_deg))) & (floor > 0) & ~depth_edges(floor, 0.05)

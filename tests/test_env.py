@@ -10,9 +10,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import twin  # noqa: F401  (registers TrackedNav-v0)
+from scenes.contract import PAPER_ACTIONS, ActionTable
 from scenes.spec import save_spec
 from tests.conftest import open_floor, wall_ahead
-from twin.actions import PAPER_ACTIONS, ActionTable
 from twin.env import EnvConfig, RewardConfig, TrackedNavEnv
 
 V_FAST, TURN_LEFT = 1, 2  # action indices in the paper's table

@@ -23,7 +23,7 @@ from real.gap_metrics import (
 from real.gap_report import GapInputError, assess_pairs, discrepancy_mask
 from real.pairs_io import PairWriter
 from real.tum import TumError, bundled_sample, read_tum
-from twin.camera import D435_DEPTH
+from scenes.contract import D435_DEPTH
 
 SAMPLE = bundled_sample()
 K = D435_DEPTH.scaled(160, 128)
@@ -192,13 +192,16 @@ def test_twin_gap_cli_writes_html_json_and_fails_above_a_threshold(tmp_path):
     assert missing.returncode == 2 and "no such recording" in missing.stderr and "Traceback" not in missing.stderr
 
 
-def test_policy_agreement_is_total_on_identical_stacks_and_drops_when_they_differ():
+def test_policy_agreement_is_total_on_identical_stacks_and_drops_when_they_differ(tmp_path):
     import torch
 
     from policy.agent import Agent, preset
+    from policy.checkpoint import TrainedPolicy
     from real.gap_report import policy_agreement
+    from scenes.contract import ObservationContract
 
-    agent = Agent(preset("lnd3qn"), 7, seed=0, device=torch.device("cpu"))
+    agent = TrainedPolicy(Agent(preset("lnd3qn"), 7, seed=0, device=torch.device("cpu")), ObservationContract(),
+                          tmp_path / "untrained.pt")
     frames = [room(i) for i in range(8)]
     same = policy_agreement(agent, frames, frames)
     assert same["windows"] == 5 and same["action_agreement"] == 1.0 and same["q_gap_mean_abs"] == 0.0

@@ -8,7 +8,7 @@ import numpy as np
 from real.bag import BagReader, BagTransport
 from real.follow import Pair
 from real.live_gap import ComparisonTopics, LiveComparison, error_image
-from twin.camera import D435_DEPTH
+from scenes.contract import D435_DEPTH
 
 K = D435_DEPTH.scaled(64, 48)
 

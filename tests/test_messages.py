@@ -19,7 +19,7 @@ from real.messages import (
     deserialize,
     serialize,
 )
-from twin.camera import D435_DEPTH
+from scenes.contract import D435_DEPTH
 
 STAMP = 1_700_000_123_456_789_012
 

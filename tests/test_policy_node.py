@@ -8,6 +8,7 @@ import re
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,12 +17,17 @@ from live_helpers import domain
 from test_messages import STAMP, depth_m
 
 from policy.agent import Agent, preset
+from policy.checkpoint import TrainedPolicy
 from real.config import BridgeConfig
 from real.dds import DdsTransport
 from real.messages import DepthImage, Twist, deserialize, serialize
 from real.policy_node import PolicyNode, PolicyNodeConfig
 from real.transport import Sample
-from twin.preprocess import preprocess_depth
+from scenes.contract import ObservationContract, preprocess_depth
+
+
+def policy() -> TrainedPolicy:
+    return TrainedPolicy(agent(), ObservationContract(), Path("untrained.pt"))
 
 
 def agent() -> Agent:
@@ -32,7 +38,7 @@ def agent() -> Agent:
 def node(tmp_path):
     d = domain()
     transport = DdsTransport(d)
-    n = PolicyNode(agent(), transport, PolicyNodeConfig(depth_timeout_s=0.3, bridge=BridgeConfig(domain_id=d)),
+    n = PolicyNode(policy(), transport, PolicyNodeConfig(depth_timeout_s=0.3, bridge=BridgeConfig(domain_id=d)),
                    decision_log=tmp_path / "decisions.jsonl")
     yield n
     n.close()

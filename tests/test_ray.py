@@ -74,7 +74,8 @@ def test_two_actors_and_a_learner_train_a_few_hundred_steps(tmp_path):
 
     import torch
 
-    from policy.train import make_config, train
+    from policy.config import make_config
+    from policy.run import train
 
     ckpt = train(make_config(algo="d3qn", steps=240, actors=2, **SMALL), tmp_path, progress=False)
     stats = json.loads((tmp_path / "actors.json").read_text())
@@ -86,8 +87,8 @@ def test_two_actors_and_a_learner_train_a_few_hundred_steps(tmp_path):
 def test_a_killed_actor_is_restarted_and_its_lost_transitions_reported(tmp_path):
     import json
 
+    from policy.config import make_config
     from policy.distributed import DistributedTrainer
-    from policy.train import make_config
 
     class KillOnce(DistributedTrainer):
         def episodes(self):

@@ -175,7 +175,7 @@ def test_twin_record_of_a_stock_rclpy_camera_keeps_pixels_and_stamps_and_ends_wh
 def test_follow_live_publishes_twin_depth_and_error_at_each_real_stamp_with_a_rolling_gap(tmp_path):
     from real.follow import Follower
     from scenes.catalog import resolve_scene
-    from twin.camera import D435_DEPTH
+    from scenes.contract import D435_DEPTH
     from twin.pose_render import PoseRenderer
 
     scene = resolve_scene(SCENE)

@@ -15,8 +15,8 @@ from real.frames import planar_matrix
 from real.pairs_io import PairWriter
 from real.scan import scene_from_frames
 from scenes.catalog import resolve_scene
+from scenes.contract import D435_DEPTH
 from scenes.spec import load_spec
-from twin.camera import D435_DEPTH
 from twin.pose_render import PoseRenderer
 
 SCENE = "real_a_two_boxes_wall"

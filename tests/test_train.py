@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 import torch
 
-from policy.train import Trainer, make_config, resume, train
+from policy.config import make_config
+from policy.run import resume, train
+from policy.train import Trainer
 
 SMALL = dict(scenes="real_a_two_boxes_wall", learning_starts=40, replay_capacity=1000, checkpoint_every=2,
              max_steps=60)
@@ -130,10 +132,11 @@ def test_resume_without_a_checkpoint_is_a_clear_error(tmp_path):
 
 
 def test_eval_reports_success_reward_collision_rate_and_speed(tmp_path):
+    from policy.env_setup import EnvSetup
     from policy.evaluate import EvalConfig, evaluate
 
     ckpt = train(make_config(algo="lnd3qn", episodes=2, **SMALL), tmp_path / "run", progress=False)
-    config = EvalConfig(scenes="arena", episodes=3, max_steps=40)
+    config = EvalConfig(scenes="arena", episodes=3, env=EnvSetup(max_steps=40))
     a, b = evaluate(ckpt, config, progress=False), evaluate(ckpt, config, progress=False)
     assert a["per_episode"] == b["per_episode"]  # evaluation is deterministic
     assert {"success_rate", "reward_mean", "reward_sd", "collisions_per_100m", "mean_speed_mps"} <= set(a)
@@ -153,7 +156,7 @@ def test_eval_and_report_cli_write_json_video_png_csv_and_html(tmp_path):
                          "--video", "--out", str(tmp_path / "eval")], capture_output=True, text=True, timeout=300)
     assert ev.returncode == 0, ev.stderr
     summary = json.loads((tmp_path / "eval" / "eval.json").read_text())
-    assert summary["config"]["sensor"] == "realsense" and (tmp_path / "eval" / "episode.mp4").stat().st_size > 0
+    assert summary["config"]["env"]["sensor"] == "realsense" and (tmp_path / "eval" / "episode.mp4").stat().st_size > 0
     rep = subprocess.run([sys.executable, "-m", "twin.cli", "report", str(run), "--out", str(tmp_path / "rep")],
                          capture_output=True, text=True, timeout=300)
     assert rep.returncode == 0, rep.stderr

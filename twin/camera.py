@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scenes.contract import D435_DEPTH, D435_MAX_DEPTH_M, D435_MIN_DEPTH_M, POLICY_SIZE, Intrinsics
 from twin.rendering import DEPTH_SHADER
 
 # Local pose of a SAPIEN camera (x forward, y left, z up) inside an optical frame (z forward, x right,
@@ -19,46 +20,14 @@ OPTICAL_TO_SAPIEN_CAMERA = (0.5, 0.5, -0.5, 0.5)
 
 
 @dataclass(frozen=True)
-class Intrinsics:
-    """Pinhole intrinsics in pixels (OpenCV / ROS CameraInfo convention)."""
-
-    width: int
-    """Image width (px)."""
-    height: int
-    """Image height (px)."""
-    fx: float
-    """Focal length along x (px)."""
-    fy: float
-    """Focal length along y (px)."""
-    cx: float
-    """Principal point x (px)."""
-    cy: float
-    """Principal point y (px)."""
-
-    def scaled(self, width: int, height: int) -> Intrinsics:
-        """The same field of view at another resolution (what resizing the image does)."""
-        sx, sy = width / self.width, height / self.height
-        return Intrinsics(width, height, self.fx * sx, self.fy * sy, self.cx * sx, self.cy * sy)
-
-    @property
-    def fov_deg(self) -> tuple[float, float]:
-        return (float(np.degrees(2 * np.arctan(self.width / 2 / self.fx))),
-                float(np.degrees(2 * np.arctan(self.height / 2 / self.fy))))
-
-
-D435_DEPTH = Intrinsics(width=848, height=480, fx=430.0, fy=430.0, cx=424.0, cy=240.0)
-POLICY_SIZE = (128, 160)  # (H, W) of the policy's depth input
-
-
-@dataclass(frozen=True)
 class DepthCameraConfig:
     """Depth sensor settings."""
 
     native: Intrinsics = D435_DEPTH
     """Native depth intrinsics (RealSense D435 depth stream at 848x480, about 89 x 58 degrees)."""
-    min_depth: float = 0.2
+    min_depth: float = D435_MIN_DEPTH_M
     """Closer surfaces read as invalid (0), as on a D435 (m)."""
-    max_depth: float = 10.0
+    max_depth: float = D435_MAX_DEPTH_M
     """Farther surfaces read as invalid (0) (m)."""
     near: float = 0.05
     """Render near plane (m); below min_depth so the clipping never shows."""
@@ -66,10 +35,12 @@ class DepthCameraConfig:
     """Render far plane (m); above max_depth."""
     shader: str = DEPTH_SHADER
     """SAPIEN camera shader; 'minimal' is the fastest with exact depth (bench/env_step.py compares)."""
+    policy_size: tuple[int, int] = POLICY_SIZE
+    """(H, W) of the policy view (the paper's 128x160)."""
 
     def policy_intrinsics(self) -> Intrinsics:
-        """The 128x160 policy view: the native view resized, so the field of view is the same."""
-        return self.native.scaled(POLICY_SIZE[1], POLICY_SIZE[0])
+        """The policy view: the native view resized, so the field of view is the same."""
+        return self.native.scaled(self.policy_size[1], self.policy_size[0])
 
 
 class DepthCamera:

@@ -101,17 +101,19 @@ def _demo_train_and_eval(args: argparse.Namespace) -> Path:
     """A taste of the training pipeline: a short LND3QN run, then a held-out evaluation and a report."""
     import json
 
+    from policy.config import make_config
+    from policy.env_setup import EnvSetup
     from policy.evaluate import EvalConfig, evaluate, write_summary
     from policy.report import report
-    from policy.train import make_config, train
+    from policy.run import train
 
     run = args.out / "train"
     config = make_config(algo="lnd3qn", scenes=DEMO_FAMILY, family_count=4, steps=args.train_steps,
                          seed=args.seed, learning_starts=min(200, args.train_steps // 2), replay_capacity=5000,
                          max_steps=200, sensor=args.sensor, randomize=args.randomize)
     checkpoint = train(config, run)
-    summary = evaluate(checkpoint, EvalConfig(scenes=DEMO_FAMILY, family_count=2, episodes=2, max_steps=200,
-                                              sensor=args.sensor))
+    summary = evaluate(checkpoint, EvalConfig(scenes=DEMO_FAMILY, family_count=2, episodes=2,
+                                              env=EnvSetup(max_steps=200, sensor=args.sensor)))
     write_summary(summary, args.out / "eval.json")
     report([run], args.out / "report")
     print(json.dumps({k: summary[k] for k in ("success_rate", "reward_mean", "collisions_per_100m",

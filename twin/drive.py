@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from scenes.contract import ActionTable, depth_to_mm
 from scenes.spec import SceneSpec
-from twin.actions import ActionTable
 from twin.env import EnvConfig, TrackedNavEnv
-from twin.recording import VideoWriter, depth_to_mm, write_png
+from twin.recording import VideoWriter, write_png
 from twin.snapshot import robot_portrait
 
 Policy = Callable[[np.ndarray, dict], int]

@@ -2,7 +2,7 @@
 
 Observation: float32 array (4, 128, 160), depth in metres along the optical axis, clipped to
 [0, max_depth]; 0 means invalid (no return, or closer than min_depth). Index 3 is the newest frame.
-Actions: Discrete(7) from twin.actions (two set v, five set w). Reward: the paper's
+Actions: Discrete(7) from scenes.contract (two set v, five set w). Reward: the paper's
 c1 * v^2 * cos(c2 * v * w) - c3 per step, -10 on collision, which also ends the episode.
 Episodes are truncated after max_steps; an episode that reaches it without collision is a success.
 """
@@ -19,10 +19,9 @@ import numpy as np
 
 from randomization.domain import DomainRandomization, apply_drawn, draw_values, fresh_state
 from scenes.catalog import resolve_scene
+from scenes.contract import ActionTable, ObservationContract
 from scenes.spec import Pose2D, SceneSpec
-from twin.actions import ActionTable
 from twin.appearance import apply_lighting, apply_materials
-from twin.preprocess import preprocess_depth
 from twin.sensors import make_sensor
 from twin.sim import SimConfig, TwinSim
 from twin.view import TopDownPainter, colorize_depth, side_by_side
@@ -72,6 +71,20 @@ class EnvConfig:
     randomization: DomainRandomization | None = None
     """Ranges and tiers of everything randomised; None = no randomisation (defaults everywhere)."""
 
+    def contract(self) -> ObservationContract:
+        """What a policy trained in this env sees and does (stored in its checkpoint)."""
+        cam = self.sim.camera
+        return ObservationContract(size=tuple(cam.policy_size), max_depth=cam.max_depth, frames=self.frame_stack,
+                                   rate_hz=self.sim.control_hz, actions=self.actions, sensor=self.sensor,
+                                   sensor_params=dict(self.sensor_params))
+
+    def with_contract(self, contract: ObservationContract) -> EnvConfig:
+        """This env set up for a policy of `contract`: its frame size, depth range, stack, rate and actions.
+        The sensor stays this env's own (evaluating under another sensor is the transfer test)."""
+        camera = replace(self.sim.camera, policy_size=tuple(contract.size), max_depth=contract.max_depth)
+        return replace(self, frame_stack=contract.frames, actions=contract.actions,
+                       sim=replace(self.sim, control_hz=contract.rate_hz, camera=camera))
+
 
 class TrackedNavEnv(gym.Env):
     """The tracked robot in one scene; see the module docstring for spaces and reward."""
@@ -101,6 +114,7 @@ class TrackedNavEnv(gym.Env):
         cam = self.config.sim.camera
         h, w = cam.policy_intrinsics().height, cam.policy_intrinsics().width
         self.max_depth = cam.max_depth
+        self.contract = self.config.contract()
         self.observation_space = gym.spaces.Box(0.0, self.max_depth, (self.config.frame_stack, h, w), np.float32)
         self.action_space = gym.spaces.Discrete(len(self.config.actions))
         self._frames: deque[np.ndarray] = deque(maxlen=self.config.frame_stack)
@@ -209,7 +223,7 @@ class TrackedNavEnv(gym.Env):
     # --- helpers --------------------------------------------------------------------------------
     def _observe(self) -> np.ndarray:
         self.sim.render()
-        return preprocess_depth(self.sensor.measure(self._reflectivity, self.np_random), self.max_depth)
+        return self.contract.preprocess(self.sensor.measure(self._reflectivity, self.np_random))
 
     def _stack(self) -> np.ndarray:
         return np.stack(self._frames, axis=0)

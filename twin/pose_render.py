@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from scenes.contract import Intrinsics
 from scenes.spec import Pose2D, SceneSpec
-from twin.camera import DepthCamera, DepthCameraConfig, Intrinsics
+from twin.camera import DepthCamera, DepthCameraConfig
 from twin.world import build_world
 
 PARKED = Pose2D(1000.0, 1000.0, 0.0)

@@ -8,6 +8,8 @@ import cv2
 import numpy as np
 from PIL import Image
 
+from scenes.atomic import atomic_path, temp_path
+
 
 class VideoWriter:
     """Collects RGB frames and writes an MP4 (OpenCV) or GIF (Pillow) on close, atomically."""
@@ -16,7 +18,7 @@ class VideoWriter:
         self.path, self.fps = Path(path), fps
         if self.path.suffix.lower() not in (".mp4", ".gif"):
             raise ValueError(f"{self.path}: video must end in .mp4 or .gif")
-        self._tmp = self.path.with_name(f".{self.path.stem}.tmp{self.path.suffix}")
+        self._tmp = temp_path(self.path)  # written as frames come, renamed over the path on close
         self._frames: list[np.ndarray] = []
         self._mp4 = None
 
@@ -46,14 +48,7 @@ class VideoWriter:
 
 def write_png(path: Path, image: np.ndarray) -> None:
     """RGB uint8 or single-channel uint16 (e.g. depth in millimetres) PNG, written atomically."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}.tmp.png")
     data = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if image.ndim == 3 else image
-    if not cv2.imwrite(str(tmp), data):
-        raise OSError(f"{path}: could not write PNG")
-    tmp.replace(path)
-
-
-def depth_to_mm(depth_m: np.ndarray) -> np.ndarray:
-    """Metres (0 = invalid) to uint16 millimetres, the RealSense / REP 118 16UC1 convention."""
-    return np.clip(np.round(depth_m * 1000.0), 0, 65535).astype(np.uint16)
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(str(tmp), data):
+            raise OSError(f"{path}: could not write PNG")

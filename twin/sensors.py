@@ -39,7 +39,7 @@ class TwinSensor:
         """The sensor's depth for the last render (m, 0 = invalid)."""
         k = self.sim.cameras[self.view].intrinsics
         seg = self.sim.segmentation(self.view) if self._uses_reflectivity(reflectivity) else None
-        frame = DepthFrame(self.sim.depth(self.view), k.fx, k.fy, k.cx, k.cy, segmentation=seg,
+        frame = DepthFrame(self.sim.depth(self.view), k, segmentation=seg,
                            reflectivity=reflectivity)
         return self.model.apply(frame, rng)
 

@@ -15,7 +15,8 @@ import numpy as np
 from randomization.depth_models import params_with_overrides
 from randomization.params import apply
 from randomization.stereo_matching import StereoParams, dot_pattern, match, to_ir8
-from twin.camera import OPTICAL_TO_SAPIEN_CAMERA, Intrinsics
+from scenes.contract import Intrinsics
+from twin.camera import OPTICAL_TO_SAPIEN_CAMERA
 from twin.rendering import COLOR_SHADER
 from twin.robot import OPTICAL_FRAME
 

@@ -1,0 +1,104 @@
+"""Checkpoints: written atomically, read with clear errors, and loaded as a policy with its observation contract.
+
+A checkpoint holds the agent (networks, optimiser, counters), the training config and the
+ObservationContract the policy was trained with. `load_policy` gives the acting network together with
+that contract, so evaluation, drive-policy, the gap report and Ray actors all feed the policy exactly
+the observation training made (depth range, size, stack, rate, action table).
+"""
+
+from __future__ import annotations
+
+import logging
+import pickle
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from policy.agent import Agent, agent_config_from_dict
+from scenes.atomic import atomic_path
+from scenes.contract import ObservationContract
+
+log = logging.getLogger(__name__)
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be used: names the file and what is wrong with it."""
+
+
+def save_checkpoint(path: Path, state: dict) -> None:
+    """torch.save, atomically: a crash never leaves half a checkpoint."""
+    with atomic_path(path) as tmp:
+        torch.save(state, tmp)
+
+
+def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
+    """The checkpoint's dictionary; CheckpointError (one line, no torch traceback) when the file is missing,
+    truncated or not a tracktwin checkpoint."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: checkpoint not found")
+    try:
+        state = torch.load(path, map_location=map_location, weights_only=False)
+    except (RuntimeError, EOFError, OSError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError) as e:
+        raise CheckpointError(f"{path}: not a readable checkpoint (truncated or not written by torch.save: "
+                              f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})") from None
+    if not isinstance(state, dict) or "agent" not in state or not {"online", "config"} <= set(state["agent"]):
+        raise CheckpointError(f"{path}: not a tracktwin checkpoint (no agent with online weights and config)")
+    return state
+
+
+def contract_of(state: dict, path: str | Path = "checkpoint") -> ObservationContract:
+    """The observation contract a checkpoint was trained with (the paper's defaults for checkpoints written
+    before contracts were stored)."""
+    if "contract" not in state:
+        log.info("%s has no observation contract (an older checkpoint): assuming the defaults", path)
+        return ObservationContract()
+    try:
+        return ObservationContract.from_dict(state["contract"])
+    except (TypeError, KeyError, ValueError) as e:
+        raise CheckpointError(f"{path}: its observation contract does not read ({e})") from None
+
+
+@dataclass
+class TrainedPolicy:
+    """A checkpoint's acting network and the observation it expects."""
+
+    agent: Agent
+    """The agent, online network in eval mode (noise off)."""
+    contract: ObservationContract
+    """What training fed it."""
+    path: Path
+    """Where it came from."""
+
+
+def load_policy(checkpoint: str | Path, device: torch.device | None = None) -> TrainedPolicy:
+    """The policy of a checkpoint, built for its contract (frames, size, actions), ready to act."""
+    path = Path(checkpoint)
+    state = read_checkpoint(path)
+    contract = contract_of(state, path)
+    online = state["agent"]["online"]
+    heads = _n_actions(online, path)
+    if heads != len(contract.actions):
+        raise CheckpointError(f"{path}: the network has {heads} actions but its contract's table has "
+                              f"{len(contract.actions)}")
+    agent = Agent(agent_config_from_dict(state["agent"]["config"]), heads, device=device, frames=contract.frames,
+                  image_hw=tuple(contract.size))
+    try:
+        agent.online.load_state_dict(online)
+    except RuntimeError as e:
+        raise CheckpointError(f"{path}: its weights do not fit a {contract.frames}-frame "
+                              f"{contract.size[0]}x{contract.size[1]} network ({str(e).splitlines()[0]})") from None
+    agent.online.eval()
+    return TrainedPolicy(agent, contract, path)
+
+
+def _n_actions(online_state: dict, path: Path) -> int:
+    """The output width of the network's last layer (advantage stream or plain head)."""
+    for prefix in ("advantage.2", "q.2"):
+        for suffix in ("bias_mu", "bias"):
+            key = f"{prefix}.{suffix}"
+            if key in online_state:
+                return int(online_state[key].shape[0])
+    raise CheckpointError(f"{path}: the checkpoint's network has no recognisable Q head")

@@ -1,0 +1,86 @@
+"""The training run's config: one typed dataclass, its defaults from the algorithm's preset, and its JSON form."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from policy.agent import AgentConfig, agent_config_from_dict, preset
+from policy.env_setup import ENV_SETUP_FIELDS, EnvSetup, env_setup_from_dict
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run."""
+
+    algo: str = "lnd3qn"
+    """dqn, ddqn, d3qn or lnd3qn."""
+    scenes: str = "env1_open"
+    """A built-in scene, a SceneSpec file, a folder of them, or a generator family (scenes drawn on the fly)."""
+    family_count: int = 20
+    """How many scenes to generate when `scenes` is a family."""
+    episodes: int = 0
+    """Stop after this many episodes (0 = use `steps`)."""
+    steps: int = 10_000
+    """Stop after this many environment steps (when `episodes` is 0)."""
+    seed: int = 0
+    """Seeds the scenes order, the envs, the agent and the replay sampling."""
+    env: EnvSetup = field(default_factory=EnvSetup)
+    """The env: episode length, sensor, randomisation, and the observation (stack, rate, range, actions)."""
+    learning_starts: int = 1000
+    """Environment steps collected before learning begins."""
+    train_every: int = 1
+    """One learning step every this many environment steps."""
+    replay_capacity: int = 50_000
+    """Replay size in frames."""
+    checkpoint_every: int = 20
+    """Write a checkpoint every this many episodes (and at the end)."""
+    envs: int = 1
+    """Parallel twins; more than one run in their own processes."""
+    actors: int = 0
+    """Ray actors collecting experience for this learner (Ape-X style; 0 = local envs only)."""
+    ray_address: str = "local"
+    """Where Ray runs: 'local', 'auto' or 'ray://host:10001' (with actors > 0)."""
+    weights_every: int = 50
+    """Learner updates between weight broadcasts to the actors."""
+    collect_chunk: int = 50
+    """Env steps an actor collects per call; a dead actor loses at most this many."""
+    init_from: str = ""
+    """A checkpoint whose network weights start this run (env 1 -> env 2 -> env 3 transfer)."""
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    """Learning hyper-parameters (filled from `algo` by make_config)."""
+
+    def __post_init__(self) -> None:
+        for name in ("family_count", "learning_starts", "replay_capacity", "checkpoint_every", "weights_every",
+                     "collect_chunk", "episodes", "steps", "actors"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"TrainConfig.{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("envs", "train_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.episodes == 0 and self.steps == 0:
+            raise ValueError("TrainConfig: a budget is needed: episodes or steps > 0")
+
+
+def make_config(**kwargs) -> TrainConfig:
+    """A TrainConfig whose agent section is the algorithm's preset (with any `agent_overrides`); EnvSetup's
+    fields (max_steps, sensor, randomize, sensor_profile, frame_stack, control_hz, max_depth, actions) may
+    be given flat."""
+    agent_overrides = kwargs.pop("agent_overrides", {})
+    env = {k: kwargs.pop(k) for k in ENV_SETUP_FIELDS if k in kwargs}
+    if env:
+        kwargs["env"] = dataclasses.replace(kwargs.get("env", EnvSetup()), **env)
+    cfg = TrainConfig(**kwargs)
+    return dataclasses.replace(cfg, agent=preset(cfg.algo, **agent_overrides))
+
+
+TRAIN_FIELDS = tuple(f.name for f in dataclasses.fields(TrainConfig)) + ENV_SETUP_FIELDS
+"""Every name make_config takes."""
+
+
+def config_from_dict(d: dict) -> TrainConfig:
+    """A TrainConfig from its asdict() form (a checkpoint's or config.json); an older flat form, with the env
+    fields at the top, reads too."""
+    d = dict(d)
+    env = d.pop("env", None) or {k: d.pop(k) for k in ENV_SETUP_FIELDS if k in d}
+    return TrainConfig(**{**d, "env": env_setup_from_dict(env), "agent": agent_config_from_dict(d["agent"])})

@@ -1,0 +1,46 @@
+"""Running a training: fresh or resumed, locally or on Ray actors. Sits above the trainers so they need not
+know each other."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from policy.checkpoint import read_checkpoint
+from policy.config import TrainConfig, config_from_dict
+from policy.episode_log import last_logged
+from policy.train import Trainer
+
+
+def trainer_for(config: TrainConfig, run_dir: Path, progress: bool = True) -> Trainer:
+    """The local trainer, or the Ray one when the config asks for actors."""
+    if config.actors > 0:
+        from policy.distributed import DistributedTrainer
+
+        return DistributedTrainer(config, run_dir, progress)
+    return Trainer(config, run_dir, progress)
+
+
+def train(config: TrainConfig, run_dir: Path, progress: bool = True) -> Path:
+    """Trains until the budget is spent; returns the checkpoint path."""
+    return trainer_for(config, run_dir, progress).train()
+
+
+def resume(run_dir: Path, progress: bool = True, **budget) -> Path:
+    """Continues a run from its checkpoint; `budget` may raise `episodes` or `steps`."""
+    run_dir = Path(run_dir)
+    ckpt = run_dir / "checkpoint.pt"
+    if not ckpt.exists():
+        raise FileNotFoundError(f"{ckpt}: no checkpoint to resume from")
+    state = read_checkpoint(ckpt)
+    config = config_from_dict(state["config"])
+    if budget:
+        config = dataclasses.replace(config, **budget)
+    trainer = trainer_for(config, run_dir, progress)
+    trainer.restore(state)
+    # Episodes completed after the checkpoint stay in the log; numbering and step counts go on from the
+    # last logged one, so nothing is lost or counted twice.
+    last = last_logged(run_dir / "episodes.csv")
+    if last is not None and last[0] > trainer.episode:
+        trainer.episode, trainer.env_steps = last
+    return trainer.train()
