@@ -5,74 +5,80 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from twin.options import COUNT, NONNEGATIVE_INT, POSITIVE, SENSORS, field_help, number
+
+TRAIN = ("policy.config", "TrainConfig")
+ENV = ("policy.env_setup", "EnvSetup")
+
+
+def add_env_setup_options(p: argparse.ArgumentParser) -> None:
+    """--max-steps, --sensor, --randomize, --sensor-profile: the EnvSetup training and evaluation share."""
+    p.add_argument("--max-steps", type=COUNT, default=500, help=field_help(*ENV, "max_steps"))
+    p.add_argument("--sensor", choices=SENSORS, default="clean", help=field_help(*ENV, "sensor"))
+    p.add_argument("--randomize", action="store_true", help=field_help(*ENV, "randomize"))
+    p.add_argument("--sensor-profile", default="", metavar="YAML", help=field_help(*ENV, "sensor_profile", "none"))
+
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "train", help="train a navigation policy in the twin (LND3QN or a DQN baseline)",
         description="Train in the twin. The run folder gets config.json, versions.json, episodes.csv, "
-                    "TensorBoard events (tb/) and checkpoint.pt (atomic). --resume RUN_DIR continues a run: "
-                    "the agent and counters come back from the checkpoint, every logged episode is kept, "
-                    "the replay memory is refilled.")
+                    "TensorBoard events (tb/) and checkpoint.pt (atomic, with the policy's observation "
+                    "contract). --resume RUN_DIR continues a run: the agent and counters come back from the "
+                    "checkpoint, every logged episode is kept, the replay memory is refilled.")
     p.add_argument("--algo", choices=("dqn", "ddqn", "d3qn", "lnd3qn"), default="lnd3qn",
                    help="algorithm (default lnd3qn)")
-    p.add_argument("--scenes", default="env1_open",
-                   help="built-in scene, SceneSpec file, folder of scenes, or a generator family (default env1_open)")
+    p.add_argument("--scenes", default="env1_open", help=field_help(*TRAIN, "scenes"))
     budget = p.add_mutually_exclusive_group()
-    budget.add_argument("--episodes", type=int, default=0, help="stop after N episodes")
-    budget.add_argument("--steps", type=int, default=0, help="stop after N env steps (default 10000)")
-    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    p.add_argument("--init-from", default="", metavar="CHECKPOINT",
-                   help="start from these network weights (env 1 -> env 2 -> env 3 transfer)")
-    p.add_argument("--sensor", default="clean", help="depth sensor model for training (default clean)")
-    p.add_argument("--randomize", action="store_true", help="domain randomisation on")
-    p.add_argument("--sensor-profile", default="", metavar="YAML",
-                   help="calibrated sensor profile from `twin calibrate` (replaces --sensor; centres its ranges)")
-    p.add_argument("--envs", type=int, default=1,
-                   help="parallel twins, each in its own process when more than one (default 1)")
-    p.add_argument("--actors", type=int, default=0,
-                   help="Ray actors collecting experience, Ape-X style (default 0: local envs); needs tracktwin[ray]")
-    p.add_argument("--ray-address", default="local", help="with --actors: 'local', 'auto' or 'ray://host:10001'")
-    p.add_argument("--learning-starts", type=int, default=1000, help="steps before learning (default 1000)")
-    p.add_argument("--train-every", type=int, default=1, help="env steps per learning step (default 1)")
-    p.add_argument("--tau", type=float, default=None,
-                   help="soft target update factor (default: the paper's 0.001; short runs learn faster with "
-                        "a larger one, see README)")
-    p.add_argument("--lr", type=float, default=None, help="Adam learning rate (default: the paper's 1e-4)")
+    budget.add_argument("--episodes", type=COUNT, default=0, help="stop after N episodes (default: use --steps)")
+    budget.add_argument("--steps", type=COUNT, default=0, help="stop after N env steps (default 10000)")
+    p.add_argument("--seed", type=int, default=0, help=field_help(*TRAIN, "seed"))
+    p.add_argument("--init-from", default="", metavar="CHECKPOINT", help=field_help(*TRAIN, "init_from", "none"))
+    add_env_setup_options(p)
+    p.add_argument("--envs", type=COUNT, default=1, help=field_help(*TRAIN, "envs"))
+    p.add_argument("--actors", type=NONNEGATIVE_INT, default=0,
+                   help=field_help(*TRAIN, "actors") + "; needs tracktwin[ray]")
+    p.add_argument("--ray-address", default="local", help=field_help(*TRAIN, "ray_address"))
+    p.add_argument("--learning-starts", type=NONNEGATIVE_INT, default=1000,
+                   help=field_help(*TRAIN, "learning_starts"))
+    p.add_argument("--train-every", type=COUNT, default=1, help=field_help(*TRAIN, "train_every"))
+    p.add_argument("--tau", type=number(float, 0, 1, strict_low=True), default=None,
+                   help="soft target update factor in (0, 1] (default: the paper's 0.001; short runs learn faster "
+                        "with a larger one, see README)")
+    p.add_argument("--lr", type=POSITIVE, default=None, help="Adam learning rate (default: the paper's 1e-4)")
     p.add_argument("--aggregation", choices=["leaky", "plain"], default=None,
                    help="dueling aggregation: Q = LeakyReLU(V + A - mean A) or V + A - mean A (default: the "
                         "algorithm's, leaky for lnd3qn and plain for d3qn; an ablation, see README)")
-    p.add_argument("--replay-capacity", type=int, default=50_000, help="replay frames (default 50000)")
-    p.add_argument("--max-steps", type=int, default=500, help="episode length limit (default 500)")
+    p.add_argument("--replay-capacity", type=COUNT, default=50_000, help=field_help(*TRAIN, "replay_capacity"))
     p.add_argument("--out", type=Path, default=Path("out/train"), help="run folder (default out/train)")
-    p.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR", help="continue this run")
+    p.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
+                   help="continue this run (default: start a new one)")
     p.set_defaults(func=cmd_train)
 
     e = sub.add_parser(
         "eval", help="evaluate a checkpoint on held-out scenes, with any sensor model",
         description="Deterministic evaluation (noise off, no epsilon). Reports success rate, mean and SD "
                     "reward, collisions per 100 m and mean speed; writes OUT/eval.json and, with --video, "
-                    "OUT/episode.mp4 of the first episode. Use a different --sensor (e.g. stereo) for the "
-                    "zero-shot transfer test.")
+                    "OUT/episode.mp4 of the first episode. The observation (frame stack, rate, depth range, "
+                    "actions) is the checkpoint's; use a different --sensor (e.g. stereo) for the zero-shot "
+                    "transfer test.")
     e.add_argument("checkpoint", help="checkpoint.pt of a run, or 'random' for the random-policy baseline")
     e.add_argument("--scenes", default="open_few",
                    help="scene, file, folder or family (default open_few, generated with --scene-seed)")
     e.add_argument("--scene-seed", type=int, default=1000, help="seed for family scenes (default 1000: held out)")
-    e.add_argument("--episodes", type=int, default=20, help="episodes (default 20)")
-    e.add_argument("--sensor", default="clean", help="clean, realsense, kinect or stereo (default clean)")
-    e.add_argument("--randomize", action="store_true", help="domain randomisation on")
-    e.add_argument("--sensor-profile", default="", metavar="YAML", help="calibrated sensor profile (replaces --sensor)")
-    e.add_argument("--max-steps", type=int, default=500, help="episode length limit (default 500)")
+    e.add_argument("--episodes", type=COUNT, default=20, help="episodes (default 20)")
+    add_env_setup_options(e)
     e.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
-    e.add_argument("--video", action="store_true", help="also write OUT/episode.mp4")
+    e.add_argument("--video", action="store_true", help="also write OUT/episode.mp4 (default off)")
     e.add_argument("--out", type=Path, default=Path("out/eval"), help="output folder (default out/eval)")
     e.set_defaults(func=cmd_eval)
 
     sw = sub.add_parser(
         "sweep", help="a grid of training runs (algorithms x scenes x seeds) on Ray, then the report",
         description="CONFIG is YAML with algos, scenes, seeds, steps, out, and optional train (TrainConfig "
-                    "fields), agent (AgentConfig overrides) and cpus_per_trial. Each trial writes a run folder "
-                    "OUT/<algo>_<scenes>_s<seed>; finished trials are skipped and interrupted ones resumed when "
-                    "the sweep runs again; then `twin report` covers them all (OUT/report/report.html).")
+                    "and EnvSetup fields), agent (AgentConfig overrides) and cpus_per_trial. Each trial writes a "
+                    "run folder OUT/<algo>_<scenes>_s<seed>; finished trials are skipped and interrupted ones "
+                    "resumed when the sweep runs again; then `twin report` covers them all (OUT/report/report.html).")
     sw.add_argument("config", type=Path, help="sweep YAML")
     sw.add_argument("--ray-address", default="local",
                     help="'local' (a Ray on this machine, default), 'auto', or 'ray://host:10001'")
@@ -97,11 +103,6 @@ def cmd_train(args: argparse.Namespace) -> int:
     else:
         if args.init_from and not Path(args.init_from).is_file():
             raise FileNotFoundError(f"{args.init_from}: --init-from checkpoint not found")
-        if args.actors < 0:
-            raise ValueError(f"--actors must be >= 0, got {args.actors}")
-        for name in ("envs", "train_every"):
-            if getattr(args, name) < 1:
-                raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
         overrides = {k: getattr(args, k) for k in ("tau", "lr") if getattr(args, k) is not None}
         if args.aggregation is not None:
             from policy.agent import aggregation_network

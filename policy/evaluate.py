@@ -101,5 +101,6 @@ def headline(summary: dict) -> dict:
 
 
 def write_summary(summary: dict, path: Path) -> None:
+    """Writes an evaluate() summary as JSON, atomically."""
     path.parent.mkdir(parents=True, exist_ok=True)
     write_json_atomic(path, summary)

@@ -17,6 +17,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from scenes.contract import D435_MAX_DEPTH_M
+
 
 @dataclass(frozen=True)
 class NetworkConfig:
@@ -36,8 +38,8 @@ class NetworkConfig:
     """NoisyLinear initial sigma = sigma0 / sqrt(fan_in)."""
     conv_grad_scale: float = 0.5
     """Factor on the gradients entering the convolutional trunk."""
-    max_depth: float = 10.0
-    """Input depths are divided by this (metres to [0, 1])."""
+    max_depth: float = D435_MAX_DEPTH_M
+    """Input depths are divided by this (metres to [0, 1]); training sets it to its contract's range."""
     bfloat16: bool = True
     """Mixed precision for batches of two or more where the device has native bfloat16 arithmetic
     (AVX512-BF16, AMX, CUDA): the convolutions and the wide hidden layers compute in bfloat16;

@@ -78,11 +78,13 @@ def figure_png(fig, path: Path) -> bytes:
 
 
 def embedded_png(data: bytes, alt: str = "") -> str:
+    """An <img> tag carrying PNG bytes inline (a page with no side files)."""
     return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{base64.b64encode(data).decode()}" ' \
            f'style="max-width:100%">'
 
 
 def html_table(rows: list[dict]) -> str:
+    """An HTML table of rows of dicts (the keys of the first row are the header)."""
     if not rows:
         return ""
     head = "".join(f"<th>{html.escape(str(k))}</th>" for k in rows[0])
@@ -148,7 +150,7 @@ def report(run_dirs: list[Path], out: Path) -> Path:
     plt.close(fig)
 
     rows = summary_rows(runs)
-    with open(out / "summary.csv", "w", newline="") as f:
+    with atomic_path(out / "summary.csv") as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)

@@ -1,5 +1,6 @@
 """Domain randomisation and sensor models, pure numpy/OpenCV (no SAPIEN, no torch).
 
-Filled by the domain-randomisation issue: samplers by tier (startup / reset / interval) and depth
-noise models. Nothing here yet.
+Ranges by tier (startup / reset / interval) and what the twin randomises (params, domain), the depth
+noise models (depth_models: clean, realsense, kinect), stereo matching for the active-stereo sensor, and
+calibrated sensor profiles.
 """

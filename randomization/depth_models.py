@@ -39,10 +39,12 @@ class DepthFrame:
 
     @property
     def fx(self) -> float:
+        """Focal length x (px) at this resolution."""
         return self.intrinsics.fx
 
     @property
     def fy(self) -> float:
+        """Focal length y (px) at this resolution."""
         return self.intrinsics.fy
 
 
@@ -278,6 +280,7 @@ class RealSenseModel:
         self.params = params or RealSenseParams()
 
     def apply(self, frame: DepthFrame, rng: np.random.Generator) -> np.ndarray:
+        """The RealSense model's depth for one exact frame (m, 0 = invalid)."""
         p = self.params
         z = frame.depth.astype(np.float32, copy=False)
         valid = z > 0

@@ -50,6 +50,7 @@ class LightingParams:
     """Colour of every light: -1 cool blue .. 0 white .. +1 warm orange."""
 
     def rgb(self, intensity: float) -> list[float]:
+        """The light's RGB at `intensity`, tinted warm or cool by its warmth."""
         w = float(np.clip(self.warmth, -1, 1))
         tint = (1.0 + 0.25 * w, 1.0, 1.0 - 0.3 * w)
         return [intensity * c for c in tint]
@@ -150,6 +151,7 @@ class DomainRandomization:
     """Ranges for the sensor model's parameters; None = the model's documented default ranges."""
 
     def check(self, sensor_params_type: type | None = None) -> None:
+        """Refuses ranges with min above max, unknown parameters or tiers, by name."""
         check_ranges(self.lighting, LightingParams, "lighting")
         check_ranges(self.materials, MaterialParams, "materials")
         check_ranges(self.drive, DriveParams, "drive")

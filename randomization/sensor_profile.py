@@ -31,6 +31,7 @@ def centred_ranges(params: Mapping[str, float], defaults: Mapping[str, Uniform])
 
 
 def write_profile(path: Path, model: str, params: Mapping[str, float], fit: dict, source: str) -> Path:
+    """Writes a sensor profile YAML (model, fitted values, ranges centred on them, the fit)."""
     ranges = centred_ranges(params, getattr(MODELS[model], "default_ranges", {}))
     doc = {"schema": PROFILE_SCHEMA, "model": model, "source": source,
            "params": {k: float(v) for k, v in params.items()},

@@ -1,28 +1,49 @@
-"""The ROS 2 bridge's command-line side: bag info, record, replay, sim-robot."""
+"""The command-line side of the top package: `twin demo`, the ROS 2 bridge (ros doctor, bag, record, replay,
+sim-robot, follow, drive-policy), validation (gap, calibrate) and `twin scenes from-scan`."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
+from twin.options import NONNEGATIVE_INT, SENSORS, field_help
+
+SIM = ("real.sim_robot", "SimRobotConfig")
+
+
+def add_scene_commands(scenes_sub: argparse._SubParsersAction) -> None:
+    """`twin scenes from-scan`, added to the scenes group by the CLI (it needs real-data readers)."""
+    scan = scenes_sub.add_parser(
+        "from-scan", help="a SceneSpec of a real room from a scanned mesh or posed depth frames",
+        description="INPUT is a mesh (PLY, OBJ, GLB; world frame, z up, floor at z = 0) or posed depth "
+                    "frames: a TUM folder with groundtruth.txt, or `twin follow` pairs (their real frames "
+                    "and camera poses), fused with open3d TSDF. The floor is cut off (the twin has its own) "
+                    "and the rest becomes one mesh obstacle; OUT and OUT_mesh.ply are written. The twin "
+                    "renders such a scene (follow, gap); its footprint is the mesh's hull, so it is not for "
+                    "driving.")
+    scan.add_argument("input", type=Path, help="mesh file, TUM folder with poses, or twin-follow pairs")
+    scan.add_argument("--out", type=Path, required=True, help="SceneSpec YAML to write")
+    scan.add_argument("--name", default="", help="scene name (default: OUT's stem)")
+    scan.add_argument("--voxel", type=float, default=0.02, help="TSDF voxel size in m (default 0.02)")
+    scan.set_defaults(func=cmd_from_scan)
+
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
-    import scenes.commands
+    from twin.commands import add_drive_options
 
-    if scenes.commands.SUBCOMMANDS is not None:  # `twin scenes from-scan` needs real-data readers
-        scan = scenes.commands.SUBCOMMANDS.add_parser(
-            "from-scan", help="a SceneSpec of a real room from a scanned mesh or posed depth frames",
-            description="INPUT is a mesh (PLY, OBJ, GLB; world frame, z up, floor at z = 0) or posed depth "
-                        "frames: a TUM folder with groundtruth.txt, or `twin follow` pairs (their real frames "
-                        "and camera poses), fused with open3d TSDF. The floor is cut off (the twin has its own) "
-                        "and the rest becomes one mesh obstacle; OUT and OUT_mesh.ply are written. The twin "
-                        "renders such a scene (follow, gap); its footprint is the mesh's hull, so it is not for "
-                        "driving.")
-        scan.add_argument("input", type=Path, help="mesh file, TUM folder with poses, or twin-follow pairs")
-        scan.add_argument("--out", type=Path, required=True, help="SceneSpec YAML to write")
-        scan.add_argument("--name", default="", help="scene name (default: OUT's stem)")
-        scan.add_argument("--voxel", type=float, default=0.02, help="TSDF voxel size in m (default 0.02)")
-        scan.set_defaults(func=cmd_from_scan)
+    demo = sub.add_parser(
+        "demo", help="the whole pipeline on built-in defaults: scenes, driving, training, evaluation, gap report",
+        description="Check the renderer, generate a randomised cafe scene (walking persons included) "
+                    "and drive it through the RealSense noise model (video, frames); train LND3QN briefly, "
+                    "evaluate it and draw its report; then make synthetic 'real' recordings (the active-stereo "
+                    "model, with clutter and a walking person the twin lacks), follow them with the twin, and "
+                    "write the real-vs-twin gap report and a sensor calibration. Ends with the report's path.")
+    add_drive_options(demo, steps=150, out="out/demo", sensor="realsense", randomize=True)
+    demo.add_argument("--train-steps", type=NONNEGATIVE_INT, default=400,
+                      help="then train LND3QN briefly in such scenes for this many steps and evaluate it "
+                           "(default 400; 0 skips)")
+    demo.add_argument("--no-gap", action="store_true", help="skip the recording, gap report and calibration")
+    demo.set_defaults(func=cmd_demo)
 
     ros = sub.add_parser("ros", help="the live ROS 2 graph: why nothing arrives (twin ros doctor)",
                          description="Look at the live ROS 2 graph the way DDS discovery reports it.")
@@ -67,7 +88,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "closed bag that ros2 bag and other tools open.")
     fix.add_argument("bag", type=Path, help="the damaged bag folder")
     fix.add_argument("--out", type=Path, default=None, help="new bag folder (default BAG_repaired)")
-    fix.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="storage of the copy")
+    fix.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
+                     help="storage of the copy (default mcap)")
     fix.set_defaults(func=cmd_bag_repair)
 
     rec = sub.add_parser(
@@ -106,11 +128,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     _live_options(sim)
     sim.add_argument("--bag", type=Path, default=None, help="write the streams into this new bag instead")
     sim.add_argument("--duration", type=_nonneg, default=0.0, help="simulated seconds (default: until Ctrl-C)")
-    sim.add_argument("--sensor", default="realsense", help="clean, realsense, kinect or stereo (default realsense)")
+    sim.add_argument("--sensor", choices=SENSORS, default="realsense", help=field_help(*SIM, "sensor"))
     sim.add_argument("--resolution", default="848x480", help="depth WIDTHxHEIGHT (default 848x480)")
     sim.add_argument("--depth-hz", type=_positive, default=30.0, help="depth rate (default 30)")
     sim.add_argument("--odom-hz", type=_positive, default=50.0, help="odom and tf rate (default 50)")
-    sim.add_argument("--encoding", choices=("16UC1", "32FC1"), default="16UC1", help="depth encoding")
+    sim.add_argument("--encoding", choices=("16UC1", "32FC1"), default="16UC1", help=field_help(*SIM, "encoding"))
     sim.add_argument("--command-timeout", type=_positive, default=0.5, help="watchdog timeout in s (default 0.5)")
     sim.add_argument("--cmd-vel-stamped", action="store_true", help="expect TwistStamped on /cmd_vel")
     sim.add_argument("--no-realtime", action="store_true", help="run as fast as possible (stamps in sim time)")
@@ -176,8 +198,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "pairs, in closed form for real-only recordings (a bag with camera_info, or a TUM folder). "
                     "Writes OUT/sensor_profile.yaml (for --sensor-profile), OUT/calibration.html and .json.")
     cal.add_argument("recording", type=Path, help="pairs (twin follow), a real bag, or a TUM folder")
-    cal.add_argument("--model", choices=("realsense",), default="realsense", help="sensor model to fit")
-    cal.add_argument("--out", type=Path, default=Path("out/calibration"), help="output folder")
+    cal.add_argument("--model", choices=("realsense",), default="realsense",
+                     help="sensor model to fit (default realsense)")
+    cal.add_argument("--out", type=Path, default=Path("out/calibration"),
+                     help="output folder (default out/calibration)")
     cal.set_defaults(func=cmd_calibrate)
 
     pol = sub.add_parser(
@@ -287,6 +311,12 @@ def _bridge(args: argparse.Namespace):
     if getattr(args, "reliable_sensors", False):
         config = config.with_reliable_sensors()
     return config if args.domain_id is None else dataclasses.replace(config, domain_id=args.domain_id)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from real.demo import run_demo
+
+    return run_demo(args)
 
 
 def cmd_bag_repair(args: argparse.Namespace) -> int:

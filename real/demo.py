@@ -1,5 +1,8 @@
-"""The validation half of `twin demo`: a synthetic "real" recording, twin-follows-real, the gap report
-and a calibration, on built-in defaults.
+"""`twin demo`: the whole pipeline on built-in defaults, on top of every package.
+
+A randomised cafe driven through the RealSense model (twin), a short LND3QN run with its held-out
+evaluation and report (policy), then the validation half: a synthetic "real" recording, twin-follows-real,
+the gap report and a calibration (real).
 
 There is no real robot here, so the "real" recordings are made by the twin itself and labelled SYNTHETIC
 everywhere: the active-stereo sensor model (a rendered infrared pair matched with SGBM) in scenes with
@@ -103,3 +106,54 @@ def validate(out: Path, checkpoint: Path | None = None, seed: int = 0) -> Path:
     write_profile(out / "calibration" / "sensor_profile.yaml", "realsense", report["params"],
                   {k_: v for k_, v in report.items() if k_ != "params"}, str(static_bag) + " (synthetic)")
     return page
+
+
+DEMO_FAMILY = "cafe"
+"""The generator family the demo drives and trains in."""
+
+
+def run_demo(args) -> int:
+    """The demo for parsed `twin demo` arguments (the drive options, --train-steps, --no-gap)."""
+    from scenes.generate import generate_one
+    from scenes.spec import save_spec
+    from twin.commands import cmd_drive, render_device
+
+    print(f"render device: {render_device()}")
+    spec = generate_one(DEMO_FAMILY, args.seed, 0)
+    args.out.mkdir(parents=True, exist_ok=True)
+    save_spec(spec, args.out / "scene.yaml")
+    print(f"scene: {args.out / 'scene.yaml'} ({len(spec.obstacles)} obstacles, {len(spec.persons)} persons)")
+    args.scene = spec
+    cmd_drive(args)
+    checkpoint = train_and_evaluate(args.out, args.train_steps, args.seed, args.sensor, args.randomize) \
+        if args.train_steps > 0 else None
+    if not args.no_gap:
+        page = validate(args.out / "validation", checkpoint, args.seed)
+        print(f"calibration: {args.out / 'validation' / 'calibration' / 'calibration.html'}")
+        print(f"gap report (real vs twin depth; the 'real' recordings are synthetic, see the page): {page}")
+    return 0
+
+
+def train_and_evaluate(out: Path, steps: int, seed: int, sensor: str, randomize: bool) -> Path:
+    """A taste of the training pipeline: a short LND3QN run, then a held-out evaluation and a report."""
+    import json
+
+    from policy.config import make_config
+    from policy.env_setup import EnvSetup
+    from policy.evaluate import EvalConfig, evaluate, write_summary
+    from policy.report import report
+    from policy.run import train
+
+    run = out / "train"
+    config = make_config(algo="lnd3qn", scenes=DEMO_FAMILY, family_count=4, steps=steps, seed=seed,
+                         learning_starts=min(200, steps // 2), replay_capacity=5000, max_steps=200, sensor=sensor,
+                         randomize=randomize)
+    checkpoint = train(config, run)
+    summary = evaluate(checkpoint, EvalConfig(scenes=DEMO_FAMILY, family_count=2, episodes=2,
+                                              env=EnvSetup(max_steps=200, sensor=sensor)))
+    write_summary(summary, out / "eval.json")
+    report([run], out / "report")
+    print(json.dumps({k: summary[k] for k in ("success_rate", "reward_mean", "collisions_per_100m",
+                                              "mean_speed_mps")}, indent=2))
+    print(f"training run: {run}  evaluation: {out / 'eval.json'}  report: {out / 'report' / 'report.html'}")
+    return checkpoint

@@ -14,23 +14,19 @@ from scenes.generate import FAMILIES, GeneratorConfig, GeneratorError, generate_
 from scenes.spec import Box, Chair, Cylinder, Mesh, Table, save_spec
 from scenes.topdown import MapView, contact_sheet, draw_map
 
-SUBCOMMANDS: argparse._SubParsersAction | None = None
-"""The `twin scenes` subcommands, once add_commands has run."""
 
-
-def add_commands(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("scenes", help="list and inspect scene specs",
+def add_commands(sub: argparse._SubParsersAction) -> dict[str, argparse._SubParsersAction]:
+    """`twin scenes ...`; returns the scenes group so packages above can add to it (the CLI passes it on)."""
+    p = sub.add_parser("scenes", help="list, show, generate and scan scene specs",
                        description="Built-in scenes ship with tracktwin; any SceneSpec YAML file works too.")
-    global SUBCOMMANDS
-    ssub = p.add_subparsers(dest="scenes_command", required=True, metavar="{list,show,generate,from-scan}")
-    SUBCOMMANDS = ssub  # packages above scenes add their scene commands here (real: from-scan)
+    ssub = p.add_subparsers(dest="scenes_command", required=True, metavar="SCENES_COMMAND")
     ls = ssub.add_parser("list", help="list the built-in scenes", description="List the built-in scenes.")
     ls.set_defaults(func=cmd_list)
     show = ssub.add_parser("show", help="print a scene's details and write its top-down map PNG",
                            description="Print a scene's details and write a top-down map PNG.")
     show.add_argument("scene", help="built-in name (see `twin scenes list`) or a SceneSpec YAML file")
     show.add_argument("--out", type=Path, default=None,
-                      help="PNG path for the map (default: ./<name>_map.png)")
+                      help="PNG path for the map (default: out/scenes/<name>_map.png)")
     show.add_argument("--size", type=int, default=800, help="map size in pixels (default 800)")
     show.set_defaults(func=cmd_show)
     gen = ssub.add_parser(
@@ -47,6 +43,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     gen.add_argument("--mesh", action="append", default=[], metavar="FILE",
                      help="a user mesh (OBJ, PLY, STL, GLB) the families may place; repeat for more")
     gen.set_defaults(func=cmd_generate)
+    return {"scenes": ssub}
 
 
 def cmd_list(args: argparse.Namespace) -> int:
@@ -74,7 +71,7 @@ def cmd_show(args: argparse.Namespace) -> int:
     if spec.generator:
         print(f"generator:   {spec.generator} (seed {spec.seed})")
     img, _ = draw_map(spec, MapView.fit(spec, args.size))
-    out = args.out or Path(f"{spec.name}_map.png")
+    out = args.out or Path("out/scenes") / f"{spec.name}_map.png"
     out.parent.mkdir(parents=True, exist_ok=True)
     write_rgb_png(out, img)
     print(f"map:         {out}")

@@ -94,6 +94,7 @@ def footprints(spec: SceneSpec) -> list[sg.Polygon]:
 
 
 def robot_footprint(pose: Pose2D, length: float, width: float) -> sg.Polygon:
+    """The robot's rectangular footprint at a pose, as a shapely polygon."""
     return rectangle(pose.x, pose.y, length, width, pose.yaw)
 
 

@@ -63,6 +63,7 @@ class Wall:
     """Base colour, linear RGB in [0, 1]."""
 
     def validate(self, err) -> None:
+        """Raises SceneSpecError naming the field if the wall is unusable."""
         _positive(err, "thickness", self.thickness)
         _positive(err, "height", self.height)
         if math.dist(self.start, self.end) < 1e-6:
@@ -85,6 +86,7 @@ class Box:
     """Base colour, linear RGB in [0, 1]."""
 
     def validate(self, err) -> None:
+        """Raises SceneSpecError naming the field if the box is unusable."""
         for i, s in enumerate(self.size):
             _positive(err, f"size[{i}]", s)
 
@@ -105,6 +107,7 @@ class Cylinder:
     """Base colour, linear RGB in [0, 1]."""
 
     def validate(self, err) -> None:
+        """Raises SceneSpecError naming the field if the cylinder is unusable."""
         _positive(err, "radius", self.radius)
         _positive(err, "height", self.height)
 
@@ -127,6 +130,7 @@ class Mesh:
     """Base colour, linear RGB in [0, 1]."""
 
     def validate(self, err) -> None:
+        """Raises SceneSpecError naming the field if the mesh entry is unusable."""
         _positive(err, "scale", self.scale)
         if Path(self.path).suffix.lower() not in MESH_SUFFIXES:
             err("path", f"unsupported mesh type {Path(self.path).suffix!r}; use one of {sorted(MESH_SUFFIXES)}")
@@ -152,6 +156,7 @@ class Table:
     """Base colour, linear RGB in [0, 1]."""
 
     def validate(self, err) -> None:
+        """Raises SceneSpecError naming the field if the table is unusable."""
         for i, v in enumerate(self.size):
             _positive(err, f"size[{i}]", v)
         _positive(err, "top_thickness", self.top_thickness)
@@ -184,6 +189,7 @@ class Chair:
     """Base colour, linear RGB in [0, 1]."""
 
     def validate(self, err) -> None:
+        """Raises SceneSpecError naming the field if the chair is unusable."""
         _positive(err, "seat[0]", self.seat[0])
         _positive(err, "seat[1]", self.seat[1])
         _positive(err, "seat_height", self.seat_height)
@@ -216,6 +222,7 @@ class Person:
     """Base colour of clothes and skin, linear RGB in [0, 1]."""
 
     def validate(self, err) -> None:
+        """Raises SceneSpecError naming the field if the person is unusable."""
         _positive(err, "speed", self.speed)
         if not 1.0 <= self.height <= 2.2:
             err("height", f"must be between 1.0 and 2.2 m, got {self.height}")
@@ -233,6 +240,7 @@ class Floor:
     """Base colour, linear RGB in [0, 1]."""
 
     def validate(self, err) -> None:
+        """Raises SceneSpecError naming the field if the floor is unusable."""
         _positive(err, "size[0]", self.size[0])
         _positive(err, "size[1]", self.size[1])
 
@@ -265,12 +273,14 @@ class SceneSpec:
     """Folder the spec was loaded from; relative mesh paths resolve against it. Not serialised."""
 
     def validate(self, err) -> None:
+        """Checks every part of the spec; SceneSpecError names the first bad field."""
         if self.schema != SCHEMA:
             err("schema", f"unsupported schema {self.schema!r}; this tracktwin reads {SCHEMA!r}")
         if not self.name.strip():
             err("name", "must not be empty")
 
     def resolve(self, mesh: Mesh) -> Path:
+        """A mesh entry's file, relative paths taken from the spec file's folder."""
         p = Path(mesh.path)
         return p if p.is_absolute() else Path(self.source_dir or ".") / p
 

@@ -29,12 +29,14 @@ class MapView:
 
     @classmethod
     def fit(cls, spec: SceneSpec, size_px: int = 480, margin_m: float = 0.3) -> MapView:
+        """A view that shows the whole floor (plus a margin) in `size_px` pixels along its longer side."""
         sx, sy = spec.floor.size
         scale = (size_px - 1) / (max(sx, sy) + 2 * margin_m)
         return cls(-sx / 2 - margin_m, sy / 2 + margin_m, scale,
                    round((sx + 2 * margin_m) * scale) + 1, round((sy + 2 * margin_m) * scale) + 1)
 
     def to_px(self, xy: np.ndarray) -> np.ndarray:
+        """World (x, y) in metres to pixel (column, row)."""
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
         return np.stack([(xy[:, 0] - self.x0) * self.px_per_m, (self.y1 - xy[:, 1]) * self.px_per_m], 1)
 
@@ -91,6 +93,7 @@ def draw_polygon(img: np.ndarray, view: MapView, poly: sg.Polygon, color: tuple[
 
 
 def draw_path(img: np.ndarray, view: MapView, xy: np.ndarray, color: tuple[int, int, int]) -> None:
+    """Draws a path (N x 2 world points) onto a map image, antialiased."""
     if len(xy) < 2:
         return
     pts = np.round(view.to_px(xy) * 16).astype(np.int32)

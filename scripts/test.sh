@@ -5,5 +5,7 @@ cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 echo "[test] ruff check"
 .venv/bin/ruff check .
+echo "[test] import order (lint-imports: scenes <- randomization <- twin <- policy <- real, the CLI on top)"
+.venv/bin/lint-imports
 echo "[test] pytest"
 exec .venv/bin/python -m pytest "$@"

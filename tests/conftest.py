@@ -1,23 +1,11 @@
-"""Shared helpers: tiny hand-made scenes so each test controls exactly what the robot can hit."""
+"""Shared fixtures (the helpers they use live in samples.py, which tests import)."""
 
 from __future__ import annotations
 
 import pytest
+from samples import open_floor
 
-from scenes.spec import Box, Floor, Pose2D, SceneSpec, Wall
-
-ORIGIN = Pose2D()
-
-
-def open_floor(*obstacles, walls=(), start: Pose2D = ORIGIN, size=(12.0, 12.0)) -> SceneSpec:
-    return SceneSpec(name="test_scene", floor=Floor(size=size), walls=tuple(walls), obstacles=tuple(obstacles),
-                     robot_start=start)
-
-
-def wall_ahead(distance: float, thickness: float = 0.1, height: float = 1.0) -> Wall:
-    """A wall across +x whose near face is `distance` metres from the origin."""
-    x = distance + thickness / 2
-    return Wall(start=(x, -3.0), end=(x, 3.0), thickness=thickness, height=height)
+from scenes.spec import Box, SceneSpec
 
 
 @pytest.fixture

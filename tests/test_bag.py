@@ -11,7 +11,7 @@ import sys
 
 import numpy as np
 import pytest
-from test_messages import STAMP, depth_m, every_kind
+from samples import STAMP, depth_m, every_kind
 
 from real.bag import BagError, BagReader, BagWriter
 from real.bag_summary import summarize
@@ -197,7 +197,7 @@ WRITER = """
 import sys, time
 from real.bag import BagWriter
 from real.messages import DepthImage
-from test_messages import STAMP, depth_m
+from samples import STAMP, depth_m
 with BagWriter(sys.argv[1], sys.argv[2], durable_every_s=0.2) as bag:
     for i in range(100000):
         bag.write("/camera/depth/image_rect_raw", DepthImage.from_metres(depth_m(seed=i % 5), STAMP + i, "cam"))

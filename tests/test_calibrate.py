@@ -85,3 +85,29 @@ def test_calibrating_an_empty_or_intrinsics_free_recording_is_a_clear_error(tmp_
     run = subprocess.run([sys.executable, "-m", "twin.cli", "calibrate", str(tmp_path / "bag"), "--out",
                           str(tmp_path / "cal")], capture_output=True, text=True, timeout=300)
     assert run.returncode == 2 and "intrinsics are missing" in run.stderr and "Traceback" not in run.stderr
+
+
+def test_noise_fitted_on_real_kinect_frames_reproduces_their_noise():
+    """Data from outside the twin: the bundled TUM RGB-D frames (a real Kinect v1). The model with the
+    fitted noise, run on the frames' own geometry (their smoothed depth, holes kept), must show the real
+    frames' plane-fit noise; the smoothed geometry alone is far quieter, so this cannot pass by accident."""
+    import cv2
+
+    from real.calibrate import Statistics
+    from real.tum import bundled_sample, read_tum
+
+    frames = read_tum(bundled_sample())
+    real = [f.depth for f in frames]
+    k = frames[0].intrinsics
+    fitted, report = fit_realsense(real, k)
+    assert report["method"] == "closed form"
+    geometry = []
+    for d in real:
+        valid = (d > 0).astype(np.float32)
+        blurred = cv2.GaussianBlur(np.where(d > 0, d, 0).astype(np.float32), (0, 0), 2.0)
+        weight = cv2.GaussianBlur(valid, (0, 0), 2.0)
+        geometry.append(np.where(d > 0, blurred / np.maximum(weight, 1e-6), 0).astype(np.float32))
+    real_b = Statistics.of(real, None).noise_b
+    assert Statistics.of(geometry, None).noise_b < 0.5 * real_b  # the smoothing removed most of the noise
+    model_b = Statistics.of(_simulate(fitted, geometry, k, seed=0), None).noise_b
+    assert model_b == pytest.approx(real_b, rel=0.25)

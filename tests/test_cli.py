@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
@@ -20,23 +21,103 @@ def twin(*args: str, env: dict | None = None, cwd: Path | None = None) -> subpro
                           env={**os.environ, **(env or {})})
 
 
-def test_help_lists_every_subcommand():
+def commands(parser=None, path=()) -> list[tuple[tuple[str, ...], argparse.ArgumentParser]]:
+    """Every command of the `twin` parser tree, leaves and groups, with its path."""
+    from twin.cli import build_parser
+
+    parser = parser or build_parser()
+    out = []
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                out.append(((*path, name), sub))
+                out += commands(sub, (*path, name))
+    return out
+
+
+COMMANDS = [path for path, _ in commands()]
+
+
+def run_main(argv: list[str], capsys) -> tuple[int, str]:
+    """(exit code, stderr) of `twin ARGV` run in this process, whether it exits or returns."""
+    from twin.cli import main
+
+    try:
+        code = main(argv)
+    except SystemExit as e:
+        code = e.code
+    return code, capsys.readouterr().err
+
+
+def test_help_lists_every_command_with_a_one_line_summary():
     out = twin("--help")
     assert out.returncode == 0
-    for command in ("drive", "demo", "check", "scenes"):
-        assert command in out.stdout
+    top = {path[0] for path in COMMANDS}
+    assert len(top) >= 17 and all(name in out.stdout for name in top)
+    from twin.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    assert all(choice.help for choice in sub._choices_actions)  # a summary beside each name
 
 
-def test_every_subcommand_has_help():
-    for args in (["drive"], ["demo"], ["check"], ["scenes"], ["scenes", "show"], ["scenes", "list"]):
-        out = twin(*args, "--help")
-        assert out.returncode == 0 and "usage:" in out.stdout, args
+@pytest.mark.parametrize("path", COMMANDS, ids=" ".join)
+def test_every_command_answers_help(path, capsys):
+    from twin.cli import main
+
+    with pytest.raises(SystemExit) as done:
+        main([*path, "--help"])
+    assert done.value.code == 0
+    assert capsys.readouterr().out.startswith(f"usage: twin {' '.join(path)}")
+
+
+@pytest.mark.parametrize("path", COMMANDS, ids=" ".join)
+def test_every_option_with_a_default_says_it_in_its_help(path):
+    parser = dict(commands())[path]
+    missing = [a.option_strings[0] for a in parser._actions
+               if a.option_strings and a.default not in (None, False, "", argparse.SUPPRESS, [])
+               and "default" not in (a.help or "")]
+    assert not missing, f"twin {' '.join(path)}: {missing}"
+
+
+@pytest.mark.parametrize("argv", [
+    ["train", "--steps", "-5"], ["train", "--episodes", "-1"], ["train", "--tau", "-1"], ["train", "--lr", "0"],
+    ["eval", "random", "--episodes", "0"], ["sim-robot", "env1_open", "--duration", "-1"],
+    ["record", "out/x", "--duration", "-1"], ["drive", "env1_open", "--steps", "-5"],
+    ["drive", "env1_open", "--sensor", "sonar"], ["sim-robot", "env1_open", "--sensor", "sonar"],
+    ["ros", "doctor", "--wait", "0"], ["follow", "--live", "--scene", "env1_open", "--out", "o", "--duration", "-2"],
+    ["scenes", "generate", "--family", "cafe", "--count", "0", "--out", "o"], ["demo", "--train-steps", "-1"],
+])
+def test_bad_input_is_one_line_and_exit_2(argv, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # nothing may be written, but if it were, not into the checkout
+    code, err = run_main(argv, capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and err.startswith("twin"), err
+    assert not list(tmp_path.iterdir())  # refused before anything was written
+
+
+@pytest.mark.parametrize("path", [p for p in COMMANDS if not dict(commands())[p]._subparsers], ids=" ".join)
+def test_every_command_refuses_an_unknown_option_in_one_line(path, capsys):
+    code, err = run_main([*path, "--no-such-option"], capsys)
+    # Missing arguments are named first where the command has required ones.
+    assert code == 2 and len(err.strip().splitlines()) == 1 and err.startswith("twin"), err
+    assert "--no-such-option" in err or "required" in err, err
+
+
+def test_a_flag_that_cannot_work_is_refused(tmp_path):
+    out = twin("drive", "env1_open", "--sensor", "stereo", "--native", "--steps", "1", "--out", str(tmp_path))
+    assert out.returncode == 2 and "--native with --sensor stereo" in out.stderr and "Traceback" not in out.stderr
+    assert not (tmp_path / "drive.mp4").exists()
 
 
 def test_scenes_list_names_all_builtins():
     out = twin("scenes", "list")
     assert out.returncode == 0
     assert {line.split()[0] for line in out.stdout.splitlines()} >= {"env1_open", "env2_office", "env3_cafe"}
+
+
+def test_scenes_show_writes_its_map_under_out_by_default(tmp_path):
+    out = twin("scenes", "show", "env1_open", cwd=tmp_path)
+    assert out.returncode == 0 and (tmp_path / "out" / "scenes" / "env1_open_map.png").exists()
+    assert not list(tmp_path.glob("*.png"))
 
 
 def test_scenes_show_prints_details_and_writes_a_map_png(tmp_path):

@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 from live_helpers import domain, wait_until
-from test_messages import STAMP, depth_m
+from samples import STAMP, depth_m
 
 from real.bag import BagReader, BagTransport, BagWriter
 from real.config import SENSOR_DATA, BridgeConfig, Topic
@@ -51,7 +51,7 @@ PUBLISHER = textwrap.dedent("""
     from real.config import SENSOR_DATA, Topic
     from real.dds import DdsTransport
     from real.messages import DepthImage, serialize
-    from test_messages import STAMP, depth_m
+    from samples import STAMP, depth_m
     topic = Topic("/camera/depth/image_rect_raw", SENSOR_DATA)
     peer = DdsTransport(int(sys.argv[1]))
     peer.advertise(topic, DepthImage.ROS_TYPE)

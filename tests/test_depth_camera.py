@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from samples import open_floor, wall_ahead
 
 from scenes.contract import D435_DEPTH, preprocess_depth
 from scenes.spec import Box, Pose2D
-from tests.conftest import open_floor, wall_ahead
 from twin.camera import DepthCameraConfig
 from twin.sim import SimConfig, TwinSim
 

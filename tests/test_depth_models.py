@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from samples import open_floor, wall_ahead
 
 from randomization.depth_models import (
     DepthFrame,
@@ -18,7 +19,6 @@ from randomization.depth_models import (
 )
 from randomization.params import RandomizationConfigError, Uniform, check_ranges, draw
 from scenes.contract import D435_DEPTH, Intrinsics
-from tests.conftest import open_floor, wall_ahead
 from twin.sim import TwinSim
 
 NATIVE = D435_DEPTH

@@ -8,11 +8,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from samples import open_floor, wall_ahead
 
 import twin  # noqa: F401  (registers TrackedNav-v0)
 from scenes.contract import PAPER_ACTIONS, ActionTable
 from scenes.spec import save_spec
-from tests.conftest import open_floor, wall_ahead
 from twin.env import EnvConfig, RewardConfig, TrackedNavEnv
 
 V_FAST, TURN_LEFT = 1, 2  # action indices in the paper's table
@@ -131,13 +131,22 @@ def test_custom_reward_and_episode_length_are_configurable():
     e.close()
 
 
-def test_rgb_render_shows_depth_beside_the_top_down_map(env):
-    env.reset(seed=0)
-    img = env.render()
-    assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3
-    assert img.shape[1] > 1.8 * img.shape[0] * 0.8  # two panels side by side
-    left, right = img[:, : img.shape[1] // 2], img[:, img.shape[1] // 2:]
-    assert left.std() > 10 and right.std() > 10  # both panels carry a picture
+def test_rgb_render_shows_what_the_camera_sees_beside_where_the_robot_is():
+    from twin.env import TrackedNavEnv
+
+    e = TrackedNavEnv(open_floor(walls=[wall_ahead(3.0)]), render_mode="rgb_array")
+    e.reset(seed=0)
+    before = e.render()
+    half = before.shape[1] // 2
+    for _ in range(5):
+        e.step(1)  # 1.2 m/s straight at the wall
+    after = e.render()
+    e.close()
+    assert before.dtype == np.uint8 and before.shape == after.shape and before.shape[2] == 3
+    # The camera panel changes because the wall came nearer, and the map panel because the robot moved.
+    assert np.abs(after[:, :half].astype(int) - before[:, :half]).mean() > 5
+    moved = np.abs(after[:, half:].astype(int) - before[:, half:]).sum(axis=2) > 30
+    assert 0 < moved.mean() < 0.2  # a local change (the robot's marker and path), not a different picture
 
 
 def test_env_takes_a_scene_file(tmp_path):

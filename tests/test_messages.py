@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from samples import STAMP, depth_m, every_kind
 
 from real.frames import quaternion_yaw, yaw_quaternion
 from real.messages import (
@@ -12,35 +13,10 @@ from real.messages import (
     DepthImage,
     MessageError,
     Odometry,
-    TFMessage,
-    Transform,
-    Twist,
-    TwistStamped,
     deserialize,
     serialize,
 )
 from scenes.contract import D435_DEPTH
-
-STAMP = 1_700_000_123_456_789_012
-
-
-def depth_m(h: int = 48, w: int = 64, seed: int = 0) -> np.ndarray:
-    d = np.random.default_rng(seed).uniform(0.2, 9.5, (h, w)).astype(np.float32)
-    d[::7, ::5] = 0.0  # invalid pixels
-    return d
-
-
-def every_kind() -> list:
-    return [
-        DepthImage.from_metres(depth_m(), STAMP, "camera_depth_optical_frame", "16UC1"),
-        DepthImage.from_metres(depth_m(), STAMP, "camera_depth_optical_frame", "32FC1"),
-        CameraInfo.from_intrinsics(D435_DEPTH, STAMP, "camera_depth_optical_frame"),
-        Odometry.planar(STAMP, 1.5, -2.0, 0.7, v=0.4, w=-0.2),
-        TFMessage([Transform(STAMP, "odom", "base_link", np.array([1.0, 2.0, 0.0]), yaw_quaternion(0.3)),
-                   Transform(STAMP, "base_link", "camera_link", np.array([0.2, 0.0, 0.3]), yaw_quaternion(0.0))]),
-        Twist.planar(1.2, -np.pi / 12),
-        TwistStamped(STAMP, "base_link", Twist.planar(0.4, np.pi / 6)),
-    ]
 
 
 @pytest.mark.parametrize("msg", every_kind(), ids=lambda m: f"{type(m).__name__}")

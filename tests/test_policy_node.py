@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 from live_helpers import domain
-from test_messages import STAMP, depth_m
+from samples import STAMP, depth_m
 
 from policy.agent import Agent, preset
 from policy.checkpoint import TrainedPolicy

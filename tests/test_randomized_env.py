@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from samples import open_floor, wall_ahead
 
 from randomization.domain import DomainRandomization
 from randomization.params import RandomizationConfigError, Uniform
 from scenes.generate import generate_one
-from tests.conftest import open_floor, wall_ahead
 from twin.env import EnvConfig, TrackedNavEnv
 
 V_FAST = 1

@@ -33,7 +33,7 @@ def summary_numbers(stdout: str) -> dict:
 
 
 def test_every_message_kind_goes_to_a_stock_rclpy_node_and_back_unchanged(tmp_path):
-    from test_messages import STAMP, every_kind
+    from samples import STAMP, every_kind
 
     from real.config import RELIABLE, Topic
     from real.dds import DdsTransport

@@ -9,9 +9,9 @@ import resource
 import numpy as np
 import pytest
 import trimesh
+from samples import open_floor, wall_ahead
 
 from scenes.spec import Box, Cylinder, Mesh, Pose2D
-from tests.conftest import open_floor, wall_ahead
 from twin.robot import default_urdf, read_geometry
 from twin.sim import SimConfig, TwinSim
 from twin.track_drive import TrackDriveConfig, integrate_planar

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from samples import open_floor, wall_ahead
 
 from scenes.spec import Box
-from tests.conftest import open_floor, wall_ahead
 from twin.env import EnvConfig, TrackedNavEnv
 from twin.sim import TwinSim
 from twin.stereo import StereoSensor

@@ -8,6 +8,7 @@ import shutil
 import subprocess
 import sys
 
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -160,10 +161,17 @@ def test_eval_and_report_cli_write_json_video_png_csv_and_html(tmp_path):
     rep = subprocess.run([sys.executable, "-m", "twin.cli", "report", str(run), "--out", str(tmp_path / "rep")],
                          capture_output=True, text=True, timeout=300)
     assert rep.returncode == 0, rep.stderr
-    for name in ("rewards.png", "boxplot.png", "success.png", "summary.csv", "report.html"):
-        assert (tmp_path / "rep" / name).stat().st_size > 50
+    for name in ("rewards.png", "boxplot.png", "success.png"):
+        image = cv2.imread(str(tmp_path / "rep" / name))
+        assert image is not None and image.std() > 5, name  # a picture, not an empty canvas
+    with open(tmp_path / "rep" / "summary.csv", newline="") as f:
+        (summary_row,) = list(csv.DictReader(f))
+    episodes = rows(run)
+    assert summary_row["algo"] == "d3qn" and int(summary_row["episodes"]) == len(episodes) == 3
+    assert float(summary_row["reward_mean"]) == pytest.approx(np.mean([float(r["reward"]) for r in episodes]),
+                                                              abs=1e-3)
     page = (tmp_path / "rep" / "report.html").read_text()
-    assert "data:image/png;base64," in page and "reward_iqr" in page
+    assert page.count("data:image/png;base64,") >= 3 and "reward_iqr" in page
 
 
 def test_eval_of_a_missing_checkpoint_is_a_clear_error(tmp_path):

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 from live_helpers import domain
-from test_messages import STAMP, every_kind
+from samples import STAMP, every_kind
 
 from real.config import RELIABLE, SENSOR_DATA, QosProfile, Topic
 from real.relay import canonical

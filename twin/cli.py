@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import faulthandler
+import io
 import os
 import sys
 from collections.abc import Sequence
@@ -20,21 +22,33 @@ from twin.rendering import NoRenderDeviceError
 COMMAND_MODULES = (twin.commands, scenes.commands, policy.commands, real.commands)
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse that reports bad input in one line naming the command, exit 2 (subcommands inherit it)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: {message} (`{self.prog} --help` explains)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    """The `twin` parser with every package's commands."""
+    parser = Parser(
         prog="twin",
         description="tracktwin: a SAPIEN digital twin of a tracked robot with a RealSense-style depth camera.",
         epilog="Start with `twin demo`, then `twin scenes list` and `twin drive SCENE`. "
                "`twin COMMAND --help` explains each command.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    groups: dict[str, argparse._SubParsersAction] = {}
     for module in COMMAND_MODULES:
-        module.add_commands(sub)
+        groups |= module.add_commands(sub) or {}
+    # Commands of a higher package that belong in a lower package's group (real's `scenes from-scan`).
+    real.commands.add_scene_commands(groups["scenes"])
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     # A crash inside SAPIEN, lavapipe, OpenCV or torch then prints the Python stack that led to it.
-    faulthandler.enable()
+    with contextlib.suppress(io.UnsupportedOperation, ValueError, AttributeError):  # stderr without a file
+        faulthandler.enable()
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)

@@ -154,6 +154,7 @@ class TrackedNavEnv(gym.Env):
         return self._stack(), info
 
     def step(self, action):
+        """One control step: the action's command for 1 / control_hz, then observation, reward, ends."""
         if not self.action_space.contains(action):
             raise ValueError(f"action must be an int in [0, {self.action_space.n}), got {action!r}")
         self._v, self._w = self.config.actions.apply(int(action), self._v, self._w)
@@ -172,6 +173,7 @@ class TrackedNavEnv(gym.Env):
         return self._stack(), reward, terminated, truncated, info
 
     def render(self):
+        """The depth camera beside a top-down map (rgb_array mode)."""
         if self.render_mode != "rgb_array":
             return None
         if self._painter is None:
@@ -188,6 +190,7 @@ class TrackedNavEnv(gym.Env):
         return side_by_side(depth, top, caption)
 
     def close(self):
+        """Releases the SAPIEN scene."""
         self.sim.close()
 
     # --- randomisation --------------------------------------------------------------------------

@@ -35,6 +35,7 @@ class MultiSceneEnv(gym.Env):
         return self._envs[index]
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Resets into a scene drawn from the env's seeded generator."""
         super().reset(seed=seed)
         self.current = self._env(int(self.np_random.integers(len(self.scenes))))
         obs, info = self.current.reset(seed=int(self.np_random.integers(2**31)), options=options)
@@ -42,11 +43,13 @@ class MultiSceneEnv(gym.Env):
         return obs, info
 
     def step(self, action):
+        """Steps the current scene's env."""
         obs, reward, terminated, truncated, info = self.current.step(action)
         info["scene"] = self.current.scene_spec.name
         return obs, reward, terminated, truncated, info
 
     def close(self) -> None:
+        """Closes every scene's env."""
         for env in self._envs.values():
             env.close()
         self._envs.clear()

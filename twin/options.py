@@ -6,36 +6,44 @@ from __future__ import annotations
 
 import argparse
 import ast
-import inspect
+import importlib.util
 import itertools
-import textwrap
 from functools import cache
+from pathlib import Path
 
-SENSORS = ("clean", "kinect", "realsense", "stereo")
-"""The depth sensor models a command can pick (randomization.depth_models' three and the rendered stereo)."""
+from randomization.depth_models import MODELS
+
+SENSORS = (*sorted(MODELS), "stereo")
+"""The depth sensor models a command can pick (randomization.depth_models' and the rendered stereo)."""
 
 
 @cache
-def field_docs(cls: type) -> dict[str, str]:
-    """The docstrings written under a dataclass's fields (`name: type = default` then `\"\"\"doc\"\"\"`)."""
-    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
-    body = tree.body[0].body
+def _fields(module: str, cls: str) -> dict[str, tuple[str, object]]:
+    """{field: (docstring, default)} of a dataclass, read from its source without importing its module
+    (so `twin --help` loads no torch): the docstring written under `name: type = default`."""
+    spec = importlib.util.find_spec(module)
+    tree = ast.parse(Path(spec.origin).read_text())
+    body = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == cls).body
     out = {}
     for node, after in itertools.pairwise(body):
         if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(after, ast.Expr)
                 and isinstance(after.value, ast.Constant) and isinstance(after.value.value, str)):
-            out[node.target.id] = " ".join(after.value.value.split())
+            try:
+                default = ast.literal_eval(node.value) if node.value is not None else None
+            except ValueError:  # a name or a call: the caller says what to show
+                default = None
+            out[node.target.id] = (" ".join(after.value.value.split()), default)
     return out
 
 
-def field_help(cls: type, name: str, default: object = None) -> str:
-    """The field's docstring, with the default appended (argparse's own %(default)s would need every other
-    help text to follow suit)."""
-    doc = field_docs(cls)[name].rstrip(".")
-    if default is None:
-        default = cls.__dataclass_fields__[name].default
-    shown = {True: "on", False: "off"}.get(default, default) if isinstance(default, bool) else default
-    return f"{doc} (default {shown})"
+def field_help(module: str, cls: str, name: str, default: object = None) -> str:
+    """The help text of an option that sets `cls.name`: the field's docstring and its default (given, or the
+    literal written in the source)."""
+    doc, written = _fields(module, cls)[name]
+    shown = written if default is None else default
+    if isinstance(shown, bool):
+        shown = "on" if shown else "off"
+    return f"{doc.rstrip('.')} (default {shown})"
 
 
 def number(kind: type, low: float | None = None, high: float | None = None, strict_low: bool = False):

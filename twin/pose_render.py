@@ -40,6 +40,7 @@ class PoseRenderer:
 
     @property
     def has_persons(self) -> bool:
+        """Whether the scene has persons (then person_mask() means something)."""
         return self._person_ids.size > 0
 
     def _camera(self, intrinsics: Intrinsics) -> DepthCamera:
@@ -62,5 +63,6 @@ class PoseRenderer:
         return np.isin(self._camera(intrinsics).segmentation(), self._person_ids)
 
     def close(self) -> None:
+        """Releases the cameras and the scene."""
         self._cameras.clear()
         self.world.close()

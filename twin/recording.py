@@ -23,6 +23,7 @@ class VideoWriter:
         self._mp4 = None
 
     def add(self, rgb: np.ndarray) -> None:
+        """Appends one RGB frame."""
         if self.path.suffix.lower() == ".gif":
             self._frames.append(rgb)
             return
@@ -34,6 +35,7 @@ class VideoWriter:
         self._mp4.write(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
 
     def close(self) -> Path:
+        """Finishes the file and renames it into place; returns its path."""
         if self._mp4 is not None:
             self._mp4.release()
         elif self._frames:

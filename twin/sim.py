@@ -51,6 +51,7 @@ class SimConfig:
 
     @property
     def substeps(self) -> int:
+        """Physics steps per control step."""
         return max(1, round(self.physics_hz / self.control_hz))
 
 
@@ -100,6 +101,7 @@ class TwinSim:
         self.reset()
 
     def close(self) -> None:
+        """Releases the cameras and the scene."""
         if self.world is not None:
             self.cameras.clear()
             self.world.close()
@@ -170,6 +172,7 @@ class TwinSim:
         return self.cameras[view].depth()
 
     def segmentation(self, view: str = "policy") -> np.ndarray:
+        """Per-pixel entity ids of `view` from the last render()."""
         return self.cameras[view].segmentation()
 
     def clearance_distance(self, pose: Pose2D | None = None) -> float:

@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 import shapely.geometry as sg
 
+from scenes.contract import D435_MAX_DEPTH_M
 from scenes.geometry import robot_footprint
 from scenes.spec import Pose2D, SceneSpec
 from scenes.topdown import MapView, draw_map, draw_path, draw_polygon
@@ -15,7 +16,7 @@ from scenes.topdown import MapView, draw_map, draw_path, draw_polygon
 PANEL_H = 320
 
 
-def colorize_depth(depth: np.ndarray, max_depth: float = 10.0, height: int = PANEL_H) -> np.ndarray:
+def colorize_depth(depth: np.ndarray, max_depth: float = D435_MAX_DEPTH_M, height: int = PANEL_H) -> np.ndarray:
     """RGB uint8 image of metric depth: near = warm, far = cool, invalid = black."""
     d = np.clip(depth / max_depth, 0, 1)
     img = cv2.applyColorMap((255 * (1 - d)).astype(np.uint8), cv2.COLORMAP_TURBO)
