@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from twin.options import NONNEGATIVE_INT, SENSORS, field_help
+from twin.options import NONNEGATIVE, NONNEGATIVE_INT, POSITIVE, SENSORS, field_help
 
 SIM = ("real.sim_robot", "SimRobotConfig")
 
@@ -58,7 +58,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "publisher, the topics on another domain (--scan), and UDP receive buffers too small for "
                     "large images. Exit 1 if an error is found, else 0.")
     _domain_option(doc)
-    doc.add_argument("--wait", type=_positive, default=4.0,
+    doc.add_argument("--wait", type=POSITIVE, default=4.0,
                      help="seconds to listen (default 4: Fast DDS sends node names after its first heartbeat)")
     doc.add_argument("--topic", action="append", default=None, metavar="NAME",
                      help="a topic that should have a publisher (repeatable; default: the bridge's depth, "
@@ -99,9 +99,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "always closed properly.")
     rec.add_argument("out", type=Path, help="new bag folder")
     _live_options(rec)
-    rec.add_argument("--duration", type=_nonneg, default=0.0, help="seconds to record (default: until Ctrl-C)")
+    rec.add_argument("--duration", type=NONNEGATIVE, default=0.0, help="seconds to record (default: until Ctrl-C)")
     rec.add_argument("--max-messages", type=int, default=0, help="stop after N messages (default: no limit)")
-    rec.add_argument("--idle-timeout", type=_nonneg, default=5.0,
+    rec.add_argument("--idle-timeout", type=NONNEGATIVE, default=5.0,
                      help="stop when nothing arrived for this many seconds after the first message, e.g. a "
                           "publisher that died (default 5; 0 = never). Recording also stops when every "
                           "publisher it records has left")
@@ -127,13 +127,13 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     sim.add_argument("scene", help="built-in scene name or SceneSpec YAML")
     _live_options(sim)
     sim.add_argument("--bag", type=Path, default=None, help="write the streams into this new bag instead")
-    sim.add_argument("--duration", type=_nonneg, default=0.0, help="simulated seconds (default: until Ctrl-C)")
+    sim.add_argument("--duration", type=NONNEGATIVE, default=0.0, help="simulated seconds (default: until Ctrl-C)")
     sim.add_argument("--sensor", choices=SENSORS, default="realsense", help=field_help(*SIM, "sensor"))
     sim.add_argument("--resolution", default="848x480", help="depth WIDTHxHEIGHT (default 848x480)")
-    sim.add_argument("--depth-hz", type=_positive, default=30.0, help="depth rate (default 30)")
-    sim.add_argument("--odom-hz", type=_positive, default=50.0, help="odom and tf rate (default 50)")
+    sim.add_argument("--depth-hz", type=POSITIVE, default=30.0, help="depth rate (default 30)")
+    sim.add_argument("--odom-hz", type=POSITIVE, default=50.0, help="odom and tf rate (default 50)")
     sim.add_argument("--encoding", choices=("16UC1", "32FC1"), default="16UC1", help=field_help(*SIM, "encoding"))
-    sim.add_argument("--command-timeout", type=_positive, default=0.5, help="watchdog timeout in s (default 0.5)")
+    sim.add_argument("--command-timeout", type=POSITIVE, default=0.5, help="watchdog timeout in s (default 0.5)")
     sim.add_argument("--cmd-vel-stamped", action="store_true", help="expect TwistStamped on /cmd_vel")
     sim.add_argument("--no-realtime", action="store_true", help="run as fast as possible (stamps in sim time)")
     sim.add_argument("--reliable-sensors", action="store_true",
@@ -150,7 +150,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "--live follows the robot's live topics instead.")
     fol.add_argument("bag", type=Path, nargs="?", default=None, help="the real recording (bag folder)")
     fol.add_argument("--live", action="store_true", help="follow live topics instead of a bag (see --transport)")
-    fol.add_argument("--duration", type=_nonneg, default=0.0,
+    fol.add_argument("--duration", type=NONNEGATIVE, default=0.0,
                      help="with --live: seconds from the first message (default: until Ctrl-C)")
     fol.add_argument("--max-pairs", type=int, default=0, help="with --live: stop after N pairs (default: no limit)")
     fol.add_argument("--no-publish", action="store_true",
@@ -214,8 +214,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     pol.add_argument("checkpoint", type=Path, help="checkpoint.pt from `twin train`")
     _live_options(pol)
     pol.add_argument("--sim", default=None, metavar="SCENE", help="drive the twin of SCENE instead of a robot")
-    pol.add_argument("--duration", type=_nonneg, default=0.0, help="seconds to drive (default: until Ctrl-C)")
-    pol.add_argument("--depth-timeout", type=_positive, default=0.5, help="stale-depth watchdog in s (default 0.5)")
+    pol.add_argument("--duration", type=NONNEGATIVE, default=0.0, help="seconds to drive (default: until Ctrl-C)")
+    pol.add_argument("--depth-timeout", type=POSITIVE, default=0.5, help="stale-depth watchdog in s (default 0.5)")
     pol.add_argument("--log", type=Path, default=Path("out/drive_policy/decisions.jsonl"),
                      help="decision log, JSON lines (default out/drive_policy/decisions.jsonl)")
     pol.add_argument("--cmd-vel-stamped", action="store_true", help="publish TwistStamped on /cmd_vel")
@@ -231,27 +231,6 @@ def _live_options(p: argparse.ArgumentParser) -> None:
                    help="dds: the cyclonedds wheel, no ROS needed (default); rclpy: rclpy from `tracktwin[ros]` "
                         "or a sourced ROS 2 Jazzy")
     _domain_option(p)
-
-
-def _number(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-
-
-def _positive(text: str) -> float:
-    value = _number(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
-
-
-def _nonneg(text: str) -> float:
-    value = _number(text)
-    if not value >= 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return value
 
 
 def parse_domains(text: str) -> list[int]:
