@@ -12,6 +12,7 @@ from collections.abc import Sequence
 
 import policy.commands
 import real.commands
+import real.validation_commands
 import scenes.commands
 import twin.commands
 from scenes.spec import SceneSpecError
@@ -19,7 +20,7 @@ from twin.rendering import NoRenderDeviceError
 
 # The CLI sits on top of every package (DESIGN.md's "and the CLI on top"); it lives in twin/ only
 # because the console script is called twin.
-COMMAND_MODULES = (twin.commands, scenes.commands, policy.commands, real.commands)
+COMMAND_MODULES = (twin.commands, scenes.commands, policy.commands, real.commands, real.validation_commands)
 
 
 class Parser(argparse.ArgumentParser):
@@ -41,7 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     for module in COMMAND_MODULES:
         groups |= module.add_commands(sub) or {}
     # Commands of a higher package that belong in a lower package's group (real's `scenes from-scan`).
-    real.commands.add_scene_commands(groups["scenes"])
+    real.validation_commands.add_scene_commands(groups["scenes"])
     return parser
 
 

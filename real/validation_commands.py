@@ -1,0 +1,127 @@
+"""The validation commands: `twin gap` (the real-vs-twin depth gap report), `twin calibrate` (a sensor profile
+fitted to a real recording) and `twin scenes from-scan` (the real room's twin)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def add_scene_commands(scenes_sub: argparse._SubParsersAction) -> None:
+    """`twin scenes from-scan`, added to the scenes group by the CLI (it needs real-data readers)."""
+    scan = scenes_sub.add_parser(
+        "from-scan", help="a SceneSpec of a real room from a scanned mesh or posed depth frames",
+        description="INPUT is a mesh (PLY, OBJ, GLB; world frame, z up, floor at z = 0) or posed depth "
+                    "frames: a TUM folder with groundtruth.txt, or `twin follow` pairs (their real frames "
+                    "and camera poses), fused with open3d TSDF. The floor is cut off (the twin has its own) "
+                    "and the rest becomes one mesh obstacle; OUT and OUT_mesh.ply are written. The twin "
+                    "renders such a scene (follow, gap); its footprint is the mesh's hull, so it is not for "
+                    "driving.")
+    scan.add_argument("input", type=Path, help="mesh file, TUM folder with poses, or twin-follow pairs")
+    scan.add_argument("--out", type=Path, required=True, help="SceneSpec YAML to write")
+    scan.add_argument("--name", default="", help="scene name (default: OUT's stem)")
+    scan.add_argument("--voxel", type=float, default=0.02, help="TSDF voxel size in m (default 0.02)")
+    scan.set_defaults(func=cmd_from_scan)
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    gap = sub.add_parser(
+        "gap", help="real-vs-twin depth gap report (HTML + JSON), with pass/fail thresholds",
+        description="Assesses recordings: paired ones (`twin follow` output: AbsRel, SqRel, RMSE, MAE, "
+                    "delta < 1.25^k, valid-ratio difference, invalid-mask IoU, flying pixels, error by range, "
+                    "bias map) and real-only ones (a bag's depth or a TUM folder: histograms, sigma(z) from "
+                    "plane fits, holes, temporal noise). Dynamic-person recordings leave the person region "
+                    "out of the background metrics and report it on its own. Writes OUT/report.html and "
+                    "OUT/report.json. Exit 1 when a --fail-above threshold is exceeded.")
+    gap.add_argument("recordings", nargs="+", metavar="[LABEL=]PATH",
+                     help="pairs (bag or folder from twin follow), a real bag, or a TUM folder")
+    gap.add_argument("--out", type=Path, default=Path("out/gap"), help="report folder (default out/gap)")
+    gap.add_argument("--dynamic", action="append", default=[], metavar="LABEL",
+                     help="a recording of the dynamic-person scenario (labels with 'dynamic' or 'person' are)")
+    gap.add_argument("--checkpoint", type=Path, default=None, help="policy for the agreement section")
+    gap.add_argument("--fail-above", action="append", default=[], metavar="METRIC=VALUE",
+                     help="exit 1 if METRIC exceeds VALUE in any recording (e.g. abs_rel=0.05); repeatable")
+    gap.set_defaults(func=cmd_gap)
+
+    cal = sub.add_parser(
+        "calibrate", help="fit the twin's sensor model to a real recording; write a sensor profile",
+        description="Fits the RealSense model's disparity noise, random hole rate, edge dropout and valid range "
+                    "to a recording's unpaired statistics: by simulation on the twin's frames for `twin follow` "
+                    "pairs, in closed form for real-only recordings (a bag with camera_info, or a TUM folder). "
+                    "Writes OUT/sensor_profile.yaml (for --sensor-profile), OUT/calibration.html and .json.")
+    cal.add_argument("recording", type=Path, help="pairs (twin follow), a real bag, or a TUM folder")
+    cal.add_argument("--model", choices=("realsense",), default="realsense",
+                     help="sensor model to fit (default realsense)")
+    cal.add_argument("--out", type=Path, default=Path("out/calibration"),
+                     help="output folder (default out/calibration)")
+    cal.set_defaults(func=cmd_calibrate)
+
+
+def cmd_gap(args: argparse.Namespace) -> int:
+    from policy.checkpoint import load_policy
+    from real.gap_html import report_json, write_report
+    from real.gap_report import (
+        DEFAULT_THRESHOLDS,
+        assess_pairs,
+        assess_unpaired,
+        check_thresholds,
+        load_recording,
+        parse_fail_above,
+    )
+
+    failing = parse_fail_above(args.fail_above)
+    policy = load_policy(args.checkpoint) if args.checkpoint else None
+    results = []
+    for spec in args.recordings:
+        label, _, path = spec.rpartition("=") if "=" in spec else ("", "", spec)
+        path = Path(path)
+        label = label or path.name
+        dynamic = label in args.dynamic or any(w in label.lower() for w in ("dynamic", "person"))
+        kind, content, _ = load_recording(path)
+        if kind == "pairs":
+            results.append(assess_pairs(label, content, "dynamic" if dynamic else "static", str(path), policy))
+        else:
+            results.append(assess_unpaired(label, content, str(path)))
+    page = write_report(results, {**DEFAULT_THRESHOLDS, **failing}, args.out)
+    failed = []
+    for rec in report_json(results, failing)["recordings"]:
+        line = ", ".join(f"{k} {v:.4g}" for k, v in rec["summary"].items()
+                         if k in ("abs_rel", "rmse", "delta1", "person_coverage_mean") and v is not None)
+        print(f"{rec['label']} ({rec['scenario']}, {'paired' if rec['paired'] else 'real only'}): {line}")
+        failed += [f"{rec['label']}: {k} = {c['value']:.4g} > {c['limit']:g}"
+                   for k, c in check_thresholds(rec["summary"], failing).items() if not c["passed"]]
+    print(f"report: {page}")
+    for f in failed:
+        print(f"FAIL {f}")
+    return 1 if failed else 0
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from randomization.sensor_profile import write_profile
+    from real.calibrate import FITTED, fit_realsense, load_input, write_report
+
+    real, clean, k = load_input(args.recording)
+    fitted, report = fit_realsense(real, k, clean)
+    page = write_report(args.out, real, clean, k, fitted, report)
+    profile = write_profile(args.out / "sensor_profile.yaml", "realsense", report["params"],
+                            {k_: v for k_, v in report.items() if k_ != "params"}, str(args.recording))
+    for name in FITTED:
+        print(f"{name:20s} default {report['default_params'][name]:9.5g}  calibrated {report['params'][name]:9.5g}")
+    if "fit_error" in report:
+        print("fit error: " + ", ".join(f"{k_} {v:.3g}" for k_, v in report["fit_error"].items()))
+    print(f"profile: {profile}\nreport: {page}")
+    return 0
+
+
+def cmd_from_scan(args: argparse.Namespace) -> int:
+    from real.scan import posed_frames, scene_from_frames, scene_from_mesh
+
+    src = args.input
+    if src.is_file():
+        spec = scene_from_mesh(src, args.out, args.name)
+    else:
+        frames = posed_frames(src)
+        spec = scene_from_frames(frames, args.out, args.name, args.voxel)
+    print(f"scene: {args.out} ({spec.description}); robot_start {spec.robot_start.x}, {spec.robot_start.y}")
+    return 0
+
