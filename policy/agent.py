@@ -151,6 +151,7 @@ class Agent:
         self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr, fused=True)
         self.steps = 0  # environment steps taken (for epsilon)
         self.updates = 0
+        self.last_q_mean = float("nan")
 
     # --- acting -----------------------------------------------------------------------------------
     def epsilon(self) -> float:
@@ -221,6 +222,7 @@ class Agent:
             y = self.targets(batch, window)
         q_taken = q.gather(1, torch.from_numpy(batch.actions).to(self.device)[:, None]).squeeze(1)
         loss = F.mse_loss(q_taken, y)
+        self.last_q_mean = float(q_taken.detach().mean())  # for the learning curves
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if self.config.grad_clip > 0:

@@ -59,7 +59,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "eval", help="evaluate a checkpoint on held-out scenes, with any sensor model",
         description="Deterministic evaluation (noise off, no epsilon). Reports success rate, mean and SD "
                     "reward, collisions per 100 m and mean speed; writes OUT/eval.json and, with --video, "
-                    "OUT/episode.mp4 of the first episode. The observation (frame stack, rate, depth range, "
+                    "OUT/episode.webm (VP9) of the first episode. The observation (frame stack, rate, depth range, "
                     "actions) is the checkpoint's; use a different --sensor (e.g. stereo) for the zero-shot "
                     "transfer test.")
     e.add_argument("checkpoint", help="checkpoint.pt of a run, or 'random' for the random-policy baseline")
@@ -69,7 +69,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--episodes", type=COUNT, default=20, help="episodes (default 20)")
     add_env_setup_options(e)
     e.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
-    e.add_argument("--video", action="store_true", help="also write OUT/episode.mp4 (default off)")
+    e.add_argument("--video", action="store_true", help="also write OUT/episode.webm (default off)")
     e.add_argument("--out", type=Path, default=Path("out/eval"), help="output folder (default out/eval)")
     e.set_defaults(func=cmd_eval)
 
@@ -90,16 +90,33 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "algorithm, success over training, and a mean/SD/IQR table: PNG, CSV and one HTML page.")
     r.add_argument("runs", nargs="+", type=Path, help="run folders written by `twin train`")
     r.add_argument("--out", type=Path, default=Path("out/report"), help="output folder (default out/report)")
+    r.add_argument("--eval-episodes", type=NONNEGATIVE_INT, default=0,
+                   help="also evaluate every checkpoint and the random policy on N held-out episodes (default 0: "
+                        "no evaluation)")
+    r.add_argument("--eval-scenes", default="open_few",
+                   help="scenes of that evaluation: scene, file, folder or family (default open_few, scene seed 1000)")
     r.set_defaults(func=cmd_report)
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from policy.config import make_config  # torch loads only when training
+    from policy.train import TrainingInterrupted  # torch loads only when training
+
+    try:
+        ckpt = _train(args)
+    except TrainingInterrupted as e:
+        print(f"twin train: {e}")
+        return 130
+    print(f"checkpoint: {ckpt}")
+    return 0
+
+
+def _train(args: argparse.Namespace) -> Path:
+    from policy.config import make_config
     from policy.run import resume, train
 
     if args.resume is not None:
         budget = {k: v for k, v in (("episodes", args.episodes), ("steps", args.steps)) if v}
-        ckpt = resume(args.resume, **budget)
+        return resume(args.resume, **budget)
     else:
         if args.init_from and not Path(args.init_from).is_file():
             raise FileNotFoundError(f"{args.init_from}: --init-from checkpoint not found")
@@ -116,9 +133,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                              ray_address=args.ray_address,
                              replay_capacity=args.replay_capacity, max_steps=args.max_steps,
                              agent_overrides=overrides)
-        ckpt = train(config, args.out)
-    print(f"checkpoint: {ckpt}")
-    return 0
+        return train(config, args.out)
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
@@ -133,7 +148,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
                         seed=args.seed)
     args.out.mkdir(parents=True, exist_ok=True)
     checkpoint = None if args.checkpoint == "random" else args.checkpoint
-    summary = evaluate(checkpoint, config, video_path=args.out / "episode.mp4" if args.video else None)
+    summary = evaluate(checkpoint, config, video_path=args.out / "episode.webm" if args.video else None)
     write_summary(summary, args.out / "eval.json")
     print(json.dumps({k: v for k, v in summary.items() if k not in ("per_episode", "config")}, indent=2))
     return 0
@@ -142,7 +157,12 @@ def cmd_eval(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from policy.report import report
 
-    page = report(args.runs, args.out)
+    evaluation = None
+    if args.eval_episodes:
+        from policy.evaluate import EvalConfig
+
+        evaluation = EvalConfig(scenes=args.eval_scenes, episodes=args.eval_episodes)
+    page = report(args.runs, args.out, evaluation)
     print(f"report: {page}")
     return 0
 

@@ -21,6 +21,7 @@ import numpy as np
 from policy.agent import Agent
 from policy.replay import FrameReplay
 from policy.train import Trainer
+from twin import interrupts
 
 
 def actor_epsilon(index: int, actors: int, high: float = 0.1, low: float = 0.001) -> float:
@@ -160,6 +161,7 @@ class DistributedTrainer(Trainer):
         t_learn, n_learn = 0.0, 0
         try:
             while not self.done():
+                interrupts.check()
                 (ref,), _ = ray.wait(list(inflight), num_returns=1)
                 i = inflight.pop(ref)
                 try:

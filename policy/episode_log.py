@@ -1,4 +1,5 @@
-"""episodes.csv: one row per completed episode, flushed as it is written, read back by resume and reports."""
+"""A run's CSV logs, flushed row by row: episodes.csv (one row per completed episode, read back by resume and
+reports) and learning.csv (loss and Q-values between episodes, for the report's learning curves)."""
 
 from __future__ import annotations
 
@@ -7,17 +8,19 @@ from pathlib import Path
 
 EPISODE_FIELDS = ["episode", "env_steps", "scene", "reward", "length", "collision", "success", "distance_m",
                   "seconds"]
-"""The columns."""
+"""The columns of episodes.csv."""
+LEARNING_FIELDS = ["episode", "env_steps", "updates", "loss", "q_mean"]
+"""The columns of learning.csv: mean loss and mean Q of the taken actions over the updates since the last row."""
 
 
-class EpisodeLog:
-    """Appends rows to a run's episodes.csv (the header once); every row is on disk before the next step."""
+class CsvLog:
+    """Appends rows to a CSV log (the header once); every row is on disk before the next step."""
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, fields: list[str] = EPISODE_FIELDS):
         self.path = Path(path)
         new = not self.path.exists()
         self._file = open(self.path, "a", newline="")  # noqa: SIM115 (closed in close())
-        self._csv = csv.DictWriter(self._file, fieldnames=EPISODE_FIELDS)
+        self._csv = csv.DictWriter(self._file, fieldnames=fields)
         if new:
             self._csv.writeheader()
 
@@ -28,11 +31,19 @@ class EpisodeLog:
     def close(self) -> None:
         self._file.close()
 
-    def __enter__(self) -> EpisodeLog:
+    def __enter__(self) -> CsvLog:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def read_log(path: Path) -> list[dict]:
+    """The rows of a CSV log (empty when it does not exist)."""
+    if not Path(path).exists():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
 
 
 def last_logged(path: Path) -> tuple[int, int] | None:

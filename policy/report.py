@@ -3,7 +3,9 @@ self-contained HTML page.
 
 Figures: the four reward panels (per episode, EMA-smoothed with factor 0.99, 10-episode average,
 10-episode variance), boxplots of episode reward per algorithm (the IQR the paper's Table I reports),
-and success rate over training. Table: mean and SD reward (Table II), IQR, success rate.
+success rate over training, and the learning curves (loss and mean Q of the taken actions, from each run's
+learning.csv). Tables: mean and SD reward (Table II), IQR, success rate; each run's config; and, with an
+evaluation config, each checkpoint against the uniform random policy on the same held-out episodes.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import base64
 import csv
 import html
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -22,15 +24,28 @@ from scenes.atomic import atomic_path, write_text_atomic
 
 @dataclass
 class Run:
-    """One run folder's episodes."""
+    """One run folder's episodes, learning curves and config."""
 
     name: str
+    """The folder's name."""
     algo: str
+    """The algorithm, with any setting that differs from its preset."""
     reward: np.ndarray
+    """Reward per episode."""
     success: np.ndarray
+    """1.0 where the episode succeeded."""
+    learning: list[dict] = field(default_factory=list)
+    """learning.csv rows (env_steps, loss, q_mean)."""
+    config: dict = field(default_factory=dict)
+    """config.json."""
+    path: Path = Path(".")
+    """The run folder."""
 
 
 def load_run(run_dir: Path) -> Run:
+    """A run folder written by `twin train`; FileNotFoundError / ValueError name what is missing."""
+    from policy.episode_log import read_log
+
     run_dir = Path(run_dir)
     log = run_dir / "episodes.csv"
     if not log.is_file():
@@ -45,7 +60,34 @@ def load_run(run_dir: Path) -> Run:
     algo = variant_label(agent_config_from_dict(config["agent"])) if "agent" in config else config.get("algo", "?")
     return Run(name=run_dir.name, algo=algo,
                reward=np.array([float(r["reward"]) for r in rows]),
-               success=np.array([int(r["success"]) for r in rows], float))
+               success=np.array([int(r["success"]) for r in rows], float),
+               learning=read_log(run_dir / "learning.csv"), config=config, path=run_dir)
+
+
+CONFIG_COLUMNS = {"scenes": ("scenes",), "budget": ("steps",), "seed": ("seed",), "sensor": ("env", "sensor"),
+                  "randomize": ("env", "randomize"), "learning_starts": ("learning_starts",),
+                  "train_every": ("train_every",), "lr": ("agent", "lr"), "tau": ("agent", "tau"),
+                  "batch": ("agent", "batch_size"), "gamma": ("agent", "gamma"), "envs": ("envs",),
+                  "init_from": ("init_from",)}
+"""What the config table shows of each run's config.json."""
+
+
+def config_rows(runs: list[Run]) -> list[dict]:
+    """One row per run: the settings that decide what it learned."""
+    rows = []
+    for run in runs:
+        row = {"run": run.name, "algo": run.algo}
+        for column, keys in CONFIG_COLUMNS.items():
+            value = run.config
+            for k in keys:
+                value = value.get(k, "") if isinstance(value, dict) else ""
+            row[column] = value
+        if run.config.get("episodes"):
+            row["budget"] = f"{run.config['episodes']} episodes"
+        elif row["budget"] != "":
+            row["budget"] = f"{row['budget']} steps"
+        rows.append(row)
+    return rows
 
 
 def ema(x: np.ndarray, factor: float = 0.99) -> np.ndarray:
@@ -102,8 +144,10 @@ def write_page(path: Path, title: str, body: str) -> Path:
     return path
 
 
-def report(run_dirs: list[Path], out: Path) -> Path:
-    """Writes rewards.png, boxplot.png, success.png, summary.csv and report.html into `out`."""
+def report(run_dirs: list[Path], out: Path, evaluation=None) -> Path:
+    """Writes rewards.png, boxplot.png, success.png, learning.png, summary.csv and report.html into `out`;
+    with `evaluation` (a policy.evaluate.EvalConfig) each run's checkpoint and the random policy are evaluated
+    on the same episodes (evaluation.json, evaluation.png)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -114,14 +158,15 @@ def report(run_dirs: list[Path], out: Path) -> Path:
     images: dict[str, bytes] = {}
 
     fig, axes = plt.subplots(2, 2, figsize=(11, 7))
-    panels = [("Reward per episode", lambda r: r), ("EMA-smoothed reward (0.99)", ema),
-              ("10-episode average", lambda r: rolling(r, 10, np.mean)),
-              ("10-episode variance", lambda r: rolling(r, 10, np.var))]
-    for ax, (title, fn) in zip(axes.ravel(), panels, strict=True):
+    panels = [("Reward per episode", "reward", lambda r: r), ("EMA-smoothed reward (0.99)", "reward (EMA)", ema),
+              ("10-episode average", "mean reward", lambda r: rolling(r, 10, np.mean)),
+              ("10-episode variance", "reward variance", lambda r: rolling(r, 10, np.var))]
+    for ax, (title, ylabel, fn) in zip(axes.ravel(), panels, strict=True):
         for run in runs:
             ax.plot(np.arange(1, len(run.reward) + 1), fn(run.reward), label=f"{run.algo} ({run.name})", lw=1)
         ax.set_title(title)
         ax.set_xlabel("episode")
+        ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
@@ -149,11 +194,66 @@ def report(run_dirs: list[Path], out: Path) -> Path:
     images["success.png"] = figure_png(fig, out / "success.png")
     plt.close(fig)
 
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    for run in runs:
+        if run.learning:
+            steps = [int(r["env_steps"]) for r in run.learning]
+            axes[0].plot(steps, [float(r["loss"]) for r in run.learning], label=f"{run.algo} ({run.name})", lw=1)
+            axes[1].plot(steps, [float(r["q_mean"]) for r in run.learning], lw=1)
+    for ax, title, ylabel in ((axes[0], "TD loss (mean between episodes)", "MSE loss"),
+                              (axes[1], "Q of the actions taken", "mean Q")):
+        ax.set_title(title)
+        ax.set_xlabel("env steps")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+    if any(r.learning for r in runs):
+        axes[0].set_yscale("log")
+        axes[0].legend(fontsize=8)
+    else:
+        axes[0].text(0.5, 0.5, "no learning updates logged", ha="center", transform=axes[0].transAxes)
+    fig.tight_layout()
+    images["learning.png"] = figure_png(fig, out / "learning.png")
+    plt.close(fig)
+
     rows = summary_rows(runs)
     with atomic_path(out / "summary.csv") as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
 
+    body = html_table(rows)
+    if evaluation is not None:
+        body += evaluation_section(runs, evaluation, out, images, plt)
+    else:
+        body += ("<h2>Against the random policy</h2><p>Not evaluated: <code>twin report RUNS --eval-episodes N"
+                 "</code> evaluates each checkpoint and the uniform random policy on the same held-out episodes."
+                 "</p>")
+    body += "<h2>Config</h2>" + html_table(config_rows(runs))
     pictures = "".join(f"<h2>{html.escape(name[:-4])}</h2>{embedded_png(data, name)}" for name, data in images.items())
-    return write_page(out / "report.html", "Training report", html_table(rows) + pictures)
+    return write_page(out / "report.html", "Training report", body + pictures)
+
+
+def evaluation_section(runs: list[Run], evaluation, out: Path, images: dict, plt) -> str:
+    """Each checkpoint and the random policy on the same episodes: a table, evaluation.json and a chart."""
+    from policy.evaluate import evaluate, headline, write_summary
+
+    results = {"random": evaluate(None, evaluation, progress=False)}
+    for run in runs:
+        ckpt = run.path / "checkpoint.pt"
+        if ckpt.exists():
+            results[f"{run.algo} ({run.name})"] = evaluate(ckpt, evaluation, progress=False)
+    write_summary({name: {**headline(r), "episodes": r["episodes"]} for name, r in results.items()},
+                  out / "evaluation.json")
+    rows = [{"policy": name, **{k: round(v, 3) for k, v in headline(r).items()}} for name, r in results.items()]
+    fig, ax = plt.subplots(figsize=(max(5, 1.6 * len(rows)), 3.6))
+    ax.bar([r["policy"].replace(" (", "\n(") for r in rows], [r["success_rate"] for r in rows],
+           color=["#999"] + ["#3a7"] * (len(rows) - 1))
+    ax.set_ylim(0, 1)
+    ax.set_ylabel("success rate")
+    ax.set_title(f"Held-out evaluation: {evaluation.episodes} episodes on {evaluation.scenes}")
+    ax.grid(alpha=0.3, axis="y")
+    images["evaluation.png"] = figure_png(fig, out / "evaluation.png")
+    plt.close(fig)
+    scenes = html.escape(evaluation.scenes)
+    return (f"<h2>Against the random policy</h2><p>{evaluation.episodes} episodes each on {scenes} (scene seed "
+            f"{evaluation.scene_seed}), deterministic policy.</p>" + html_table(rows))

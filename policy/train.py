@@ -20,7 +20,9 @@ one.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import logging
 import time
 from pathlib import Path
 
@@ -31,11 +33,23 @@ from policy.agent import Agent
 from policy.checkpoint import CheckpointError, contract_of, read_checkpoint, save_checkpoint
 from policy.config import TrainConfig
 from policy.env_setup import load_scenes
-from policy.episode_log import EpisodeLog
+from policy.episode_log import LEARNING_FIELDS, CsvLog
 from policy.provenance import library_versions
 from policy.replay import ParallelReplay
 from scenes.atomic import write_json_atomic
+from twin import interrupts
 from twin.multi_scene import make_vector_env, seeds_for
+
+log = logging.getLogger(__name__)
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """Ctrl-C during training, after the checkpoint of where it stood was written."""
+
+    def __init__(self, checkpoint: Path, episode: int, env_steps: int):
+        super().__init__(f"interrupted at episode {episode}, {env_steps} env steps; checkpoint {checkpoint} "
+                         f"(continue with --resume {checkpoint.parent})")
+        self.checkpoint, self.episode, self.env_steps = checkpoint, episode, env_steps
 
 
 class Trainer:
@@ -58,6 +72,7 @@ class Trainer:
         self.episode = 0
         self.env_steps = 0
         self.losses: list[float] = []
+        self.q_means: list[float] = []
         if config.init_from:
             self._init_from(Path(config.init_from))
 
@@ -78,7 +93,9 @@ class Trainer:
         return self.envs.single_observation_space.shape, int(self.envs.single_action_space.n), self.config.envs
 
     def _close_envs(self) -> None:
-        self.envs.close()
+        # After Ctrl-C the env workers may be gone already; closing must not hide the interrupt.
+        with contextlib.suppress(Exception):
+            self.envs.close()
 
     def progress_fields(self) -> dict:
         """Extra live figures for the progress bar."""
@@ -114,6 +131,7 @@ class Trainer:
         count. `after_update(count)` runs after each (the distributed learner broadcasts weights there)."""
         while self.updates_due() > updates_done:
             self.losses.append(self.agent.update(self.replay.sample(self.config.agent.batch_size, self.rng)))
+            self.q_means.append(self.agent.last_q_mean)
             updates_done += 1
             if after_update is not None:
                 after_update(updates_done)
@@ -130,6 +148,7 @@ class Trainer:
         resetting = np.zeros(n, bool)  # the next step of this env is Gymnasium's autoreset step
         updates_done = self.updates_due()
         while not self.done():
+            interrupts.check()
             actions = self.agent.act_batch(obs)
             obs, rewards, terminated, truncated, info = self.envs.step(actions)
             for i in range(n):
@@ -156,7 +175,9 @@ class Trainer:
             updates_done = self.learn(updates_done)
 
     def train(self) -> Path:
-        """Runs until the budget is spent; returns the final checkpoint path."""
+        """Runs until the budget is spent; returns the final checkpoint path. Ctrl-C stops it cleanly: the
+        envs close, a checkpoint of where it stood is written (`--resume` continues from it), and
+        TrainingInterrupted carries its path."""
         from torch.utils.tensorboard import SummaryWriter
 
         self.write_metadata()
@@ -169,9 +190,17 @@ class Trainer:
         ckpt = self.run_dir / "checkpoint.pt"
         t_start, steps_start, shown = time.perf_counter(), self.env_steps, self.env_steps
         try:
-            with EpisodeLog(self.run_dir / "episodes.csv") as log:
+            with CsvLog(self.run_dir / "episodes.csv") as episode_log, \
+                    CsvLog(self.run_dir / "learning.csv", LEARNING_FIELDS) as learning:
+                logged_updates = len(self.losses)
                 for row in self.episodes():
-                    log.write(row)
+                    episode_log.write(row)
+                    if len(self.losses) > logged_updates:
+                        learning.write({"episode": row["episode"], "env_steps": row["env_steps"],
+                                        "updates": self.agent.updates,
+                                        "loss": round(float(np.mean(self.losses[logged_updates:])), 6),
+                                        "q_mean": round(float(np.mean(self.q_means[logged_updates:])), 6)})
+                        logged_updates = len(self.losses)
                     recent = ([*recent, row])[-20:]
                     for key in ("reward", "length", "success", "distance_m"):
                         writer.add_scalar(f"episode/{key}", row[key], row["episode"])
@@ -186,9 +215,16 @@ class Trainer:
                                     **self.progress_fields())
                     if self.episode % self.config.checkpoint_every == 0:
                         save_checkpoint(ckpt, self.state())
+            bar.update((self.episode if self.config.episodes else self.env_steps) - bar.n)  # the bar ends at its total
             save_checkpoint(ckpt, self.state())
+        except KeyboardInterrupt:
+            save_checkpoint(ckpt, self.state())
+            raise TrainingInterrupted(ckpt, self.episode, self.env_steps) from None
         finally:
             writer.close()
             bar.close()
             self._close_envs()
+        if not self.losses:
+            log.warning("no learning updates were made: learning_starts (%d) was never passed in %d env steps; the "
+                        "checkpoint holds the initial weights", self.config.learning_starts, self.env_steps)
         return ckpt

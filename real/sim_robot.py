@@ -30,6 +30,7 @@ from real.messages import (
 from real.transport import Transport, add_counts
 from scenes.contract import D435_DEPTH
 from scenes.spec import Pose2D, SceneSpec
+from twin import interrupts
 from twin.camera import DepthCameraConfig
 from twin.sensors import make_sensor
 from twin.sim import SimConfig, TwinSim
@@ -255,6 +256,7 @@ class SimRobot:
         warned = False
         try:
             while not duration_s or self.sim_time_s < duration_s - 1e-9:
+                interrupts.check()
                 if c.realtime:
                     self.behind_s = (time.perf_counter() - start) - self.sim_time_s
                     if self.behind_s < 0:

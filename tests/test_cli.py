@@ -105,7 +105,7 @@ def test_every_command_refuses_an_unknown_option_in_one_line(path, capsys):
 def test_a_flag_that_cannot_work_is_refused(tmp_path):
     out = twin("drive", "env1_open", "--sensor", "stereo", "--native", "--steps", "1", "--out", str(tmp_path))
     assert out.returncode == 2 and "--native with --sensor stereo" in out.stderr and "Traceback" not in out.stderr
-    assert not (tmp_path / "drive.mp4").exists()
+    assert not (tmp_path / "drive.webm").exists()
 
 
 def test_scenes_list_names_all_builtins():
@@ -151,7 +151,7 @@ def test_without_a_vulkan_device_twin_says_what_to_install():
     assert "failed to find a rendering device" not in out.stderr
 
 
-@pytest.mark.parametrize("fmt", ["mp4", "gif"])
+@pytest.mark.parametrize("fmt", ["webm", "mp4", "gif"])
 def test_drive_writes_video_png_frames_portrait_and_summary(tmp_path, fmt):
     out = twin("drive", "real_a_two_boxes_wall", "--steps", "6", "--format", fmt, "--out", str(tmp_path),
                "--png-every", "2")
@@ -172,7 +172,9 @@ def test_drive_writes_video_png_frames_portrait_and_summary(tmp_path, fmt):
 def test_demo_runs_on_its_built_in_default(tmp_path):
     out = twin("demo", "--steps", "3", "--train-steps", "60", "--out", str(tmp_path))
     assert out.returncode == 0, out.stderr
-    assert "render device" in out.stdout and (tmp_path / "drive.mp4").stat().st_size > 0
+    video = (tmp_path / "drive.webm").read_bytes()
+    # A WebM (Matroska EBML header) holding VP9: what browsers play, unlike OpenCV's MPEG-4 Part 2 MP4.
+    assert "render device" in out.stdout and video[:4] == b"\x1a\x45\xdf\xa3" and b"V_VP9" in video[:4096]
     assert (tmp_path / "scene.yaml").exists() and (tmp_path / "train" / "checkpoint.pt").exists()
     assert json.loads((tmp_path / "eval.json").read_text())["episodes"] == 2
     assert (tmp_path / "report" / "report.html").exists()

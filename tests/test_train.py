@@ -157,7 +157,7 @@ def test_eval_and_report_cli_write_json_video_png_csv_and_html(tmp_path):
                          "--video", "--out", str(tmp_path / "eval")], capture_output=True, text=True, timeout=300)
     assert ev.returncode == 0, ev.stderr
     summary = json.loads((tmp_path / "eval" / "eval.json").read_text())
-    assert summary["config"]["env"]["sensor"] == "realsense" and (tmp_path / "eval" / "episode.mp4").stat().st_size > 0
+    assert summary["config"]["env"]["sensor"] == "realsense" and (tmp_path / "eval" / "episode.webm").stat().st_size > 0
     rep = subprocess.run([sys.executable, "-m", "twin.cli", "report", str(run), "--out", str(tmp_path / "rep")],
                          capture_output=True, text=True, timeout=300)
     assert rep.returncode == 0, rep.stderr
@@ -178,3 +178,76 @@ def test_eval_of_a_missing_checkpoint_is_a_clear_error(tmp_path):
     out = subprocess.run([sys.executable, "-m", "twin.cli", "eval", str(tmp_path / "nope.pt"), "--out",
                           str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert out.returncode == 2 and "checkpoint not found" in out.stderr and "Traceback" not in out.stderr
+
+
+def _train_process(out, *extra) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "twin.cli", "train", "--scenes", "real_a_two_boxes_wall",
+                             "--steps", "5000", "--learning-starts", "20", "--max-steps", "30", "--out", str(out),
+                             *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def test_ctrl_c_while_training_saves_a_checkpoint_that_resume_continues(tmp_path):
+    import signal
+    import time
+
+    from policy.checkpoint import read_checkpoint
+
+    p = _train_process(tmp_path)
+    end = time.time() + 120
+    while time.time() < end and len(rows(tmp_path) if (tmp_path / "episodes.csv").exists() else []) < 2:
+        time.sleep(0.2)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert "interrupted at episode" in out and f"--resume {tmp_path}" in out
+    assert "Fatal Python error" not in err and "Traceback" not in err
+    state = read_checkpoint(tmp_path / "checkpoint.pt")
+    assert state["episode"] >= 2 and state["env_steps"] > 0
+    logged = len(rows(tmp_path))
+    done = subprocess.run([sys.executable, "-m", "twin.cli", "train", "--resume", str(tmp_path), "--episodes",
+                           str(logged + 2)], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    log = rows(tmp_path)
+    assert [int(r["episode"]) for r in log] == list(range(1, logged + 3))  # continued, nothing lost or twice
+
+
+@pytest.mark.parametrize("delay_s", [1.5, 2.5, 3.5])
+def test_ctrl_c_in_the_first_seconds_ends_the_run_cleanly(tmp_path, delay_s):
+    import signal
+    import time
+
+    p = _train_process(tmp_path)
+    time.sleep(delay_s)  # imports, the scene, the first render: where a swallowed Ctrl-C once went unnoticed
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)  # it ends: no hang, no training on as if nothing happened
+    assert p.returncode in (130, -signal.SIGINT), err
+    assert "Segmentation fault" not in err and "Fatal Python error" not in err and "Traceback" not in err
+
+
+def test_the_progress_bar_ends_at_its_total_and_no_learning_is_a_warning(tmp_path):
+    run = subprocess.run([sys.executable, "-m", "twin.cli", "train", "--scenes", "real_a_two_boxes_wall",
+                          "--steps", "45", "--learning-starts", "1000", "--max-steps", "20", "--out", str(tmp_path)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert "45/45" in run.stderr.replace("\r", "\n").splitlines()[-2]  # the bar's last state: its total
+    assert "no learning updates were made" in run.stderr and "learning_starts (1000)" in run.stderr
+
+
+def test_the_report_draws_learning_curves_shows_each_config_and_compares_with_the_random_policy(tmp_path):
+    run = tmp_path / "run"
+    train(make_config(algo="lnd3qn", episodes=4, seed=3, **SMALL), run, progress=False)
+    from policy.episode_log import read_log
+
+    learning = read_log(run / "learning.csv")
+    assert learning and all(np.isfinite(float(r["loss"])) and np.isfinite(float(r["q_mean"])) for r in learning)
+    assert [int(r["updates"]) for r in learning] == sorted(int(r["updates"]) for r in learning)
+    rep = subprocess.run([sys.executable, "-m", "twin.cli", "report", str(run), "--out", str(tmp_path / "rep"),
+                          "--eval-episodes", "2", "--eval-scenes", "real_a_two_boxes_wall"],
+                         capture_output=True, text=True, timeout=600)
+    assert rep.returncode == 0, rep.stderr
+    evaluation = json.loads((tmp_path / "rep" / "evaluation.json").read_text())
+    assert set(evaluation) == {"random", "lnd3qn (run)"} and all(v["episodes"] == 2 for v in evaluation.values())
+    page = (tmp_path / "rep" / "report.html").read_text()
+    assert "Against the random policy" in page and "<h2>Config</h2>" in page and "<td>3</td>" in page  # the seed
+    for name in ("learning.png", "evaluation.png"):
+        assert cv2.imread(str(tmp_path / "rep" / name)).std() > 5, name

@@ -16,6 +16,7 @@ import real.validation_commands
 import scenes.commands
 import twin.commands
 from scenes.spec import SceneSpecError
+from twin import interrupts
 from twin.rendering import NoRenderDeviceError
 
 # The CLI sits on top of every package (DESIGN.md's "and the CLI on top"); it lives in twin/ only
@@ -50,6 +51,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     # A crash inside SAPIEN, lavapipe, OpenCV or torch then prints the Python stack that led to it.
     with contextlib.suppress(io.UnsupportedOperation, ValueError, AttributeError):  # stderr without a file
         faulthandler.enable()
+    interrupts.install()
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)

@@ -11,6 +11,7 @@ from randomization.domain import DomainRandomization
 from twin.drive import POLICIES, drive
 from twin.env import EnvConfig
 from twin.options import COUNT, NONNEGATIVE_INT, SENSORS
+from twin.recording import VIDEO_FORMATS
 from twin.sim import SimConfig
 
 
@@ -18,7 +19,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     d = sub.add_parser(
         "drive", help="drive the robot through a scene; write a video and PNG frames",
         description="Drive the tracked robot through a scene with a scripted or random policy. Writes "
-                    "OUT/drive.mp4 (or .gif): the depth camera beside a top-down view; OUT/frames/depth_NNNN.png "
+                    "OUT/drive.webm (VP9, plays in browsers; or .mp4, .gif): the depth camera beside a top-down "
+                    "view; OUT/frames/depth_NNNN.png "
                     "(uint16 millimetres, 128x160) and view_NNNN.png; OUT/summary.json.")
     d.add_argument("scene", help="built-in scene name (see `twin scenes list`) or a SceneSpec YAML file")
     add_drive_options(d, steps=150, out="out/drive")
@@ -38,7 +40,9 @@ def add_drive_options(p: argparse.ArgumentParser, steps: int, out: str, sensor: 
                    help="wander: reactive, turns away from close depth (default); random: uniform actions")
     p.add_argument("--seed", type=int, default=0, help="seed for the episode and the random policy (default 0)")
     p.add_argument("--out", type=Path, default=Path(out), help=f"output folder (default {out})")
-    p.add_argument("--format", choices=("mp4", "gif"), default="mp4", help="video format (default mp4)")
+    p.add_argument("--format", choices=VIDEO_FORMATS, default="webm",
+                   help="video format: webm (VP9, plays in browsers), mp4 (MPEG-4 Part 2: VLC, not browsers) or gif "
+                        "(default webm)")
     p.add_argument("--png-every", type=NONNEGATIVE_INT, default=1, metavar="K",
                    help="write PNG frames every K steps; 0 = none (default 1)")
     p.add_argument("--native", action="store_true",

@@ -79,11 +79,11 @@ class DriveResult:
 
 
 def drive(scene: SceneSpec | str, out_dir: Path, steps: int = 100, policy: str = "wander", seed: int = 0,
-          video_format: str = "mp4", png_every: int = 1, config: EnvConfig | None = None,
+          video_format: str = "webm", png_every: int = 1, config: EnvConfig | None = None,
           native: bool = False, progress: bool = True) -> DriveResult:
     """Drives for `steps` control steps (resetting after a collision), writes a video and PNG frames.
 
-    out_dir/drive.{mp4,gif}: depth beside the top-down view; out_dir/frames/depth_NNNN.png: uint16 mm
+    out_dir/drive.{webm,mp4,gif}: depth beside the top-down view; out_dir/frames/depth_NNNN.png: uint16 mm
     depth at 128x160; out_dir/frames/view_NNNN.png: the combined picture; out_dir/robot.png: a colour
     picture of the robot at its start; out_dir/summary.json. With `native`, also
     out_dir/frames/depth_native_NNNN.png at the camera's native 848x480.

@@ -1,4 +1,7 @@
-"""Writes videos (MP4 or GIF) and PNG frames; each file appears complete or not at all."""
+"""Writes videos (WebM, MP4 or GIF) and PNG frames; each file appears complete or not at all.
+
+WebM holds VP9, which every browser plays (the reports link to it); MP4 holds MPEG-4 Part 2, the only MP4
+codec OpenCV's wheel writes, which plays in VLC and ffplay but not in browsers; GIF plays everywhere."""
 
 from __future__ import annotations
 
@@ -10,14 +13,19 @@ from PIL import Image
 
 from scenes.atomic import atomic_path, temp_path
 
+CODECS = {".webm": "VP90", ".mp4": "mp4v"}
+"""The OpenCV codec per file type (GIF goes through Pillow)."""
+VIDEO_FORMATS = ("webm", "mp4", "gif")
+"""What VideoWriter writes, the browser-playable one first."""
+
 
 class VideoWriter:
-    """Collects RGB frames and writes an MP4 (OpenCV) or GIF (Pillow) on close, atomically."""
+    """Collects RGB frames and writes a WebM (VP9) or MP4 (OpenCV) or a GIF (Pillow) on close, atomically."""
 
     def __init__(self, path: Path, fps: float):
         self.path, self.fps = Path(path), fps
-        if self.path.suffix.lower() not in (".mp4", ".gif"):
-            raise ValueError(f"{self.path}: video must end in .mp4 or .gif")
+        if self.path.suffix.lower().lstrip(".") not in VIDEO_FORMATS:
+            raise ValueError(f"{self.path}: video must end in " + ", ".join(f".{f}" for f in VIDEO_FORMATS))
         self._tmp = temp_path(self.path)  # written as frames come, renamed over the path on close
         self._frames: list[np.ndarray] = []
         self._mp4 = None
@@ -29,9 +37,10 @@ class VideoWriter:
             return
         if self._mp4 is None:
             h, w = rgb.shape[:2]
-            self._mp4 = cv2.VideoWriter(str(self._tmp), cv2.VideoWriter_fourcc(*"mp4v"), self.fps, (w, h))
+            codec = CODECS[self.path.suffix.lower()]
+            self._mp4 = cv2.VideoWriter(str(self._tmp), cv2.VideoWriter_fourcc(*codec), self.fps, (w, h))
             if not self._mp4.isOpened():
-                raise RuntimeError(f"{self.path}: OpenCV cannot write MP4 here; use a .gif path instead")
+                raise RuntimeError(f"{self.path}: OpenCV cannot write {codec} here; use a .gif path instead")
         self._mp4.write(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
 
     def close(self) -> Path:

@@ -101,8 +101,10 @@ class TwinSim:
         self.reset()
 
     def close(self) -> None:
-        """Releases the cameras and the scene."""
+        """Waits for any picture still being drawn (Ctrl-C can stop us mid-render), then releases the
+        cameras and the scene: removing entities under a picture in flight crashed lavapipe."""
         if self.world is not None:
+            self.finish_render()
             self.cameras.clear()
             self.world.close()
             self.world = None

@@ -1,0 +1,34 @@
+"""Ctrl-C that cannot be lost. Python turns SIGINT into a KeyboardInterrupt at the next bytecode, but when the
+signal lands while native code runs (SAPIEN's first render builds pipelines for seconds) the exception can be
+raised and swallowed inside that library, and the run goes on as if nothing happened (seen: `twin train`
+ignored a Ctrl-C 2 to 3 s after its start). The handler installed here also sets a flag that the long loops
+check, so the interrupt always arrives."""
+
+from __future__ import annotations
+
+import signal
+
+_requested = False
+
+
+def _on_sigint(signum, frame) -> None:
+    global _requested
+    _requested = True
+    raise KeyboardInterrupt
+
+
+def install() -> None:
+    """Routes SIGINT through the flag (the `twin` command does this first; a library may call it too)."""
+    signal.signal(signal.SIGINT, _on_sigint)
+
+
+def check() -> None:
+    """Raises KeyboardInterrupt if Ctrl-C was pressed, even if the first one was swallowed."""
+    if _requested:
+        raise KeyboardInterrupt
+
+
+def clear() -> None:
+    """Forgets a handled interrupt (for a caller that goes on, such as a test)."""
+    global _requested
+    _requested = False
