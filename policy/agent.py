@@ -50,17 +50,29 @@ class AgentConfig:
     """Steps over which epsilon decays linearly."""
     grad_clip: float = 0.0
     """Gradient norm clip; 0 = none, as in the paper."""
+    n_step: int = 1
+    """Rewards summed along the episode before bootstrapping (1 = the paper's one-step target)."""
+    target_update_every: int = 0
+    """Copy the online weights into the target every this many updates instead of the soft update (0 = soft,
+    with tau, as in the paper)."""
+    reward_scale: float = 1.0
+    """The targets see rewards times this (1 = the paper's rewards)."""
+    augment_shift: int = 0
+    """Random shift of each sampled stack by up to this many pixels (edge padding, then a random crop, the
+    same for a state and its next state: DrQ); 0 = none, as in the paper."""
 
     def __post_init__(self) -> None:
         checks = {"lr": self.lr > 0, "gamma": 0 <= self.gamma <= 1, "tau": 0 < self.tau <= 1,
                   "batch_size": self.batch_size >= 1, "epsilon_start": 0 <= self.epsilon_start <= 1,
                   "epsilon_end": 0 <= self.epsilon_end <= 1, "epsilon_decay_steps": self.epsilon_decay_steps >= 1,
-                  "grad_clip": self.grad_clip >= 0}
+                  "grad_clip": self.grad_clip >= 0, "n_step": self.n_step >= 1,
+                  "target_update_every": self.target_update_every >= 0, "reward_scale": self.reward_scale > 0,
+                  "augment_shift": self.augment_shift >= 0}
         bad = [name for name, ok in checks.items() if not ok]
         if bad:
             raise ValueError(f"AgentConfig.{bad[0]} is out of range: {getattr(self, bad[0])} (lr > 0, gamma and "
-                             f"epsilons in [0, 1], tau in (0, 1], batch_size and epsilon_decay_steps >= 1, "
-                             f"grad_clip >= 0)")
+                             f"epsilons in [0, 1], tau in (0, 1], batch_size, epsilon_decay_steps and n_step >= 1, "
+                             f"grad_clip, target_update_every and augment_shift >= 0, reward_scale > 0)")
 
 
 def preset(algo: Algo, **overrides) -> AgentConfig:
@@ -193,20 +205,31 @@ class Agent:
 
     # --- learning ---------------------------------------------------------------------------------
     def targets(self, batch: Batch, window: torch.Tensor | None = None) -> torch.Tensor:
-        """y = r + gamma (1 - terminal) Q_target(s', a*); `window` is batch.window already on the device."""
+        """y = r + gamma (1 - terminal) Q_target(s', a*) (n-step: the batch's summed reward and discount);
+        `window` is batch.window already on the device."""
         c = self.config
         window = self._to_tensor(batch.window) if window is None else window
+        frames = batch.stack
+        if batch.next_offset is None:
+            next_window = window[:, 1: 1 + frames]
+        else:
+            offset = torch.from_numpy(batch.next_offset).to(self.device)
+            idx = offset[:, None] + torch.arange(frames, device=self.device)[None, :]
+            next_window = window[torch.arange(len(idx), device=self.device)[:, None], idx]
         with torch.no_grad():
-            next_states = self.online.normalise(window[:, 1:])  # parameter-free: serves both networks
+            next_states = self.online.normalise(next_window)  # parameter-free: serves both networks
             q_next_target = self.target.forward_normalised(next_states)
             if c.double:
                 a_star = self.online.forward_normalised(next_states).argmax(dim=1, keepdim=True)
             else:
                 a_star = q_next_target.argmax(dim=1, keepdim=True)
             bootstrap = q_next_target.gather(1, a_star).squeeze(1)
-        rewards = torch.from_numpy(batch.rewards).to(self.device)
-        terminals = torch.from_numpy(batch.terminals).to(self.device)
-        return rewards + c.gamma * (1.0 - terminals) * bootstrap
+        rewards = torch.from_numpy(batch.rewards).to(self.device) * c.reward_scale
+        if batch.discounts is None:
+            discounts = c.gamma * (1.0 - torch.from_numpy(batch.terminals).to(self.device))
+        else:
+            discounts = torch.from_numpy(batch.discounts).to(self.device)
+        return rewards + discounts * bootstrap
 
     def update(self, batch: Batch) -> float:
         """One learning step on `batch`; returns the loss."""
@@ -215,10 +238,12 @@ class Agent:
             self.online.reset_noise(self.noise_gen)
             self.target.reset_noise(self.noise_gen)
         window = self._to_tensor(batch.window)
+        if self.config.augment_shift:
+            window = self.shifted(window)
         # One bfloat16 region for all three passes, so each online weight is cast once. The pass that
         # needs gradients goes first: the casts it caches carry them (see QNetwork.mixed_precision).
         with self.online.mixed_precision(self.device, len(batch.actions)):
-            q = self.online(window[:, :-1])
+            q = self.online(window[:, : batch.stack])
             y = self.targets(batch, window)
         q_taken = q.gather(1, torch.from_numpy(batch.actions).to(self.device)[:, None]).squeeze(1)
         loss = F.mse_loss(q_taken, y)
@@ -228,9 +253,25 @@ class Agent:
         if self.config.grad_clip > 0:
             torch.nn.utils.clip_grad_norm_(self.online.parameters(), self.config.grad_clip, foreach=True)
         self.optimizer.step()
-        self.soft_update()
         self.updates += 1
+        if self.config.target_update_every:
+            if self.updates % self.config.target_update_every == 0:
+                self.target.load_state_dict(self.online.state_dict())
+        else:
+            self.soft_update()
         return float(loss.item())
+
+    def shifted(self, window: torch.Tensor) -> torch.Tensor:
+        """Each sample's frames moved by one random (dy, dx) within +-augment_shift pixels, edges repeated."""
+        pad = self.config.augment_shift
+        b, f, h, w = window.shape
+        padded = F.pad(window, (pad, pad, pad, pad), mode="replicate")
+        shifts = torch.randint(0, 2 * pad + 1, (b, 2), generator=self.noise_gen, device=self.device)
+        rows = (shifts[:, 0, None] + torch.arange(h, device=self.device)[None, :])  # (B, H)
+        cols = (shifts[:, 1, None] + torch.arange(w, device=self.device)[None, :])  # (B, W)
+        bi = torch.arange(b, device=self.device)[:, None, None, None]
+        fi = torch.arange(f, device=self.device)[None, :, None, None]
+        return padded[bi, fi, rows[:, None, :, None], cols[:, None, None, :]]
 
     @torch.no_grad()
     def soft_update(self) -> None:

@@ -9,6 +9,7 @@ from twin.options import COUNT, NONNEGATIVE_INT, POSITIVE, SENSORS, field_help, 
 
 TRAIN = ("policy.config", "TrainConfig")
 ENV = ("policy.env_setup", "EnvSetup")
+AGENT = ("policy.agent", "AgentConfig")
 
 
 def add_env_setup_options(p: argparse.ArgumentParser) -> None:
@@ -49,6 +50,14 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--aggregation", choices=["leaky", "plain"], default=None,
                    help="dueling aggregation: Q = LeakyReLU(V + A - mean A) or V + A - mean A (default: the "
                         "algorithm's, leaky for lnd3qn and plain for d3qn; an ablation, see README)")
+    p.add_argument("--n-step", type=COUNT, default=None, help=field_help(*AGENT, "n_step", "the preset's, 1"))
+    p.add_argument("--target-update-every", type=NONNEGATIVE_INT, default=None,
+                   help=field_help(*AGENT, "target_update_every", "the preset's, 0"))
+    p.add_argument("--reward-scale", type=POSITIVE, default=None,
+                   help=field_help(*AGENT, "reward_scale", "the preset's, 1"))
+    p.add_argument("--augment-shift", type=NONNEGATIVE_INT, default=None,
+                   help=field_help(*AGENT, "augment_shift", "the preset's, 0"))
+    p.add_argument("--batch-size", type=COUNT, default=None, help=field_help(*AGENT, "batch_size", "the preset's, 32"))
     p.add_argument("--replay-capacity", type=COUNT, default=50_000, help=field_help(*TRAIN, "replay_capacity"))
     p.add_argument("--out", type=Path, default=Path("out/train"), help="run folder (default out/train)")
     p.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
@@ -120,7 +129,8 @@ def _train(args: argparse.Namespace) -> Path:
     else:
         if args.init_from and not Path(args.init_from).is_file():
             raise FileNotFoundError(f"{args.init_from}: --init-from checkpoint not found")
-        overrides = {k: getattr(args, k) for k in ("tau", "lr") if getattr(args, k) is not None}
+        overrides = {k: getattr(args, k) for k in ("tau", "lr", "n_step", "target_update_every", "reward_scale",
+                                                   "augment_shift", "batch_size") if getattr(args, k) is not None}
         if args.aggregation is not None:
             from policy.agent import aggregation_network
 

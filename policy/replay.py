@@ -6,6 +6,11 @@ Entry k holds frame k and the transition that left it; a stack never reaches bac
 episode's first frame (the frame is repeated instead, exactly as the env fills its stack at reset).
 Gymnasium's autoreset step is never a transition: the trainer calls add_first with the reset frame.
 Truncation is not termination: a truncated transition still bootstraps from its next state.
+
+With n-step returns a sample sums up to n discounted rewards along its episode and bootstraps from the
+state after the last of them: fewer than n where the episode terminated (no bootstrap), was truncated, or
+has not been written further yet. Each sample's discount (gamma^m, 0 after a termination) and the offset of
+its next state come with the batch.
 """
 
 from __future__ import annotations
@@ -45,27 +50,40 @@ def check_fits_in_ram(capacity: int, frame_shape: tuple[int, int], ram_fraction:
 
 @dataclass
 class Batch:
-    """A sampled batch. A state and its next state share all but one frame, so each sample's frames
-    are gathered once, as a window of frames + 1, and the two stacks are views of it."""
+    """A sampled batch. A state and its next state share all but n frames, so each sample's frames are
+    gathered once, as a window of frames + n, and the two stacks are views of it."""
 
     window: np.ndarray
-    """(B, frames + 1, H, W) uint16 mm, oldest first (convert on the device)."""
+    """(B, frames + n, H, W) uint16 mm, oldest first (convert on the device)."""
     actions: np.ndarray
     """(B,) int64."""
     rewards: np.ndarray
-    """(B,) float32."""
+    """(B,) float32: the (discounted sum of the n-step) reward."""
     terminals: np.ndarray
-    """(B,) float32: 1 where the episode terminated (no bootstrap); truncation stays 0."""
+    """(B,) float32: 1 where the episode terminated within the return (no bootstrap); truncation stays 0."""
+    discounts: np.ndarray | None = None
+    """(B,) float32: what the bootstrap is multiplied by, gamma^m (0 after a termination); None = one step."""
+    next_offset: np.ndarray | None = None
+    """(B,) int64: where the next state starts in the window (m, the steps the return used); None = 1."""
+    frames: int = 0
+    """Frames per stack (0: the window is frames + 1 long)."""
+
+    @property
+    def stack(self) -> int:
+        return self.frames or self.window.shape[1] - 1
 
     @property
     def states(self) -> np.ndarray:
         """(B, frames, H, W): the stacks the actions were taken from."""
-        return self.window[:, :-1]
+        return self.window[:, : self.stack]
 
     @property
     def next_states(self) -> np.ndarray:
-        """(B, frames, H, W): the stacks that followed."""
-        return self.window[:, 1:]
+        """(B, frames, H, W): the stacks the return bootstraps from."""
+        if self.next_offset is None:
+            return self.window[:, 1: 1 + self.stack]
+        idx = self.next_offset[:, None] + np.arange(self.stack)[None, :]
+        return self.window[np.arange(len(idx))[:, None], idx]
 
 
 class FrameReplay:
@@ -116,11 +134,15 @@ class FrameReplay:
         self._write(next_frame_m)
         self._has_next[prev] = True
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
+    def sample(self, batch_size: int, rng: np.random.Generator, n_step: int = 1, gamma: float = 0.99) -> Batch:
+        """A uniform batch of `n_step`-step transitions (discounted by `gamma` within the return)."""
         valid = np.flatnonzero(self._has_next[: min(self.total, self.capacity)])
         if valid.size == 0:
             raise ValueError("replay is empty")
         slots = valid[rng.integers(0, valid.size, batch_size)]
+        return self._gather(slots, n_step, gamma)
+
+    def _gather(self, slots: np.ndarray, n_step: int, gamma: float) -> Batch:
         # Absolute index of each slot: the most recent write that landed there.
         base = (self.total - 1) // self.capacity * self.capacity
         absolute = base + slots
@@ -128,12 +150,32 @@ class FrameReplay:
         # Stacks must not reach back into frames that were overwritten.
         oldest = max(0, self.total - self.capacity)
         starts = np.maximum(self._episode_start[slots], oldest)
-        # Frames absolute-3 .. absolute+1, each clamped to its episode's first frame: the state stack is
-        # the first four, the next-state stack the last four (the same clamp applies to both).
-        offsets = np.arange(-(self.frames - 1), 2)
+        # Frames absolute-3 .. absolute+n, each clamped to its episode's first frame: the state stack is
+        # the first four, the next-state stack the four from the return's end (the same clamp applies).
+        offsets = np.arange(-(self.frames - 1), 1 + n_step)
         idx = np.maximum(absolute[:, None] + offsets[None, :], starts[:, None])
-        return Batch(window=self._frame[idx % self.capacity], actions=self._action[slots],
-                     rewards=self._reward[slots], terminals=self._terminal[slots].astype(np.float32))
+        window = self._frame[idx % self.capacity]
+        if n_step == 1:
+            return Batch(window=window, actions=self._action[slots], rewards=self._reward[slots],
+                         terminals=self._terminal[slots].astype(np.float32))
+        # Transition k of the return exists while its entry still holds this episode's next step; it stops
+        # after a termination.
+        entry = absolute[:, None] + np.arange(n_step)[None, :]
+        k_slot = entry % self.capacity
+        same = (self._episode_start[k_slot] == self._episode_start[slots][:, None]) & (entry < self.total) & \
+            (entry >= oldest) & self._has_next[k_slot]
+        same[:, 0] = True
+        alive = np.cumprod(same, axis=1).astype(bool)
+        term = self._terminal[k_slot] & alive
+        use = alive & (np.cumsum(term, axis=1) - term == 0)  # up to and including the first termination
+        steps = use.sum(axis=1)
+        terminal = (term & use).any(axis=1)
+        powers = gamma ** np.arange(n_step, dtype=np.float64)
+        rewards = (self._reward[k_slot] * powers[None, :] * use).sum(axis=1).astype(np.float32)
+        discounts = np.where(terminal, 0.0, gamma ** steps).astype(np.float32)
+        return Batch(window=window, actions=self._action[slots], rewards=rewards,
+                     terminals=terminal.astype(np.float32), discounts=discounts, next_offset=steps.astype(np.int64),
+                     frames=self.frames)
 
 
 class ParallelReplay:
@@ -147,15 +189,23 @@ class ParallelReplay:
     def __len__(self) -> int:
         return sum(len(lane) for lane in self.lanes)
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
+    def sample(self, batch_size: int, rng: np.random.Generator, n_step: int = 1, gamma: float = 0.99) -> Batch:
+        """A batch drawn from the lanes in proportion to their transitions."""
         if len(self.lanes) == 1:
-            return self.lanes[0].sample(batch_size, rng)
+            return self.lanes[0].sample(batch_size, rng, n_step, gamma)
         sizes = np.array([len(lane) for lane in self.lanes], float)
         if sizes.sum() == 0:
             raise ValueError("replay is empty")
         counts = rng.multinomial(batch_size, sizes / sizes.sum())
-        parts = [lane.sample(int(c), rng) for lane, c in zip(self.lanes, counts, strict=True) if c]
-        return Batch(window=np.concatenate([b.window for b in parts]),
-                     actions=np.concatenate([b.actions for b in parts]),
-                     rewards=np.concatenate([b.rewards for b in parts]),
-                     terminals=np.concatenate([b.terminals for b in parts]))
+        parts = [lane.sample(int(c), rng, n_step, gamma) for lane, c in zip(self.lanes, counts, strict=True) if c]
+        return concatenate(parts)
+
+
+def concatenate(parts: list[Batch]) -> Batch:
+    """One batch of several (from replay lanes)."""
+    def cat(name: str):
+        values = [getattr(b, name) for b in parts]
+        return None if values[0] is None else np.concatenate(values)
+
+    return Batch(window=cat("window"), actions=cat("actions"), rewards=cat("rewards"), terminals=cat("terminals"),
+                 discounts=cat("discounts"), next_offset=cat("next_offset"), frames=parts[0].frames)

@@ -130,7 +130,9 @@ class Trainer:
         """Takes the learning steps due since `updates_done` (however many envs stepped); returns the new
         count. `after_update(count)` runs after each (the distributed learner broadcasts weights there)."""
         while self.updates_due() > updates_done:
-            self.losses.append(self.agent.update(self.replay.sample(self.config.agent.batch_size, self.rng)))
+            a = self.config.agent
+            batch = self.replay.sample(a.batch_size, self.rng, a.n_step, a.gamma)
+            self.losses.append(self.agent.update(batch))
             self.q_means.append(self.agent.last_q_mean)
             updates_done += 1
             if after_update is not None:

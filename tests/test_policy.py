@@ -278,3 +278,98 @@ def test_two_agents_with_one_seed_learn_identically():
         agent = Agent(preset("lnd3qn"), N_ACTIONS, seed=3, device=torch.device("cpu"))
         losses.append([agent.update(random_batch(6, seed=i)) for i in range(5)])
     assert losses[0] == losses[1]
+
+
+def brute_force_n_step(episodes: list[tuple[list[float], bool]], n: int, gamma: float) -> dict:
+    """{first frame value: (return, discount, next frame value)} by hand, per transition of each episode."""
+    out = {}
+    for base, (rewards, terminated) in enumerate(episodes):
+        for k in range(len(rewards)):
+            used = rewards[k:k + n]
+            ret = sum(r * gamma ** i for i, r in enumerate(used))
+            ends_in_termination = terminated and k + len(used) == len(rewards)
+            out[100 * (base + 1) + k] = (ret, 0.0 if ends_in_termination else gamma ** len(used),
+                                         100 * (base + 1) + k + len(used))
+    return out
+
+
+def test_n_step_returns_sum_along_the_episode_and_stop_at_its_end():
+    # A terminated episode, a truncated one, and one still running (the newest frames have no future yet).
+    episodes = [([1.0, 2.0, 3.0, 4.0], True), ([5.0, 6.0], False), ([7.0, 8.0, 9.0, 10.0, 11.0], False)]
+    replay = FrameReplay(capacity=100)
+    for base, (rewards, terminated) in enumerate(episodes):
+        replay.add_first(frame(100 * (base + 1)))
+        for k, r in enumerate(rewards):
+            replay.add(0, r, terminated and k == len(rewards) - 1, frame(100 * (base + 1) + k + 1))
+    expected = brute_force_n_step(episodes, n=3, gamma=0.5)
+    got = {}
+    for seed in range(40):
+        b = replay.sample(16, np.random.default_rng(seed), n_step=3, gamma=0.5)
+        for i in range(16):
+            got[int(b.states[i, -1, 0, 0])] = (float(b.rewards[i]), float(b.discounts[i]),
+                                               int(b.next_states[i, -1, 0, 0]))
+    assert got.keys() == expected.keys()
+    for key, (ret, discount, nxt) in expected.items():
+        assert got[key] == (pytest.approx(ret), pytest.approx(discount), nxt), key
+    assert got[100] == (1 + 1.0 + 0.75, 0.125, 103) and got[102] == (3 + 2.0, 0.0, 104)  # spelt out
+
+
+def test_one_step_batches_are_unchanged_by_the_n_step_machinery():
+    replay = FrameReplay(capacity=50)
+    replay.add_first(frame(10))
+    for k in range(11, 30):
+        replay.add(0, float(k), k == 29, frame(k))
+    a = replay.sample(32, np.random.default_rng(7))
+    b = replay._gather(np.random.default_rng(7).integers(0, 19, 0), 1, 0.99)  # the one-step path
+    assert a.discounts is None and a.next_offset is None and b.window.shape[1] == 5
+    np.testing.assert_array_equal(a.next_states, a.window[:, 1:])
+
+
+def test_n_step_targets_bootstrap_with_the_batch_discount_from_the_returns_end():
+    agent = Agent(dataclasses.replace(preset("d3qn"), n_step=3), N_ACTIONS, seed=0, device=torch.device("cpu"))
+    batch = Batch(window=np.random.default_rng(0).integers(500, 5000, (2, 7, 128, 160)).astype(np.uint16),
+                  actions=np.zeros(2, np.int64), rewards=np.array([1.0, 2.0], np.float32),
+                  terminals=np.zeros(2, np.float32), discounts=np.array([0.5, 0.0], np.float32),
+                  next_offset=np.array([3, 2]), frames=4)
+    y = agent.targets(batch)
+    nxt = torch.from_numpy(batch.next_states.astype(np.float32) / 1000.0)
+    with torch.no_grad():
+        q_target = agent.target(nxt)
+        a_star = agent.online(nxt).argmax(1)
+    assert float(y[0]) == pytest.approx(1.0 + 0.5 * float(q_target[0, a_star[0]]), rel=0.05)
+    assert float(y[1]) == pytest.approx(2.0)  # terminated inside the return: no bootstrap
+
+
+def test_hard_target_updates_copy_the_online_net_every_k_updates_and_leave_it_alone_between():
+    agent = Agent(dataclasses.replace(preset("d3qn"), target_update_every=3), N_ACTIONS, seed=0,
+                  device=torch.device("cpu"))
+    before = [p.clone() for p in agent.target.parameters()]
+    for i in range(2):
+        agent.update(random_batch(6, seed=i))
+    assert all(torch.equal(a, b) for a, b in zip(before, agent.target.parameters(), strict=True))
+    agent.update(random_batch(6, seed=2))
+    assert all(torch.equal(o, t) for o, t in zip(agent.online.parameters(), agent.target.parameters(), strict=True))
+
+
+def test_reward_scale_multiplies_the_rewards_the_targets_see():
+    agent = Agent(dataclasses.replace(preset("dqn"), reward_scale=0.1), N_ACTIONS, seed=0, device=torch.device("cpu"))
+    batch = random_batch(6)
+    done = batch.terminals == 1
+    np.testing.assert_allclose(agent.targets(batch).numpy()[done], 0.1 * batch.rewards[done], rtol=1e-6)
+
+
+def test_augmentation_shifts_every_frame_of_a_sample_alike_and_repeats_the_edges():
+    agent = Agent(dataclasses.replace(preset("lnd3qn"), augment_shift=4), N_ACTIONS, seed=0,
+                  device=torch.device("cpu"))
+    rows = torch.arange(128, dtype=torch.float32)[:, None].expand(128, 160)
+    cols = torch.arange(160, dtype=torch.float32)[None, :].expand(128, 160)
+    window = torch.stack([rows * 1000 + cols + 100000 * f for f in range(5)])[None].repeat(8, 1, 1, 1)
+    out = agent.shifted(window)
+    for b in range(8):
+        dy = int(out[b, 0, 64, 80] // 1000) - 64
+        dx = int(out[b, 0, 64, 80] % 1000) - 80
+        assert -4 <= dy <= 4 and -4 <= dx <= 4
+        for f in range(5):  # the state and its next state move together
+            assert float(out[b, f, 64, 80]) == 100000 * f + (64 + dy) * 1000 + (80 + dx)
+        assert float(out[b, 0, 0, 0]) == max(0, dy) * 1000 + max(0, dx)  # the edge is repeated, not zero
+    assert len({(int(out[b, 0, 64, 80])) for b in range(8)}) > 1  # samples get their own shifts

@@ -251,3 +251,18 @@ def test_the_report_draws_learning_curves_shows_each_config_and_compares_with_th
     assert "Against the random policy" in page and "<h2>Config</h2>" in page and "<td>3</td>" in page  # the seed
     for name in ("learning.png", "evaluation.png"):
         assert cv2.imread(str(tmp_path / "rep" / name)).std() > 5, name
+
+
+def test_n_step_hard_target_copies_reward_scale_and_augmentation_train_end_to_end(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "twin.cli", "train", "--scenes", "real_a_two_boxes_wall", "--steps",
+                          "90", "--learning-starts", "30", "--max-steps", "25", "--n-step", "3",
+                          "--target-update-every", "10", "--reward-scale", "0.1", "--augment-shift", "4",
+                          "--batch-size", "8", "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    from policy.checkpoint import read_checkpoint
+
+    agent = read_checkpoint(tmp_path / "checkpoint.pt")["agent"]
+    c = agent["config"]
+    assert (c["n_step"], c["target_update_every"], c["reward_scale"], c["augment_shift"], c["batch_size"]) == (
+        3, 10, 0.1, 4, 8)
+    assert agent["updates"] == 60  # one per env step after learning_starts

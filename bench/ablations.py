@@ -1,0 +1,140 @@
+"""What limits learning: a resumable grid of training variants x seeds, each evaluated on held-out scenes.
+
+Every variant trains on a scene family (default open_few, scene seed 0) for the same number of env steps and
+is evaluated deterministically on 20 scenes of that family generated with a scene seed training never used
+(1000). Results go to a JSON file one trial at a time (atomic), so the grid can be stopped and run again:
+finished trials are skipped, an interrupted one resumes from its checkpoint. The queue runs seed by seed,
+so a partial grid already holds a one-seed row for every variant. `--table` prints the markdown table
+(means and SD over the seeds found).
+
+Usage: python bench/ablations.py [--steps 15000] [--seeds 0,1,2] [--variants a,b] [--threads 1]
+       python bench/ablations.py --table
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+RESULTS = Path(__file__).parent / "results" / "ablations.json"
+
+# name -> (algorithm, agent overrides, training overrides): what each row changes from the paper.
+VARIANTS: dict[str, tuple[str, dict, dict]] = {
+    "paper": ("lnd3qn", {}, {}),
+    "tau0.01": ("lnd3qn", {"tau": 0.01}, {}),
+    "tau0.01_plain": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"}, {}),
+    "d3qn_tau0.01": ("d3qn", {"tau": 0.01}, {}),
+    "tau0.01_plain_lr3e-4": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "lr": 3e-4}, {}),
+    "tau0.01_plain_every2": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"}, {"train_every": 2}),
+    "tau0.01_plain_batch64": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "batch_size": 64}, {}),
+}
+
+
+def agent_overrides(algo: str, overrides: dict) -> dict:
+    out = dict(overrides)
+    if "aggregation" in out:
+        from policy.agent import aggregation_network
+
+        out["network"] = aggregation_network(algo, out.pop("aggregation"))
+    return out
+
+
+def load_results() -> dict:
+    return json.loads(RESULTS.read_text()) if RESULTS.exists() else {"trials": {}}
+
+
+def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
+    """Trains (or resumes) one variant at one seed, evaluates it on the held-out scenes."""
+    from policy.config import make_config
+    from policy.evaluate import EvalConfig, evaluate, headline, write_summary
+    from policy.run import resume, train
+
+    algo, agent, training = VARIANTS[name]
+    run_dir = a.out / f"{name}_s{seed}"
+    t = time.perf_counter()
+    if (run_dir / "checkpoint.pt").exists():
+        ckpt = resume(run_dir, progress=a.progress, steps=a.steps)
+    else:
+        config = make_config(algo=algo, scenes=a.family, steps=a.steps, seed=seed, learning_starts=2000,
+                             replay_capacity=30_000, checkpoint_every=25,
+                             agent_overrides=agent_overrides(algo, agent), **training)
+        ckpt = train(config, run_dir, progress=a.progress)
+    minutes = (time.perf_counter() - t) / 60
+    summary = evaluate(ckpt, EvalConfig(scenes=a.family, scene_seed=1000, episodes=a.eval_episodes),
+                       progress=a.progress)
+    write_summary(summary, run_dir / "eval.json")
+    return {"variant": name, "seed": seed, "algo": algo, "agent": agent, "train": training, "steps": a.steps,
+            "family": a.family, "train_minutes": round(minutes, 1), **headline(summary)}
+
+
+def table(results: dict) -> str:
+    """Markdown: one row per variant, mean and SD over its seeds."""
+    import numpy as np
+
+    rows = ["| variant | seeds | success | collisions / 100 m | m per episode | reward | train min |",
+            "|---|---|---|---|---|---|---|"]
+    by_variant: dict[str, list[dict]] = {}
+    for trial in results["trials"].values():
+        by_variant.setdefault(trial["variant"], []).append(trial)
+    for name in [v for v in VARIANTS if v in by_variant] + [v for v in by_variant if v not in VARIANTS]:
+        trials = by_variant[name]
+
+        def cell(key: str, fmt: str = ".2f", trials=trials) -> str:
+            x = np.array([t[key] for t in trials], float)
+            return f"{x.mean():{fmt}} ± {x.std():{fmt}}" if len(x) > 1 else f"{x.mean():{fmt}}"
+
+        rows.append(f"| {name} | {len(trials)} | {cell('success_rate')} | {cell('collisions_per_100m', '.1f')} | "
+                    f"{cell('mean_distance_before_end_m', '.1f')} | {cell('reward_mean', '.0f')} | "
+                    f"{cell('train_minutes', '.1f')} |")
+    return "\n".join(rows)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--family", default="open_few", help="scene family (default open_few)")
+    p.add_argument("--steps", type=int, default=15_000, help="env steps per trial (default 15000)")
+    p.add_argument("--seeds", default="0,1,2", help="seeds (default 0,1,2)")
+    p.add_argument("--variants", default=",".join(VARIANTS), help="variants to run (default all)")
+    p.add_argument("--eval-episodes", type=int, default=20, help="held-out evaluation episodes (default 20)")
+    p.add_argument("--threads", type=int, default=0, help="torch threads (default: torch's; 1 beside other work)")
+    p.add_argument("--out", type=Path, default=Path("out/ablations"), help="run folders (default out/ablations)")
+    p.add_argument("--table", action="store_true", help="print the results table and stop")
+    p.add_argument("--quiet", dest="progress", action="store_false", help="no progress bars")
+    a = p.parse_args()
+    if a.table:
+        print(table(load_results()))
+        return
+    if a.threads:
+        import torch
+
+        torch.set_num_threads(a.threads)
+    from scenes.atomic import write_json_atomic
+
+    seeds = [int(s) for s in a.seeds.split(",")]
+    names = a.variants.split(",")
+    unknown = [n for n in names if n not in VARIANTS]
+    if unknown:
+        raise SystemExit(f"unknown variant {unknown[0]!r}; choose from {', '.join(VARIANTS)}")
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    for seed in seeds:
+        for name in names:
+            key = f"{name}/s{seed}/{a.steps}/{a.family}"
+            results = load_results()
+            if key in results["trials"]:
+                continue
+            trial = run_trial(name, seed, a)
+            results = load_results()  # another process may have added trials meanwhile
+            results["trials"][key] = trial
+            results["note"] = ("bench/ablations.py: each trial trains on the family at scene seed 0 and is "
+                               "evaluated on held-out scenes (scene seed 1000).")
+            write_json_atomic(RESULTS, results)
+            print(json.dumps(trial), flush=True)
+    print(table(load_results()))
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("LP_NUM_THREADS", "1")  # lavapipe's render threads: one core for the env
+    main()
