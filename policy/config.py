@@ -37,6 +37,12 @@ class TrainConfig:
     """Write a checkpoint every this many episodes (and at the end)."""
     envs: int = 1
     """Parallel twins; more than one run in their own processes."""
+    overlap: bool = False
+    """Step the twins in worker processes while the learner updates (acting and learning overlap; the updates
+    of a step see the replay up to the step before)."""
+    learner_threads: int = 0
+    """torch threads of the learner (0 = torch's default); with twins in worker processes beside it, fewer
+    threads than cores avoid oversubscription."""
     actors: int = 0
     """Ray actors collecting experience for this learner (Ape-X style; 0 = local envs only)."""
     ray_address: str = "local"

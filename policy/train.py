@@ -89,7 +89,13 @@ class Trainer:
 
     def _open_envs(self) -> tuple[tuple[int, ...], int, int]:
         """Starts the experience source; returns (observation shape, actions, replay lanes)."""
-        self.envs = make_vector_env(self.scenes, self.env_config, self.config.envs)
+        c = self.config
+        if c.learner_threads:
+            import torch
+
+            torch.set_num_threads(c.learner_threads)
+        self.envs = make_vector_env(self.scenes, self.env_config, c.envs, in_workers=c.overlap,
+                                    render_threads=1 if c.overlap or c.envs > 1 else 0)
         return self.envs.single_observation_space.shape, int(self.envs.single_action_space.n), self.config.envs
 
     def _close_envs(self) -> None:
@@ -152,7 +158,12 @@ class Trainer:
         while not self.done():
             interrupts.check()
             actions = self.agent.act_batch(obs)
-            obs, rewards, terminated, truncated, info = self.envs.step(actions)
+            if c.overlap:  # the twins step in their processes while this one learns
+                self.envs.step_async(actions)
+                updates_done = self.learn(updates_done)
+                obs, rewards, terminated, truncated, info = self.envs.step_wait()
+            else:
+                obs, rewards, terminated, truncated, info = self.envs.step(actions)
             for i in range(n):
                 if resetting[i]:  # obs[i] is a new episode's first frame, not the result of actions[i]
                     self.replay.lanes[i].add_first(obs[i, -1])
