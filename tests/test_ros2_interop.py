@@ -67,7 +67,9 @@ def test_every_message_kind_goes_to_a_stock_rclpy_node_and_back_unchanged(tmp_pa
 
 def test_sim_robot_over_dds_streams_to_a_stock_rclpy_node_and_obeys_its_cmd_vel(tmp_path):
     d = domain()
-    node = Peer("listen", d, tmp_path / "seen.json", "--seconds", 16, "--cmd-v", 0.3, "--cmd-seconds", 2.5)
+    # It listens until the twin goes quiet, however long the twin takes to start (seconds on a loaded 2-core box).
+    node = Peer("listen", d, tmp_path / "seen.json", "--seconds", 60, "--until-quiet", 3, "--cmd-v", 0.3,
+                "--cmd-seconds", 2.5)
     code, out, err = finish(twin("sim-robot", SCENE, "--domain-id", d, "--duration", 12, "--sensor", "clean"))
     assert code == 0, err
     seen, sim = node.result(), summary_numbers(out)
@@ -285,7 +287,7 @@ def test_the_doctor_flags_a_type_name_mismatch_a_qos_mismatch_and_a_topic_withou
 
 def test_reliable_sensors_reach_a_node_with_default_qos(tmp_path):
     d = domain()
-    node = Peer("listen", d, tmp_path / "seen.json", "--seconds", 9, "--qos", "default")
+    node = Peer("listen", d, tmp_path / "seen.json", "--seconds", 40, "--until-quiet", 3, "--qos", "default")
     code, out, err = finish(twin("sim-robot", SCENE, "--domain-id", d, "--duration", 6, "--sensor", "clean",
                                  "--resolution", "424x240", "--reliable-sensors"))
     seen = node.result()
@@ -295,7 +297,7 @@ def test_reliable_sensors_reach_a_node_with_default_qos(tmp_path):
 
 def test_sim_robot_that_cannot_keep_its_rate_says_so_and_keeps_its_stamps_on_the_wall_clock(tmp_path):
     d = domain()
-    node = Peer("listen", d, tmp_path / "seen.json", "--seconds", 14)
+    node = Peer("listen", d, tmp_path / "seen.json", "--seconds", 50, "--until-quiet", 3)
     code, out, err = finish(twin("sim-robot", SCENE, "--domain-id", d, "--duration", 8, "--sensor", "realsense",
                                  "--depth-hz", 200))
     seen = node.result()

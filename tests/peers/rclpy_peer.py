@@ -37,9 +37,9 @@ def set_stamp(header, ns: int) -> None:
     header.stamp.sec, header.stamp.nanosec = divmod(int(ns), 1_000_000_000)
 
 
-def spin_for(node, executor, seconds: float, tick=None) -> None:
+def spin_for(node, executor, seconds: float, tick=None, done=None) -> None:
     end = time.monotonic() + seconds
-    while time.monotonic() < end:
+    while time.monotonic() < end and not (done is not None and done()):
         executor.spin_once(timeout_sec=0.01)
         if tick is not None:
             tick()
@@ -54,7 +54,10 @@ def listen(a, node, executor) -> dict:
     sensor = qos_profile_sensor_data if a.qos == "sensor" else QoSProfile(depth=10)
     out = {"depth": [], "camera_info": [], "odom": [], "twin_depth": [], "twin_error": [], "commands_sent": 0}
 
+    last_depth = [0.0]
+
     def on_depth(m: Image):
+        last_depth[0] = time.monotonic()
         out["depth"].append({"stamp_ns": stamp_ns(m.header), "t": time.time_ns(), "width": m.width,
                              "height": m.height, "encoding": m.encoding, "frame_id": m.header.frame_id})
 
@@ -92,7 +95,10 @@ def listen(a, node, executor) -> dict:
         pub.publish(cmd)
         out["commands_sent"] += 1
 
-    spin_for(node, executor, a.seconds, tick)
+    def publisher_went_quiet() -> bool:
+        return a.until_quiet is not None and bool(out["depth"]) and time.monotonic() - last_depth[0] > a.until_quiet
+
+    spin_for(node, executor, a.seconds, tick, publisher_went_quiet)
     return out
 
 
@@ -200,6 +206,8 @@ def main() -> None:
     p.add_argument("--domain", type=int, required=True)
     p.add_argument("--out", required=True, help="JSON file to write what was seen")
     p.add_argument("--seconds", type=float, default=10.0)
+    p.add_argument("--until-quiet", type=float, default=None,
+                   help="listen: stop this many seconds after the last depth frame (--seconds stays the limit)")
     p.add_argument("--qos", choices=("sensor", "default"), default="sensor", help="listen: the sensor streams' QoS")
     p.add_argument("--cmd-v", type=float, default=None, help="listen: publish /cmd_vel with this v once depth comes")
     p.add_argument("--cmd-seconds", type=float, default=3.0)
