@@ -155,7 +155,8 @@ class Trainer:
         started = np.full(n, time.perf_counter())
         resetting = np.zeros(n, bool)  # the next step of this env is Gymnasium's autoreset step
         updates_done = self.updates_due()
-        while not self.done():
+        finished = False
+        while not finished and not self.done():
             interrupts.check()
             actions = self.agent.act_batch(obs)
             if c.overlap:  # the twins step in their processes while this one learns
@@ -184,8 +185,11 @@ class Trainer:
                            "distance_m": round(float(distance[i]), 3),
                            "seconds": round(time.perf_counter() - started[i], 3)}
                     if self.done():
-                        return
-            updates_done = self.learn(updates_done)
+                        finished = True
+                        break
+            if not c.overlap:  # overlapped, the next step's wait does this step's learning
+                updates_done = self.learn(updates_done)
+        self.learn(updates_done)  # what is still due when the budget ends
 
     def train(self) -> Path:
         """Runs until the budget is spent; returns the final checkpoint path. Ctrl-C stops it cleanly: the

@@ -266,3 +266,11 @@ def test_n_step_hard_target_copies_reward_scale_and_augmentation_train_end_to_en
     assert (c["n_step"], c["target_update_every"], c["reward_scale"], c["augment_shift"], c["batch_size"]) == (
         3, 10, 0.1, 4, 8)
     assert agent["updates"] == 60  # one per env step after learning_starts
+
+
+def test_the_overlapped_loop_learns_at_the_same_updates_per_step(tmp_path):
+    trainer = Trainer(make_config(algo="d3qn", steps=80, overlap=True, learner_threads=1,
+                                  **{**SMALL, "learning_starts": 20, "max_steps": 25}), tmp_path, progress=False)
+    trainer.train()
+    assert trainer.env_steps == 80 and len(trainer.losses) == 60  # one update per step after learning_starts
+    assert [int(r["episode"]) for r in rows(tmp_path)] == list(range(1, len(rows(tmp_path)) + 1))
