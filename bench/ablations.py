@@ -30,6 +30,10 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
     "tau0.01_plain_lr3e-4": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "lr": 3e-4}, {}),
     "tau0.01_plain_every2": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"}, {"train_every": 2}),
     "tau0.01_plain_batch64": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "batch_size": 64}, {}),
+    "tau0.01_plain_nstep3": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "n_step": 3}, {}),
+    "tau0.01_plain_shift4": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "augment_shift": 4}, {}),
+    "plain_hard1000": ("lnd3qn", {"aggregation": "plain", "target_update_every": 1000}, {}),
+    "tau0.01_plain_rscale0.1": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "reward_scale": 0.1}, {}),
 }
 
 
@@ -66,8 +70,10 @@ def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
     summary = evaluate(ckpt, EvalConfig(scenes=a.family, scene_seed=1000, episodes=a.eval_episodes),
                        progress=a.progress)
     write_summary(summary, run_dir / "eval.json")
-    return {"variant": name, "seed": seed, "algo": algo, "agent": agent, "train": training, "steps": a.steps,
-            "family": a.family, "train_minutes": round(minutes, 1), **headline(summary)}
+    command = (f"python bench/ablations.py --variants {name} --seeds {seed} --steps {a.steps} --family {a.family} "
+               f"--eval-episodes {a.eval_episodes}")
+    return {"variant": name, "seed": seed, "command": command, "algo": algo, "agent": agent, "train": training,
+            "steps": a.steps, "family": a.family, "train_minutes": round(minutes, 1), **headline(summary)}
 
 
 def table(results: dict) -> str:
