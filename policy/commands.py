@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from twin.options import COUNT, NONNEGATIVE_INT, POSITIVE, SENSORS, field_help, number
 
@@ -11,31 +12,26 @@ TRAIN = ("policy.config", "TrainConfig")
 ENV = ("policy.env_setup", "EnvSetup")
 AGENT = ("policy.agent", "AgentConfig")
 
+if TYPE_CHECKING:
+    from policy.config import TrainConfig
 
-def add_env_setup_options(p: argparse.ArgumentParser) -> None:
+
+def add_env_setup_options(p: argparse.ArgumentParser, sensor: str = "clean", randomize: bool = False) -> None:
     """--max-steps, --sensor, --randomize, --sensor-profile: the EnvSetup training and evaluation share."""
     p.add_argument("--max-steps", type=COUNT, default=500, help=field_help(*ENV, "max_steps"))
-    p.add_argument("--sensor", choices=SENSORS, default="clean", help=field_help(*ENV, "sensor"))
-    p.add_argument("--randomize", action="store_true", help=field_help(*ENV, "randomize"))
+    p.add_argument("--sensor", choices=SENSORS, default=sensor, help=field_help(*ENV, "sensor"))
+    p.add_argument("--randomize", action=argparse.BooleanOptionalAction, default=randomize,
+                   help=field_help(*ENV, "randomize"))
     p.add_argument("--sensor-profile", default="", metavar="YAML", help=field_help(*ENV, "sensor_profile", "none"))
 
 
-def add_commands(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "train", help="train a navigation policy in the twin (LND3QN or a DQN baseline)",
-        description="Train in the twin. The run folder gets config.json, versions.json, episodes.csv, "
-                    "TensorBoard events (tb/) and checkpoint.pt (atomic, with the policy's observation "
-                    "contract). --resume RUN_DIR continues a run: the agent and counters come back from the "
-                    "checkpoint, every logged episode is kept, the replay memory is refilled.")
+def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", randomize: bool = False) -> None:
+    """What a training run chooses besides its scenes and budget: `twin train` and `twin curriculum` share it."""
     p.add_argument("--algo", choices=("dqn", "ddqn", "d3qn", "lnd3qn"), default="lnd3qn",
                    help="algorithm (default lnd3qn)")
-    p.add_argument("--scenes", default="env1_open", help=field_help(*TRAIN, "scenes"))
-    budget = p.add_mutually_exclusive_group()
-    budget.add_argument("--episodes", type=COUNT, default=0, help="stop after N episodes (default: use --steps)")
-    budget.add_argument("--steps", type=COUNT, default=0, help="stop after N env steps (default 10000)")
     p.add_argument("--seed", type=int, default=0, help=field_help(*TRAIN, "seed"))
     p.add_argument("--init-from", default="", metavar="CHECKPOINT", help=field_help(*TRAIN, "init_from", "none"))
-    add_env_setup_options(p)
+    add_env_setup_options(p, sensor, randomize)
     p.add_argument("--envs", type=COUNT, default=1, help=field_help(*TRAIN, "envs"))
     p.add_argument("--actors", type=NONNEGATIVE_INT, default=0,
                    help=field_help(*TRAIN, "actors") + "; needs tracktwin[ray]")
@@ -59,10 +55,42 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help=field_help(*AGENT, "augment_shift", "the preset's, 0"))
     p.add_argument("--batch-size", type=COUNT, default=None, help=field_help(*AGENT, "batch_size", "the preset's, 32"))
     p.add_argument("--replay-capacity", type=COUNT, default=50_000, help=field_help(*TRAIN, "replay_capacity"))
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "train", help="train a navigation policy in the twin (LND3QN or a DQN baseline)",
+        description="Train in the twin. The run folder gets config.json, versions.json, episodes.csv, "
+                    "TensorBoard events (tb/) and checkpoint.pt (atomic, with the policy's observation "
+                    "contract). --resume RUN_DIR continues a run: the agent and counters come back from the "
+                    "checkpoint, every logged episode is kept, the replay memory is refilled.")
+    p.add_argument("--scenes", default="env1_open", help=field_help(*TRAIN, "scenes"))
+    budget = p.add_mutually_exclusive_group()
+    budget.add_argument("--episodes", type=COUNT, default=0, help="stop after N episodes (default: use --steps)")
+    budget.add_argument("--steps", type=COUNT, default=0, help="stop after N env steps (default 10000)")
+    add_training_options(p)
     p.add_argument("--out", type=Path, default=Path("out/train"), help="run folder (default out/train)")
     p.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
                    help="continue this run (default: start a new one)")
     p.set_defaults(func=cmd_train)
+
+    c = sub.add_parser(
+        "curriculum", help="the paper's curriculum in one run: open -> office -> cafe with walking persons",
+        description="Trains stage after stage, each starting from the weights the stage before ended with: by "
+                    "default the paper's 1,500 episodes in open scenes (env 1), 150 in offices with narrow "
+                    "corridors (env 2) and 150 in cafes with walking persons (env 3), with domain randomisation "
+                    "(lighting, materials, sensor noise, persons) and the RealSense noise model on. Each stage "
+                    "is a run folder OUT/<n>_<scenes> evaluated on held-out scenes of its family; "
+                    "OUT/curriculum.json and OUT/report/ show the stages. Run the same command again to "
+                    "continue: finished stages are skipped, an interrupted one resumes.")
+    c.add_argument("--stages", default="open_many:1500,office:150,cafe:150", metavar="SCENES:EPISODES,...",
+                   help="stages in order, each scenes (family, folder, file or built-in) and episodes "
+                        "(default open_many:1500,office:150,cafe:150, the paper's)")
+    add_training_options(c, sensor="realsense", randomize=True)
+    c.add_argument("--eval-episodes", type=NONNEGATIVE_INT, default=20,
+                   help="held-out episodes evaluating each stage (scene seed 1000; default 20, 0 = none)")
+    c.add_argument("--out", type=Path, default=Path("out/curriculum"), help="output folder (default out/curriculum)")
+    c.set_defaults(func=cmd_curriculum)
 
     e = sub.add_parser(
         "eval", help="evaluate a checkpoint on held-out scenes, with any sensor model",
@@ -120,30 +148,52 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def _train(args: argparse.Namespace) -> Path:
-    from policy.config import make_config
     from policy.run import resume, train
 
     if args.resume is not None:
         budget = {k: v for k, v in (("episodes", args.episodes), ("steps", args.steps)) if v}
         return resume(args.resume, **budget)
     else:
-        if args.init_from and not Path(args.init_from).is_file():
-            raise FileNotFoundError(f"{args.init_from}: --init-from checkpoint not found")
-        overrides = {k: getattr(args, k) for k in ("tau", "lr", "n_step", "target_update_every", "reward_scale",
-                                                   "augment_shift", "batch_size") if getattr(args, k) is not None}
-        if args.aggregation is not None:
-            from policy.agent import aggregation_network
-
-            overrides["network"] = aggregation_network(args.algo, args.aggregation)
-        config = make_config(algo=args.algo, scenes=args.scenes, episodes=args.episodes,
-                             steps=args.steps or (0 if args.episodes else 10_000), seed=args.seed,
-                             init_from=args.init_from, sensor=args.sensor, randomize=args.randomize,
-                             sensor_profile=args.sensor_profile, learning_starts=args.learning_starts,
-                             train_every=args.train_every, envs=args.envs, actors=args.actors,
-                             ray_address=args.ray_address,
-                             replay_capacity=args.replay_capacity, max_steps=args.max_steps,
-                             agent_overrides=overrides)
+        config = training_config(args, scenes=args.scenes, episodes=args.episodes,
+                                 steps=args.steps or (0 if args.episodes else 10_000))
         return train(config, args.out)
+
+
+def cmd_curriculum(args: argparse.Namespace) -> int:
+    from policy.curriculum import CurriculumConfig, parse_stages, run_curriculum, stage_table
+    from policy.train import TrainingInterrupted
+
+    stages = parse_stages(args.stages)
+    config = CurriculumConfig(stages=stages, train=training_config(args, episodes=stages[0].episodes, steps=0),
+                              eval_episodes=args.eval_episodes)
+    try:
+        summary = run_curriculum(config, args.out)
+    except TrainingInterrupted as e:
+        print(f"twin curriculum: interrupted in {e.checkpoint.parent} at episode {e.episode}; run the same command "
+              f"again to continue")
+        return 130
+    print(stage_table(summary))
+    print(f"report: {summary['report']}")
+    return 0
+
+
+def training_config(args: argparse.Namespace, **where) -> TrainConfig:
+    """The TrainConfig of add_training_options' arguments; `where` gives scenes and budget."""
+    from policy.config import make_config
+
+    if args.init_from and not Path(args.init_from).is_file():
+        raise FileNotFoundError(f"{args.init_from}: --init-from checkpoint not found")
+    overrides = {k: getattr(args, k) for k in ("tau", "lr", "n_step", "target_update_every", "reward_scale",
+                                               "augment_shift", "batch_size") if getattr(args, k) is not None}
+    if args.aggregation is not None:
+        from policy.agent import aggregation_network
+
+        overrides["network"] = aggregation_network(args.algo, args.aggregation)
+    return make_config(algo=args.algo, seed=args.seed, init_from=args.init_from, sensor=args.sensor,
+                       randomize=args.randomize, sensor_profile=args.sensor_profile,
+                       learning_starts=args.learning_starts, train_every=args.train_every, envs=args.envs,
+                       actors=args.actors, ray_address=args.ray_address, replay_capacity=args.replay_capacity,
+                       max_steps=args.max_steps, agent_overrides=overrides, **where)
 
 
 def cmd_eval(args: argparse.Namespace) -> int:

@@ -10,6 +10,10 @@ from policy.checkpoint import read_checkpoint
 from policy.config import TrainConfig, config_from_dict
 from policy.episode_log import last_logged
 from policy.train import Trainer
+from scenes.atomic import write_json_atomic
+
+DONE = "done.json"
+"""Marks a run folder whose budget is spent (its checkpoint path inside)."""
 
 
 def trainer_for(config: TrainConfig, run_dir: Path, progress: bool = True) -> Trainer:
@@ -44,3 +48,18 @@ def resume(run_dir: Path, progress: bool = True, **budget) -> Path:
     if last is not None and last[0] > trainer.episode:
         trainer.episode, trainer.env_steps = last
     return trainer.train()
+
+
+def finish_run(config: TrainConfig, run_dir: Path, progress: bool = True) -> Path:
+    """Brings a run folder to the end of its budget: skipped when done, resumed from its checkpoint when
+    interrupted, else started; marks it done. Returns the checkpoint path. Grids and curricula use it so that
+    running them again continues where they stopped."""
+    run_dir = Path(run_dir)
+    if (run_dir / DONE).exists():
+        return run_dir / "checkpoint.pt"
+    if (run_dir / "checkpoint.pt").exists():
+        ckpt = resume(run_dir, progress=progress, episodes=config.episodes, steps=config.steps)
+    else:
+        ckpt = train(config, run_dir, progress=progress)
+    write_json_atomic(run_dir / DONE, {"checkpoint": str(ckpt)})
+    return ckpt

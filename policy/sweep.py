@@ -14,7 +14,6 @@ from pathlib import Path
 import yaml
 
 from policy.config import TRAIN_FIELDS, TrainConfig, make_config
-from scenes.atomic import write_json_atomic
 
 
 class SweepConfigError(ValueError):
@@ -81,14 +80,9 @@ def trials(cfg: SweepConfig) -> list[tuple[str, TrainConfig]]:
 
 def run_trial(config: TrainConfig, run_dir: Path) -> str:
     """Trains (or resumes) one trial; returns its checkpoint path."""
-    from policy.run import resume, train
+    from policy.run import finish_run
 
-    if (run_dir / "checkpoint.pt").exists():
-        ckpt = resume(run_dir, progress=False, steps=config.steps)
-    else:
-        ckpt = train(config, run_dir, progress=False)
-    write_json_atomic(run_dir / "done.json", {"checkpoint": str(ckpt)})
-    return str(ckpt)
+    return str(finish_run(config, run_dir, progress=False))
 
 
 def run_sweep(cfg: SweepConfig, address: str = "local", progress: bool = True) -> Path:
@@ -96,12 +90,13 @@ def run_sweep(cfg: SweepConfig, address: str = "local", progress: bool = True) -
     from tqdm import tqdm
 
     from policy.report import report
+    from policy.run import DONE
     from scenes.ray_cluster import connect
 
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     grid = trials(cfg)
-    todo = [(name, c) for name, c in grid if not (out / name / "done.json").exists()]
+    todo = [(name, c) for name, c in grid if not (out / name / DONE).exists()]
     if todo:
         ray = connect(address)
         remote = ray.remote(num_cpus=cfg.cpus_per_trial)(run_trial)
