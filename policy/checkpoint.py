@@ -12,6 +12,7 @@ import logging
 import pickle
 import zipfile
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 
 import torch
@@ -73,9 +74,32 @@ class TrainedPolicy:
     """Where it came from."""
 
 
+def policies_dir() -> Path:
+    """assets/policies, where the shipped policies live."""
+    return Path(str(resources.files("assets.policies")))
+
+
+def shipped_names() -> list[str]:
+    """Names of the shipped policies."""
+    return sorted(p.stem for p in policies_dir().glob("*.pt"))
+
+
+def resolve_policy(arg: str | Path) -> Path:
+    """A checkpoint path, or the name of a shipped policy; CheckpointError lists the names otherwise."""
+    path = Path(arg)
+    if path.is_file():
+        return path
+    shipped = policies_dir() / f"{arg}.pt"
+    if shipped.is_file():
+        return shipped
+    names = ", ".join(shipped_names()) or "none"
+    raise CheckpointError(f"{arg}: neither a checkpoint file nor a shipped policy (shipped: {names})")
+
+
 def load_policy(checkpoint: str | Path, device: torch.device | None = None) -> TrainedPolicy:
-    """The policy of a checkpoint, built for its contract (frames, size, actions), ready to act."""
-    path = Path(checkpoint)
+    """The policy of a checkpoint (or a shipped policy's name), built for its contract (frames, size, actions),
+    ready to act."""
+    path = resolve_policy(checkpoint)
     state = read_checkpoint(path)
     contract = contract_of(state, path)
     online = state["agent"]["online"]
@@ -86,12 +110,27 @@ def load_policy(checkpoint: str | Path, device: torch.device | None = None) -> T
     agent = Agent(agent_config_from_dict(state["agent"]["config"]), heads, device=device, frames=contract.frames,
                   image_hw=tuple(contract.size))
     try:
-        agent.online.load_state_dict(online)
+        load_online_weights(agent.online, online)
     except RuntimeError as e:
         raise CheckpointError(f"{path}: its weights do not fit a {contract.frames}-frame "
                               f"{contract.size[0]}x{contract.size[1]} network ({str(e).splitlines()[0]})") from None
     agent.online.eval()
     return TrainedPolicy(agent, contract, path)
+
+
+EVAL_ONLY_DROPPED = ("weight_sigma", "bias_sigma", "eps_in", "eps_out")
+"""NoisyNet tensors an evaluation-only policy leaves out: acting uses the mean weights (noise off)."""
+
+
+def load_online_weights(network: torch.nn.Module, weights: dict) -> None:
+    """Loads a training checkpoint's online weights, or an evaluation-only file's (cast to the network's
+    dtype; the NoisyNet sigmas it left out become zero, so even training mode acts on the mean weights)."""
+    own = network.state_dict()
+    missing = [k for k in own if k not in weights]
+    if any(k.rsplit(".", 1)[-1] not in EVAL_ONLY_DROPPED for k in missing) or set(weights) - set(own):
+        network.load_state_dict(weights)  # raises, naming the keys that do not fit
+    full = {k: weights[k].to(own[k].dtype) if k in weights else torch.zeros_like(own[k]) for k in own}
+    network.load_state_dict(full)
 
 
 def _n_actions(online_state: dict, path: Path) -> int:

@@ -92,6 +92,25 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--out", type=Path, default=Path("out/curriculum"), help="output folder (default out/curriculum)")
     c.set_defaults(func=cmd_curriculum)
 
+    x = sub.add_parser(
+        "export-policy", help="ship a checkpoint: evaluation-only weights and a model card in assets/policies",
+        description="Writes OUT_DIR/NAME.pt (the online network's mean weights in bfloat16 with the observation "
+                    "contract and provenance: about a tenth of a checkpoint) and OUT_DIR/NAME.md, its model card "
+                    "(config, commit, scenes, contract, and an evaluation on held-out scenes of each --eval-scenes "
+                    "family under each --eval-sensors model). Then `twin eval NAME`, `twin drive-policy NAME` "
+                    "and `twin demo --policy NAME` use it by name.")
+    x.add_argument("checkpoint", type=Path, help="checkpoint.pt of a training run")
+    x.add_argument("--name", required=True, help="the policy's name (letters, digits, _ and -)")
+    x.add_argument("--eval-scenes", default="open_few,office,cafe",
+                   help="families (or scenes) of the card's evaluation, comma-separated (default open_few,office,cafe)")
+    x.add_argument("--eval-sensors", default="clean,realsense,stereo,kinect",
+                   help="sensor models of the card's evaluation (default clean,realsense,stereo,kinect)")
+    x.add_argument("--eval-episodes", type=COUNT, default=20, help="episodes per row of the card (default 20)")
+    x.add_argument("--notes", type=Path, default=None, metavar="MARKDOWN", help="text appended to the card")
+    x.add_argument("--out-dir", type=Path, default=None,
+                   help="where NAME.pt and NAME.md go (default: assets/policies, where names are looked up)")
+    x.set_defaults(func=cmd_export_policy)
+
     e = sub.add_parser(
         "eval", help="evaluate a checkpoint on held-out scenes, with any sensor model",
         description="Deterministic evaluation (noise off, no epsilon). Reports success rate, mean and SD "
@@ -99,7 +118,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "OUT/episode.webm (VP9) of the first episode. The observation (frame stack, rate, depth range, "
                     "actions) is the checkpoint's; use a different --sensor (e.g. stereo) for the zero-shot "
                     "transfer test.")
-    e.add_argument("checkpoint", help="checkpoint.pt of a run, or 'random' for the random-policy baseline")
+    e.add_argument("checkpoint", help="checkpoint.pt of a run, a shipped policy's name (assets/policies), or "
+                                      "'random' for the random-policy baseline")
     e.add_argument("--scenes", default="open_few",
                    help="scene, file, folder or family (default open_few, generated with --scene-seed)")
     e.add_argument("--scene-seed", type=int, default=1000, help="seed for family scenes (default 1000: held out)")
@@ -194,6 +214,23 @@ def training_config(args: argparse.Namespace, **where) -> TrainConfig:
                        learning_starts=args.learning_starts, train_every=args.train_every, envs=args.envs,
                        actors=args.actors, ray_address=args.ray_address, replay_capacity=args.replay_capacity,
                        max_steps=args.max_steps, agent_overrides=overrides, **where)
+
+
+def cmd_export_policy(args: argparse.Namespace) -> int:
+    from policy.checkpoint import policies_dir
+    from policy.shipped import ship
+
+    sensors = tuple(x.strip() for x in args.eval_sensors.split(","))
+    unknown = [x for x in sensors if x not in SENSORS]
+    if unknown:
+        raise ValueError(f"--eval-sensors: unknown sensor {unknown[0]!r}; choose from {', '.join(SENSORS)}")
+    notes = args.notes.read_text() if args.notes else ""
+    policy_file, card = ship(args.checkpoint, args.name, args.out_dir or policies_dir(),
+                             scenes=tuple(x.strip() for x in args.eval_scenes.split(",")), sensors=sensors,
+                             episodes=args.eval_episodes, notes=notes)
+    print(card.read_text())
+    print(f"policy: {policy_file} ({policy_file.stat().st_size / 1e6:.1f} MB)  model card: {card}")
+    return 0
 
 
 def cmd_eval(args: argparse.Namespace) -> int:

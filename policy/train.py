@@ -30,7 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 from policy.agent import Agent
-from policy.checkpoint import CheckpointError, contract_of, read_checkpoint, save_checkpoint
+from policy.checkpoint import CheckpointError, contract_of, load_online_weights, read_checkpoint, save_checkpoint
 from policy.config import TrainConfig
 from policy.env_setup import load_scenes
 from policy.episode_log import LEARNING_FIELDS, CsvLog
@@ -84,8 +84,8 @@ class Trainer:
             if getattr(theirs, name) != getattr(ours, name):
                 raise CheckpointError(f"{path}: --init-from was trained with {name} {getattr(theirs, name)}, this "
                                       f"run uses {getattr(ours, name)}")
-        self.agent.online.load_state_dict(state["agent"]["online"])
-        self.agent.target.load_state_dict(state["agent"]["online"])
+        load_online_weights(self.agent.online, state["agent"]["online"])
+        self.agent.target.load_state_dict(self.agent.online.state_dict())
 
     def _open_envs(self) -> tuple[tuple[int, ...], int, int]:
         """Starts the experience source; returns (observation shape, actions, replay lanes)."""

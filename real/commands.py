@@ -163,7 +163,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "(--depth-timeout) or invalid. Every decision (stamp, Q-values, action, command, reason) "
                     "goes to --log as JSON lines. --sim SCENE starts `twin sim-robot SCENE` in another process "
                     "on a private DDS domain and drives it.")
-    pol.add_argument("checkpoint", type=Path, help="checkpoint.pt from `twin train`")
+    pol.add_argument("checkpoint", help="checkpoint.pt from `twin train`, or a shipped policy's name (assets/policies)")
     _live_options(pol)
     pol.add_argument("--sim", default=None, metavar="SCENE", help="drive the twin of SCENE instead of a robot")
     pol.add_argument("--duration", type=NONNEGATIVE, default=0.0, help="seconds to drive (default: until Ctrl-C)")

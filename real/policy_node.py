@@ -60,24 +60,48 @@ class Decision:
     """policy, or why the robot was stopped."""
 
 
+class StackedPolicy:
+    """A policy's decisions on consecutive preprocessed depth frames, fed as the env feeds it: the stack is
+    filled with the first frame after a start, each decision pushes one frame, and the action changes one
+    component of the running (v, w) command. The live node and the replay of a recording share it."""
+
+    def __init__(self, policy):
+        self.agent, self.contract, self.actions = policy.agent, policy.contract, policy.contract.actions
+        self.stack: deque[np.ndarray] = deque(maxlen=self.contract.frames)
+        self.reset()
+
+    def reset(self) -> None:
+        """A new start: the stack is rebuilt from the next frame, the command is the table's initial one."""
+        self.stack.clear()
+        self.v, self.w = self.actions.initial_v, self.actions.initial_w
+
+    def decide(self, frame: np.ndarray) -> tuple[int, np.ndarray]:
+        """(action, Q-values) for the newest preprocessed frame; updates (v, w)."""
+        if not self.stack:
+            self.stack.extend([frame] * self.contract.frames)
+        else:
+            self.stack.append(frame)
+        q = self.agent.q_values(np.stack(self.stack)[None], explore=False)[0]
+        action = int(q.argmax())
+        self.v, self.w = self.actions.apply(action, self.v, self.w)
+        return action, q
+
+
 class PolicyNode:
     """Subscribes to depth, publishes /cmd_vel at the contract's rate; `policy` is a
     policy.checkpoint.TrainedPolicy (an agent and the ObservationContract it was trained with)."""
 
     def __init__(self, policy, transport: Transport, config: PolicyNodeConfig | None = None,
                  decision_log: Path | None = None):
-        self.agent, self.contract, self.transport = policy.agent, policy.contract, transport
+        self.policy, self.contract, self.transport = StackedPolicy(policy), policy.contract, transport
         self.config = c = config or PolicyNodeConfig()
-        self.actions = self.contract.actions
         b = c.bridge
         transport.subscribe(b.depth, DepthImage.ROS_TYPE)
         transport.advertise(b.cmd_vel, TwistStamped.ROS_TYPE if b.cmd_vel_stamped else Twist.ROS_TYPE)
-        self.stack: deque[np.ndarray] = deque(maxlen=self.contract.frames)
         self.latest: np.ndarray | None = None
         self.latest_stamp: int | None = None
         self.latest_received = -np.inf  # time.monotonic() of the newest frame, valid or not
         self.latest_invalid = False
-        self.v, self.w = self.actions.initial_v, self.actions.initial_w
         self.decisions: list[Decision] = []
         self.decoder = Decoder()
         self._started = time.monotonic()
@@ -116,15 +140,9 @@ class PolicyNode:
         elif self.latest_invalid or self.latest is None:
             decision = self._stop("invalid depth")
         else:
-            if not self.stack:
-                self.stack.extend([self.latest] * self.contract.frames)  # as the env fills its stack at reset
-            else:
-                self.stack.append(self.latest)
-            q = self.agent.q_values(np.stack(self.stack)[None], explore=False)[0]
-            action = int(q.argmax())
-            self.v, self.w = self.actions.apply(action, self.v, self.w)
+            action, q = self.policy.decide(self.latest)
             decision = Decision(time.time_ns(), self.latest_stamp, action, [round(float(x), 4) for x in q],
-                                self.v, self.w, "policy")
+                                self.policy.v, self.policy.w, "policy")
         self._send(decision)
         return decision
 
@@ -136,8 +154,7 @@ class PolicyNode:
             since = now - (self.latest_received if self.latest_received > -np.inf else self._started)
             log.warning("%s: no depth for %.0f s, the robot is held still. %s", b.depth.name, since,
                         silence_report(b.depth.name, DepthImage.ROS_TYPE, self.transport.graph(), b.domain_id))
-        self.stack.clear()  # a new start rebuilds the stack
-        self.v, self.w = self.actions.initial_v, self.actions.initial_w
+        self.policy.reset()  # a new start rebuilds the stack
         return Decision(time.time_ns(), self.latest_stamp, None, None, 0.0, 0.0, reason)
 
     def _send(self, d: Decision) -> None:

@@ -4,6 +4,7 @@ fitted to a real recording) and `twin scenes from-scan` (the real room's twin)."
 from __future__ import annotations
 
 import argparse
+import functools
 from pathlib import Path
 
 
@@ -22,6 +23,39 @@ def add_scene_commands(scenes_sub: argparse._SubParsersAction) -> None:
     scan.add_argument("--name", default="", help="scene name (default: OUT's stem)")
     scan.add_argument("--voxel", type=float, default=0.02, help="TSDF voxel size in m (default 0.02)")
     scan.set_defaults(func=cmd_from_scan)
+
+
+def add_recording_options(eval_parser: argparse.ArgumentParser) -> None:
+    """`twin eval CHECKPOINT --recording PATH`, added to policy's eval command by the CLI (it needs the
+    real-data readers): the policy's decisions frame by frame on recorded real depth."""
+    eval_parser.add_argument(
+        "--recording", default=None, metavar="PATH",
+        help="instead of scenes, replay recorded depth through the policy: a robot's rosbag2, `twin follow` "
+             "pairs, a TUM-style folder of depth PNGs, or 'tum-sample' (the bundled real Kinect frames); "
+             "writes OUT/decisions.jsonl, OUT/summary.json and OUT/strip.png (each frame with its action and "
+             "Q-values)")
+    eval_parser.add_argument("--depth-topic", default=None,
+                             help="--recording: the bag's depth topic (default /camera/depth/image_rect_raw)")
+    eval_parser.add_argument("--strip-frames", type=int, default=12,
+                             help="--recording: frames drawn in strip.png, spread over the recording (default 12)")
+    eval_parser.set_defaults(func=functools.partial(_eval_or_replay, eval_parser.get_default("func")))
+
+
+def _eval_or_replay(evaluate_in_scenes, args: argparse.Namespace) -> int:
+    if args.recording is None:
+        return evaluate_in_scenes(args)
+    import json
+
+    from real.policy_replay import evaluate_recording
+
+    if args.checkpoint == "random":
+        raise ValueError("--recording needs a trained policy, not 'random'")
+    if args.strip_frames < 2:
+        raise ValueError(f"--strip-frames must be >= 2, got {args.strip_frames}")
+    summary = evaluate_recording(args.checkpoint, args.recording, args.out, args.depth_topic,
+                                 strip_frames=args.strip_frames)
+    print(json.dumps(summary, indent=2))
+    return 0
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:

@@ -93,10 +93,10 @@ def test_the_stack_restarts_after_a_stop_as_the_env_fills_it_at_reset(node):
     node.on_depth(frame(4))
     node.tick()
     first = node.latest
-    assert len(node.stack) == 4 and all((f == first).all() for f in node.stack)
+    assert len(node.policy.stack) == 4 and all((f == first).all() for f in node.policy.stack)
     node.on_depth(frame(5))
     node.tick()
-    assert (node.stack[-1] == node.latest).all() and (node.stack[0] == first).all()
+    assert (node.policy.stack[-1] == node.latest).all() and (node.policy.stack[0] == first).all()
 
 
 def test_drive_policy_sim_drives_the_twin_in_another_process(tmp_path):

@@ -44,6 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
         groups |= module.add_commands(sub) or {}
     # Commands of a higher package that belong in a lower package's group (real's `scenes from-scan`).
     real.validation_commands.add_scene_commands(groups["scenes"])
+    real.validation_commands.add_recording_options(sub.choices["eval"])  # `twin eval --recording`
     return parser
 
 

@@ -1,0 +1,1 @@
+"""Shipped evaluation-only policies (twin export-policy) and their model cards."""

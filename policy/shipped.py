@@ -1,0 +1,115 @@
+"""Shipped policies: evaluation-only weights in assets/policies/, named, each with its model card.
+
+`export_policy` turns a training checkpoint into what a deployment needs and nothing else: the online
+network's mean weights in bfloat16 (no NoisyNet sigmas, target network or optimiser), its agent config, the
+ObservationContract (depth range, size, stack, rate, action table) and where it came from. Such a file is
+a tenth of the checkpoint's size and loads wherever a checkpoint does (`load_policy`). Every command
+that takes a checkpoint also takes a shipped policy's name (policy.checkpoint.resolve_policy).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import torch
+
+from policy.checkpoint import EVAL_ONLY_DROPPED, contract_of, read_checkpoint, save_checkpoint
+from scenes.atomic import write_text_atomic
+
+EVAL_ONLY_FORMAT = "tracktwin-eval-policy/1"
+"""The `format` an evaluation-only policy file carries."""
+
+
+def export_policy(checkpoint: str | Path, out: Path, provenance: dict | None = None) -> Path:
+    """Writes the evaluation-only form of a training checkpoint to `out` (atomically); returns `out`."""
+    state = read_checkpoint(checkpoint)
+    contract = contract_of(state, checkpoint)
+    weights = {k: (v.to(torch.bfloat16) if v.is_floating_point() else v).clone()
+               for k, v in state["agent"]["online"].items() if k.rsplit(".", 1)[-1] not in EVAL_ONLY_DROPPED}
+    save_checkpoint(out, {
+        "format": EVAL_ONLY_FORMAT,
+        "agent": {"online": weights, "config": state["agent"]["config"]},
+        "contract": contract.to_dict(),
+        "config": state.get("config"),
+        "trained": {"episodes": state.get("episode"), "env_steps": state.get("env_steps"),
+                    "source": str(checkpoint), **(provenance or {})},
+    })
+    return out
+
+
+def model_card(name: str, policy_file: Path, evaluation: list[dict], notes: str = "") -> str:
+    """Markdown: what the policy is, how it was trained, what it expects, and how it did on held-out scenes."""
+    state = read_checkpoint(policy_file)
+    trained, config, contract = state["trained"], state.get("config") or {}, state["contract"]
+    env = config.get("env", {})
+    agent = state["agent"]["config"]
+    rows = ["| scenes (held out) | sensor | episodes | success | collisions / 100 m | m per episode |",
+            "|---|---|---|---|---|---|"]
+    rows += [f"| {e['scenes']} (scene seed {e['scene_seed']}) | {e['sensor']} | {e['episodes']} | "
+             f"{e['success_rate']:.0%} | {e['collisions_per_100m']:.1f} | {e['mean_distance_before_end_m']:.1f} |"
+             for e in evaluation]
+    size_mb = policy_file.stat().st_size / 1e6
+    return "\n".join([
+        f"# Policy `{name}`",
+        "",
+        f"Evaluation-only weights ({size_mb:.1f} MB, bfloat16 mean weights, NoisyNet sigmas dropped). Use it by "
+        f"name: `twin eval {name}`, `twin drive-policy {name} ...`, `twin demo --policy {name}`.",
+        "",
+        "## Training",
+        f"- algorithm: {config.get('algo')}; scenes: {config.get('scenes')} (scene seed {config.get('seed')}, "
+        f"{config.get('family_count')} scenes when a family); {trained.get('episodes')} episodes, "
+        f"{trained.get('env_steps')} env steps",
+        f"- init from: {config.get('init_from') or 'none'}",
+        f"- sensor: {env.get('sensor')}; randomisation: {'on' if env.get('randomize') else 'off'}; "
+        f"episode limit {env.get('max_steps')} steps",
+        f"- agent: {json.dumps({k: v for k, v in agent.items() if k != 'network'})}",
+        f"- network: {json.dumps(agent.get('network'))}",
+        f"- commit: {trained.get('git_commit') or 'unknown'}; source checkpoint: {trained.get('source')}",
+        "",
+        "## Observation contract",
+        f"- {contract['frames']} stacked depth frames of {contract['size'][0]}x{contract['size'][1]}, clipped to "
+        f"{contract['max_depth']} m, at {contract['rate_hz']} Hz",
+        f"- actions: {json.dumps(contract['actions'])}",
+        "",
+        "## Held-out evaluation (deterministic: noise off)",
+        *rows,
+        "",
+        *([notes, ""] if notes else []),
+    ])
+
+
+def evaluation_grid(policy_file: Path, scenes: list[str], sensors: list[str], episodes: int,
+                    progress: bool = True) -> list[dict]:
+    """The policy on held-out scenes (scene seed 1000) of each family under each sensor model."""
+    from policy.env_setup import EnvSetup
+    from policy.evaluate import EvalConfig, evaluate, headline
+
+    rows = []
+    for family in scenes:
+        for sensor in sensors:
+            config = EvalConfig(scenes=family, episodes=episodes, env=EnvSetup(sensor=sensor))
+            rows.append({"scenes": family, "scene_seed": config.scene_seed, "sensor": sensor, "episodes": episodes,
+                         **headline(evaluate(policy_file, config, progress=progress))})
+    return rows
+
+
+def ship(checkpoint: str | Path, name: str, out_dir: Path, evaluation: list[dict] | None = None,
+         scenes: tuple[str, ...] = ("open_few", "office", "cafe"),
+         sensors: tuple[str, ...] = ("clean", "realsense", "stereo", "kinect"), episodes: int = 20,
+         notes: str = "", progress: bool = True) -> tuple[Path, Path]:
+    """Exports the checkpoint as out_dir/NAME.pt, evaluates it (unless `evaluation` rows are given) and writes
+    its model card out_dir/NAME.md; returns both paths."""
+    if not name.replace("_", "").replace("-", "").isalnum():
+        raise ValueError(f"--name {name!r}: use letters, digits, '_' and '-' only (it becomes a file name)")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    policy_file = out_dir / f"{name}.pt"
+    versions = Path(checkpoint).parent / "versions.json"
+    # The commit the run was trained at (its run folder's versions.json), not the one exporting it.
+    commit = json.loads(versions.read_text()).get("git_commit") if versions.exists() else None
+    export_policy(checkpoint, policy_file, {"git_commit": commit})
+    rows = evaluation if evaluation is not None else evaluation_grid(policy_file, list(scenes), list(sensors),
+                                                                     episodes, progress)
+    card = out_dir / f"{name}.md"
+    write_text_atomic(card, model_card(name, policy_file, rows, notes))
+    return policy_file, card

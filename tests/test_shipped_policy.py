@@ -1,0 +1,79 @@
+"""Shipped policies: evaluation-only weights under 12 MB that act like the checkpoint, a model card, names."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+import policy.checkpoint as checkpoint_module
+from policy.checkpoint import CheckpointError, load_policy, policies_dir, shipped_names
+from policy.config import make_config
+from policy.run import train
+from policy.shipped import EVAL_ONLY_FORMAT, ship
+
+SMALL = dict(scenes="real_a_two_boxes_wall", learning_starts=30, replay_capacity=500, checkpoint_every=5,
+             max_steps=40)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    run = tmp_path_factory.mktemp("run")
+    return train(make_config(algo="lnd3qn", steps=80, **SMALL), run, progress=False)
+
+
+def test_the_evaluation_only_file_is_small_and_acts_like_the_checkpoint(trained, tmp_path):
+    rows = [{"scenes": "open_few", "scene_seed": 1000, "sensor": "clean", "episodes": 1, "success_rate": 0.0,
+             "collisions_per_100m": 12.5, "mean_distance_before_end_m": 3.2}]
+    policy_file, card = ship(trained, "tiny", tmp_path, evaluation=rows, progress=False)
+    assert policy_file.stat().st_size <= 12e6 and policy_file.stat().st_size < trained.stat().st_size / 5
+    state = torch.load(policy_file, weights_only=False)
+    assert state["format"] == EVAL_ONLY_FORMAT and not [k for k in state["agent"]["online"] if "sigma" in k]
+    assert all(v.dtype == torch.bfloat16 for v in state["agent"]["online"].values() if v.is_floating_point())
+    full, shipped = load_policy(trained), load_policy(policy_file)
+    assert shipped.contract == full.contract
+    frames, (h, w) = full.contract.frames, full.contract.size
+    obs = np.random.default_rng(0).uniform(0, 6, (16, frames, h, w)).astype(np.float32)
+    q_full, q_shipped = full.agent.q_values(obs), shipped.agent.q_values(obs)
+    assert np.abs(q_full - q_shipped).max() <= 0.02 * np.abs(q_full).max() + 1e-3
+    text = card.read_text()
+    assert "| open_few (scene seed 1000) | clean | 1 | 0% | 12.5 | 3.2 |" in text
+    assert "4 stacked depth frames" in text and "lnd3qn" in text
+
+
+def test_a_shipped_policy_is_found_by_name_and_an_unknown_name_lists_the_shipped_ones(trained, tmp_path,
+                                                                                     monkeypatch):
+    ship(trained, "tiny_named", tmp_path, evaluation=[], progress=False)
+    monkeypatch.setattr(checkpoint_module, "policies_dir", lambda: tmp_path)
+    assert load_policy("tiny_named").path == tmp_path / "tiny_named.pt"
+    with pytest.raises(CheckpointError, match="shipped: tiny_named"):
+        load_policy("no_such_policy")
+
+
+def test_an_evaluation_only_policy_can_start_a_training_run(trained, tmp_path):
+    policy_file, _ = ship(trained, "seed_weights", tmp_path, evaluation=[], progress=False)
+    ckpt = train(make_config(algo="lnd3qn", steps=20, init_from=str(policy_file), **SMALL), tmp_path / "run",
+                 progress=False)
+    assert torch.load(ckpt, weights_only=False)["config"]["init_from"] == str(policy_file)
+
+
+@pytest.mark.parametrize("name", shipped_names() or ["(none shipped)"])
+def test_every_shipped_policy_loads_fits_12_mb_and_has_its_model_card(name):
+    if name == "(none shipped)":
+        pytest.skip("no policy in assets/policies")
+    path = policies_dir() / f"{name}.pt"
+    assert path.stat().st_size <= 12 * 1024 * 1024
+    policy = load_policy(name)
+    assert policy.contract.frames >= 1 and len(policy.contract.actions) >= 2
+    card = (policies_dir() / f"{name}.md").read_text()
+    assert "Held-out evaluation" in card and "stereo" in card and "kinect" in card
+
+
+def test_twin_eval_of_an_unknown_policy_name_is_a_one_line_error(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "twin.cli", "eval", "no_such_policy", "--out", str(tmp_path)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "no_such_policy" in r.stderr and "shipped:" in r.stderr
+    assert "Traceback" not in r.stderr
