@@ -60,6 +60,13 @@ class AgentConfig:
     augment_shift: int = 0
     """Random shift of each sampled stack by up to this many pixels (edge padding, then a random crop, the
     same for a state and its next state: DrQ); 0 = none, as in the paper."""
+    priority_alpha: float = 0.0
+    """Prioritised replay exponent: transitions drawn with probability |TD error|^alpha (0 = uniform, as in
+    the paper; 0.6 is Schaul et al.'s)."""
+    priority_beta: float = 0.4
+    """Importance-weight exponent at the start of prioritised learning, annealed linearly to 1."""
+    priority_beta_updates: int = 50_000
+    """Updates over which priority_beta reaches 1."""
 
     def __post_init__(self) -> None:
         checks = {"lr": self.lr > 0, "gamma": 0 <= self.gamma <= 1, "tau": 0 < self.tau <= 1,
@@ -67,12 +74,15 @@ class AgentConfig:
                   "epsilon_end": 0 <= self.epsilon_end <= 1, "epsilon_decay_steps": self.epsilon_decay_steps >= 1,
                   "grad_clip": self.grad_clip >= 0, "n_step": self.n_step >= 1,
                   "target_update_every": self.target_update_every >= 0, "reward_scale": self.reward_scale > 0,
-                  "augment_shift": self.augment_shift >= 0}
+                  "augment_shift": self.augment_shift >= 0, "priority_alpha": self.priority_alpha >= 0,
+                  "priority_beta": 0 <= self.priority_beta <= 1,
+                  "priority_beta_updates": self.priority_beta_updates >= 1}
         bad = [name for name, ok in checks.items() if not ok]
         if bad:
             raise ValueError(f"AgentConfig.{bad[0]} is out of range: {getattr(self, bad[0])} (lr > 0, gamma and "
                              f"epsilons in [0, 1], tau in (0, 1], batch_size, epsilon_decay_steps and n_step >= 1, "
-                             f"grad_clip, target_update_every and augment_shift >= 0, reward_scale > 0)")
+                             f"grad_clip, target_update_every, augment_shift and priority_alpha >= 0, "
+                             f"reward_scale > 0, priority_beta in [0, 1], priority_beta_updates >= 1)")
 
 
 def preset(algo: Algo, **overrides) -> AgentConfig:
@@ -164,8 +174,14 @@ class Agent:
         self.steps = 0  # environment steps taken (for epsilon)
         self.updates = 0
         self.last_q_mean = float("nan")
+        self.last_td_errors: np.ndarray | None = None
 
     # --- acting -----------------------------------------------------------------------------------
+    def priority_beta(self) -> float:
+        """The importance-weight exponent now: priority_beta annealed linearly to 1."""
+        b0 = self.config.priority_beta
+        return min(1.0, b0 + (1.0 - b0) * self.updates / self.config.priority_beta_updates)
+
     def epsilon(self) -> float:
         if not self.config.epsilon_greedy:
             return 0.0
@@ -246,7 +262,13 @@ class Agent:
             q = self.online(window[:, : batch.stack])
             y = self.targets(batch, window)
         q_taken = q.gather(1, torch.from_numpy(batch.actions).to(self.device)[:, None]).squeeze(1)
-        loss = F.mse_loss(q_taken, y)
+        if batch.weights is None:
+            loss = F.mse_loss(q_taken, y)
+            self.last_td_errors = None
+        else:  # prioritised: importance weights undo the sampling bias
+            weights = torch.from_numpy(batch.weights).to(self.device)
+            loss = (weights * (q_taken - y) ** 2).mean()
+            self.last_td_errors = (y - q_taken).detach().float().cpu().numpy()  # the priorities' new values
         self.last_q_mean = float(q_taken.detach().mean())  # for the learning curves
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()

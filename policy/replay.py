@@ -11,6 +11,13 @@ With n-step returns a sample sums up to n discounted rewards along its episode a
 state after the last of them: fewer than n where the episode terminated (no bootstrap), was truncated, or
 has not been written further yet. Each sample's discount (gamma^m, 0 after a termination) and the offset of
 its next state come with the batch.
+
+Prioritised replay (Schaul et al. 2016, proportional; the paper's own future work) is on with alpha > 0:
+a transition is drawn with probability p^alpha / sum p^alpha, p = |TD error| + eps of its last update
+(new ones get the largest p seen), and the batch carries the importance weights (N P(i))^-beta / max
+that undo the bias. Sampling is a cumulative sum over the buffer: it adds about 0.2 ms per batch at 50,000
+entries (0.73 against 0.55 ms uniform, measured on 2 busy cores), against about 60 ms for the update, so no
+sum tree is needed.
 """
 
 from __future__ import annotations
@@ -67,6 +74,14 @@ class Batch:
     """(B,) int64: where the next state starts in the window (m, the steps the return used); None = 1."""
     frames: int = 0
     """Frames per stack (0: the window is frames + 1 long)."""
+    weights: np.ndarray | None = None
+    """(B,) float32 importance weights of a prioritised batch (None: uniform, all 1)."""
+    probs: np.ndarray | None = None
+    """(B,) float64 probability each sample had of being drawn (prioritised replay)."""
+    slots: np.ndarray | None = None
+    """(B,) int64 where each sample sits in its lane, for the priority update."""
+    lanes: np.ndarray | None = None
+    """(B,) int64 which lane each sample came from."""
 
     @property
     def stack(self) -> int:
@@ -90,8 +105,14 @@ class FrameReplay:
     """Circular, frame-deduplicated replay buffer."""
 
     def __init__(self, capacity: int = 50_000, frame_shape: tuple[int, int] = (128, 160), frames: int = 4,
-                 ram_fraction: float = 0.8):
+                 ram_fraction: float = 0.8, alpha: float = 0.0):
         check_fits_in_ram(capacity, frame_shape, ram_fraction)
+        if alpha < 0:
+            raise ValueError(f"priority alpha must be >= 0, got {alpha}")
+        self.alpha = alpha
+        # p^alpha per entry; 0 where no transition starts (not drawable).
+        self._priority = np.zeros(capacity, np.float64) if alpha > 0 else None
+        self._max_priority = 1.0
         self.capacity, self.frames = capacity, frames
         self._frame = np.zeros((capacity, *frame_shape), np.uint16)
         self._action = np.zeros(capacity, np.int64)
@@ -115,6 +136,8 @@ class FrameReplay:
         # uint16 frames are millimetres already (sent compact by the Ray actors); floats are metres.
         self._frame[k] = frame_m if frame_m.dtype == np.uint16 else self.to_mm(frame_m)
         self._has_next[k] = False
+        if self._priority is not None:
+            self._priority[k] = 0.0
         self._episode_start[k] = self._current_start
         self.total += 1
         return k
@@ -133,14 +156,42 @@ class FrameReplay:
         self._action[prev], self._reward[prev], self._terminal[prev] = action, reward, terminated
         self._write(next_frame_m)
         self._has_next[prev] = True
+        if self._priority is not None:
+            self._priority[prev] = self._max_priority ** self.alpha
+
+    @property
+    def priority_mass(self) -> float:
+        """Sum of p^alpha (prioritised), else the number of transitions."""
+        return float(self._priority.sum()) if self._priority is not None else float(len(self))
 
     def sample(self, batch_size: int, rng: np.random.Generator, n_step: int = 1, gamma: float = 0.99) -> Batch:
-        """A uniform batch of `n_step`-step transitions (discounted by `gamma` within the return)."""
+        """A batch of `n_step`-step transitions (discounted by `gamma` within the return): uniform, or by
+        priority with alpha > 0 (the batch then carries each sample's probability)."""
+        if self._priority is not None:
+            cdf = np.cumsum(self._priority[: min(self.total, self.capacity)])
+            if cdf.size == 0 or cdf[-1] <= 0:
+                raise ValueError("replay is empty")
+            slots = np.minimum(np.searchsorted(cdf, rng.uniform(0.0, cdf[-1], batch_size), side="right"),
+                               cdf.size - 1)
+            batch = self._gather(slots, n_step, gamma)
+            batch.probs, batch.slots = self._priority[slots] / cdf[-1], slots
+            return batch
         valid = np.flatnonzero(self._has_next[: min(self.total, self.capacity)])
         if valid.size == 0:
             raise ValueError("replay is empty")
         slots = valid[rng.integers(0, valid.size, batch_size)]
-        return self._gather(slots, n_step, gamma)
+        batch = self._gather(slots, n_step, gamma)
+        batch.slots = slots
+        return batch
+
+    def update_priorities(self, slots: np.ndarray, td_errors: np.ndarray, eps: float = 1e-3) -> None:
+        """After an update: each sampled transition's priority becomes |TD error| + eps."""
+        if self._priority is None:
+            return
+        p = np.abs(np.asarray(td_errors, np.float64)) + eps
+        self._max_priority = max(self._max_priority, float(p.max()))
+        live = self._has_next[slots]  # still the transition that was drawn
+        self._priority[slots[live]] = p[live] ** self.alpha
 
     def _gather(self, slots: np.ndarray, n_step: int, gamma: float) -> Batch:
         # Absolute index of each slot: the most recent write that landed there.
@@ -180,25 +231,48 @@ class FrameReplay:
 
 class ParallelReplay:
     """One FrameReplay lane per parallel env, so that their episodes never interleave in a lane; a batch
-    draws from the lanes in proportion to the transitions they hold. Capacity is shared equally."""
+    draws from the lanes in proportion to the transitions (or, prioritised, the priority mass) they hold.
+    Capacity is shared equally."""
 
-    def __init__(self, capacity: int, lanes: int, frame_shape: tuple[int, int] = (128, 160), frames: int = 4):
+    def __init__(self, capacity: int, lanes: int, frame_shape: tuple[int, int] = (128, 160), frames: int = 4,
+                 alpha: float = 0.0):
         check_fits_in_ram(capacity, frame_shape)
-        self.lanes = [FrameReplay(capacity // lanes, frame_shape, frames) for _ in range(lanes)]
+        self.lanes = [FrameReplay(capacity // lanes, frame_shape, frames, alpha=alpha) for _ in range(lanes)]
+        self.prioritised = alpha > 0
 
     def __len__(self) -> int:
         return sum(len(lane) for lane in self.lanes)
 
-    def sample(self, batch_size: int, rng: np.random.Generator, n_step: int = 1, gamma: float = 0.99) -> Batch:
-        """A batch drawn from the lanes in proportion to their transitions."""
-        if len(self.lanes) == 1:
-            return self.lanes[0].sample(batch_size, rng, n_step, gamma)
-        sizes = np.array([len(lane) for lane in self.lanes], float)
-        if sizes.sum() == 0:
+    def sample(self, batch_size: int, rng: np.random.Generator, n_step: int = 1, gamma: float = 0.99,
+               beta: float = 0.4) -> Batch:
+        """A batch drawn from the lanes in proportion to their transitions or priority mass; prioritised, it
+        carries importance weights with exponent `beta`."""
+        mass = np.array([lane.priority_mass for lane in self.lanes], float)
+        if mass.sum() <= 0:
             raise ValueError("replay is empty")
-        counts = rng.multinomial(batch_size, sizes / sizes.sum())
-        parts = [lane.sample(int(c), rng, n_step, gamma) for lane, c in zip(self.lanes, counts, strict=True) if c]
-        return concatenate(parts)
+        counts = rng.multinomial(batch_size, mass / mass.sum()) if len(self.lanes) > 1 else [batch_size]
+        parts, lane_ids = [], []
+        for i, (lane, c) in enumerate(zip(self.lanes, counts, strict=True)):
+            if c:
+                parts.append(lane.sample(int(c), rng, n_step, gamma))
+                lane_ids.append(np.full(int(c), i, np.int64))
+        batch = concatenate(parts) if len(parts) > 1 else parts[0]
+        batch.lanes = np.concatenate(lane_ids)
+        if self.prioritised:
+            share = mass[batch.lanes] / mass.sum()  # a sample's probability overall: its lane's share x in-lane
+            batch.probs = batch.probs * share
+            weights = (len(self) * batch.probs) ** -beta
+            batch.weights = (weights / weights.max()).astype(np.float32)
+        return batch
+
+    def update_priorities(self, batch: Batch, td_errors: np.ndarray) -> None:
+        """Feeds a prioritised batch's TD errors back to the lanes it came from."""
+        if not self.prioritised:
+            return
+        for i, lane in enumerate(self.lanes):
+            mine = batch.lanes == i
+            if mine.any():
+                lane.update_priorities(batch.slots[mine], td_errors[mine])
 
 
 def concatenate(parts: list[Batch]) -> Batch:
@@ -208,4 +282,5 @@ def concatenate(parts: list[Batch]) -> Batch:
         return None if values[0] is None else np.concatenate(values)
 
     return Batch(window=cat("window"), actions=cat("actions"), rewards=cat("rewards"), terminals=cat("terminals"),
-                 discounts=cat("discounts"), next_offset=cat("next_offset"), frames=parts[0].frames)
+                 discounts=cat("discounts"), next_offset=cat("next_offset"), frames=parts[0].frames,
+                 weights=cat("weights"), probs=cat("probs"), slots=cat("slots"), lanes=cat("lanes"))

@@ -67,7 +67,8 @@ class Trainer:
         obs_shape, n_actions, lanes = self._open_envs()
         self.agent = Agent(self.agent_config, n_actions, seed=config.seed, frames=obs_shape[0],
                            image_hw=obs_shape[1:])
-        self.replay = ParallelReplay(config.replay_capacity, lanes, obs_shape[1:], obs_shape[0])
+        self.replay = ParallelReplay(config.replay_capacity, lanes, obs_shape[1:], obs_shape[0],
+                                     alpha=config.agent.priority_alpha)
         self.rng = np.random.default_rng([config.seed, 1])
         self.episode = 0
         self.env_steps = 0
@@ -137,8 +138,10 @@ class Trainer:
         count. `after_update(count)` runs after each (the distributed learner broadcasts weights there)."""
         while self.updates_due() > updates_done:
             a = self.config.agent
-            batch = self.replay.sample(a.batch_size, self.rng, a.n_step, a.gamma)
+            batch = self.replay.sample(a.batch_size, self.rng, a.n_step, a.gamma, self.agent.priority_beta())
             self.losses.append(self.agent.update(batch))
+            if self.agent.last_td_errors is not None:
+                self.replay.update_priorities(batch, self.agent.last_td_errors)
             self.q_means.append(self.agent.last_q_mean)
             updates_done += 1
             if after_update is not None:

@@ -31,6 +31,7 @@ def test_noisy_weight_perturbation_is_rank_one():
 
 @pytest.mark.parametrize("rows", [1, 32])
 def test_factorised_noisy_forward_and_gradients_equal_the_explicit_noisy_weights(rows):
+    torch.manual_seed(rows)
     layer = NoisyLinear(64, 32)
     x = torch.randn(rows, 64)
     layer(x).square().sum().backward()
@@ -42,7 +43,7 @@ def test_factorised_noisy_forward_and_gradients_equal_the_explicit_noisy_weights
     torch.testing.assert_close(layer(x), explicit)
     explicit.square().sum().backward()
     for fast, slow in zip(fast_grads, [p.grad for p in layer.parameters()], strict=True):
-        torch.testing.assert_close(fast, slow)
+        torch.testing.assert_close(fast, slow, rtol=1e-4, atol=1e-5)  # float32 sums in another order
 
 
 def test_noise_lives_in_buffers_not_parameters_and_init_follows_the_paper():
@@ -138,7 +139,7 @@ def test_targets_match_a_brute_force_computation(algo):
         q_t = agent.target(nxt[i:i + 1])[0]
         chooser = agent.online if agent.config.double else agent.target
         a_star = int(chooser(nxt[i:i + 1])[0].argmax())
-        bootstrap = 0.0 if batch.terminals[i] else 0.99 * float(q_t[a_star])
+        bootstrap = 0.0 if batch.terminals[i] else 0.99 * float(q_t[a_star].detach())
         expected.append(batch.rewards[i] + bootstrap)
     np.testing.assert_allclose(y, expected, rtol=1e-5, atol=1e-5)
     assert y[1] == pytest.approx(batch.rewards[1]) and y[4] == pytest.approx(batch.rewards[4])
@@ -373,3 +374,49 @@ def test_augmentation_shifts_every_frame_of_a_sample_alike_and_repeats_the_edges
             assert float(out[b, f, 64, 80]) == 100000 * f + (64 + dy) * 1000 + (80 + dx)
         assert float(out[b, 0, 0, 0]) == max(0, dy) * 1000 + max(0, dx)  # the edge is repeated, not zero
     assert len({(int(out[b, 0, 64, 80])) for b in range(8)}) > 1  # samples get their own shifts
+
+
+def small_frame(value_mm: int) -> np.ndarray:
+    return np.full((8, 8), value_mm / 1000.0, np.float32)
+
+
+def filled(replay: FrameReplay, base: int, steps: int) -> FrameReplay:
+    replay.add_first(small_frame(base))
+    for k in range(1, steps + 1):
+        replay.add(k % 3, 0.0, False, small_frame(base + k))
+    return replay
+
+
+def test_prioritised_replay_draws_in_proportion_to_td_error_and_new_transitions_get_the_largest():
+    replay = filled(FrameReplay(capacity=50, frame_shape=(8, 8), alpha=1.0), 100, 10)
+    td = np.full(10, 1.0 - 1e-3)
+    td[4] = 9.0 - 1e-3  # priorities 1 everywhere, 9 at slot 4: slot 4 is half the mass
+    replay.update_priorities(np.arange(10), td)
+    b = replay.sample(20_000, np.random.default_rng(0))
+    share = float(np.mean(b.slots == 4))
+    assert abs(share - 0.5) < 0.02 and np.allclose(b.probs[b.slots == 4], 0.5)
+    replay.add(0, 0.0, False, small_frame(111))  # a new transition enters at the largest priority seen (9)
+    b = replay.sample(20_000, np.random.default_rng(1))
+    assert abs(float(np.mean(b.slots == 10)) - 9 / 27) < 0.02
+
+
+def test_prioritised_batches_carry_importance_weights_over_all_lanes():
+    replay = ParallelReplay(capacity=100, lanes=2, frame_shape=(8, 8), alpha=1.0)
+    filled(replay.lanes[0], 100, 10)
+    filled(replay.lanes[1], 500, 10)
+    replay.lanes[1].update_priorities(np.arange(10), np.full(10, 3.0 - 1e-3))  # lane 1 is 3/4 of the mass
+    b = replay.sample(4000, np.random.default_rng(0), beta=1.0)
+    assert abs(float(np.mean(b.lanes == 1)) - 0.75) < 0.03
+    assert np.allclose(b.probs[b.lanes == 1], 3 / 40) and np.allclose(b.probs[b.lanes == 0], 1 / 40)
+    # beta = 1: weights (N P)^-1 / max undo the bias exactly: a 3x likelier sample weighs a third.
+    assert np.allclose(b.weights[b.lanes == 0], 1.0) and np.allclose(b.weights[b.lanes == 1], 1 / 3)
+    replay.update_priorities(b, np.zeros(len(b.actions)))  # all errors 0: every priority becomes eps
+    assert np.allclose(replay.sample(10, np.random.default_rng(2)).probs, 1 / 20)
+
+
+def test_uniform_replay_batches_carry_no_weights():
+    replay = ParallelReplay(capacity=100, lanes=2, frame_shape=(8, 8))
+    filled(replay.lanes[0], 100, 5)
+    filled(replay.lanes[1], 500, 5)
+    b = replay.sample(16, np.random.default_rng(0))
+    assert b.weights is None and b.probs is None and len(b.slots) == 16

@@ -253,18 +253,19 @@ def test_the_report_draws_learning_curves_shows_each_config_and_compares_with_th
         assert cv2.imread(str(tmp_path / "rep" / name)).std() > 5, name
 
 
-def test_n_step_hard_target_copies_reward_scale_and_augmentation_train_end_to_end(tmp_path):
+def test_n_step_hard_target_copies_reward_scale_augmentation_and_priorities_train_end_to_end(tmp_path):
     out = subprocess.run([sys.executable, "-m", "twin.cli", "train", "--scenes", "real_a_two_boxes_wall", "--steps",
                           "90", "--learning-starts", "30", "--max-steps", "25", "--n-step", "3",
                           "--target-update-every", "10", "--reward-scale", "0.1", "--augment-shift", "4",
-                          "--batch-size", "8", "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+                          "--batch-size", "8", "--priority-alpha", "0.6", "--out", str(tmp_path)],
+                         capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     from policy.checkpoint import read_checkpoint
 
     agent = read_checkpoint(tmp_path / "checkpoint.pt")["agent"]
     c = agent["config"]
-    assert (c["n_step"], c["target_update_every"], c["reward_scale"], c["augment_shift"], c["batch_size"]) == (
-        3, 10, 0.1, 4, 8)
+    assert (c["n_step"], c["target_update_every"], c["reward_scale"], c["augment_shift"], c["batch_size"],
+            c["priority_alpha"]) == (3, 10, 0.1, 4, 8, 0.6)
     assert agent["updates"] == 60  # one per env step after learning_starts
 
 
@@ -274,3 +275,14 @@ def test_the_overlapped_loop_learns_at_the_same_updates_per_step(tmp_path):
     trainer.train()
     assert trainer.env_steps == 80 and len(trainer.losses) == 60  # one update per step after learning_starts
     assert [int(r["episode"]) for r in rows(tmp_path)] == list(range(1, len(rows(tmp_path)) + 1))
+
+
+def test_prioritised_replay_learns_the_priorities_of_what_it_samples(tmp_path):
+    trainer = Trainer(make_config(algo="lnd3qn", steps=80, agent_overrides={"priority_alpha": 0.6},
+                                  **{**SMALL, "learning_starts": 20, "max_steps": 25}), tmp_path, progress=False)
+    trainer.train()
+    lane = trainer.replay.lanes[0]
+    p = lane._priority[: lane.total]
+    assert len(trainer.losses) == 60 and np.isfinite(trainer.losses).all()
+    assert len(np.unique(np.round(p[p > 0], 6))) > 10  # TD errors, not the one initial priority
+    assert trainer.agent.priority_beta() > trainer.agent.config.priority_beta  # annealing towards 1
