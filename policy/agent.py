@@ -85,8 +85,25 @@ class AgentConfig:
                              f"reward_scale > 0, priority_beta in [0, 1], priority_beta_updates >= 1)")
 
 
-def preset(algo: Algo, **overrides) -> AgentConfig:
-    """The paper's algorithm: what each baseline drops from LND3QN."""
+PRESETS = ("recommended", "paper")
+"""`paper` is exactly the paper; `recommended` is what the ablations support (RECOMMENDED)."""
+
+RECOMMENDED: dict[str, object] = {"tau": 0.01, "leaky_aggregation": False}
+"""The recommended preset's deviations from the paper; each is justified by a row of the ablation table
+(README, "Training presets", and bench/results/ablations.json):
+- tau 0.01 instead of 0.001: with 0.001 the target trails the online net by about 1,000 updates, and in a
+  15,000-step run the agent learnt to drive straight into walls (0 % held-out success; 10-45 % with 0.01).
+- plain dueling aggregation (V + A - mean A) instead of LeakyReLU(V + A - mean A): the LeakyReLU squashes
+  the negative Q-values that collisions produce (the paper's rewards are mostly negative near obstacles),
+  and LND3QN with it reached 10 % against 40 % with the plain aggregation at equal budget.
+`leaky_aggregation` applies only to the dueling algorithms."""
+
+
+def preset(algo: Algo, name: str = "paper", **overrides) -> AgentConfig:
+    """The algorithm as the paper has it (what each baseline drops from LND3QN), or with the recommended
+    preset's deviations (RECOMMENDED); `overrides` come on top."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
     table = {
         "dqn": dict(double=False, epsilon_greedy=True, dueling=False, noisy=False, layer_norm=False),
         "ddqn": dict(double=True, epsilon_greedy=True, dueling=False, noisy=False, layer_norm=False),
@@ -99,6 +116,11 @@ def preset(algo: Algo, **overrides) -> AgentConfig:
     network = NetworkConfig(dueling=spec["dueling"], noisy=spec["noisy"], layer_norm=spec["layer_norm"],
                             leaky_aggregation=algo == "lnd3qn")
     base = AgentConfig(algo=algo, double=spec["double"], epsilon_greedy=spec["epsilon_greedy"], network=network)
+    if name == "recommended":
+        base = dataclasses.replace(base, tau=RECOMMENDED["tau"])
+        if network.dueling:
+            base = dataclasses.replace(base, network=dataclasses.replace(
+                network, leaky_aggregation=RECOMMENDED["leaky_aggregation"]))
     return dataclasses.replace(base, **overrides)
 
 

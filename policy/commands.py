@@ -29,6 +29,10 @@ def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", rand
     """What a training run chooses besides its scenes and budget: `twin train` and `twin curriculum` share it."""
     p.add_argument("--algo", choices=("dqn", "ddqn", "d3qn", "lnd3qn"), default="lnd3qn",
                    help="algorithm (default lnd3qn)")
+    p.add_argument("--preset", choices=("recommended", "paper"), default="recommended",
+                   help="hyper-parameters: 'paper' is exactly the paper; 'recommended' (default) has the "
+                        "deviations the ablations support: soft target tau 0.01 and, for the dueling "
+                        "algorithms, the plain aggregation (README, Training presets); options below override")
     p.add_argument("--seed", type=int, default=0, help=field_help(*TRAIN, "seed"))
     p.add_argument("--init-from", default="", metavar="CHECKPOINT", help=field_help(*TRAIN, "init_from", "none"))
     add_env_setup_options(p, sensor, randomize)
@@ -40,12 +44,12 @@ def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", rand
                    help=field_help(*TRAIN, "learning_starts"))
     p.add_argument("--train-every", type=COUNT, default=1, help=field_help(*TRAIN, "train_every"))
     p.add_argument("--tau", type=number(float, 0, 1, strict_low=True), default=None,
-                   help="soft target update factor in (0, 1] (default: the paper's 0.001; short runs learn faster "
-                        "with a larger one, see README)")
-    p.add_argument("--lr", type=POSITIVE, default=None, help="Adam learning rate (default: the paper's 1e-4)")
+                   help="soft target update factor in (0, 1] (default: the preset's, 0.01 recommended, 0.001 "
+                        "paper)")
+    p.add_argument("--lr", type=POSITIVE, default=None, help="Adam learning rate (default: the preset's, 1e-4)")
     p.add_argument("--aggregation", choices=["leaky", "plain"], default=None,
                    help="dueling aggregation: Q = LeakyReLU(V + A - mean A) or V + A - mean A (default: the "
-                        "algorithm's, leaky for lnd3qn and plain for d3qn; an ablation, see README)")
+                        "preset's: plain when recommended; paper: leaky for lnd3qn, plain for d3qn)")
     p.add_argument("--n-step", type=COUNT, default=None, help=field_help(*AGENT, "n_step", "the preset's, 1"))
     p.add_argument("--target-update-every", type=NONNEGATIVE_INT, default=None,
                    help=field_help(*AGENT, "target_update_every", "the preset's, 0"))
@@ -212,8 +216,8 @@ def training_config(args: argparse.Namespace, **where) -> TrainConfig:
         from policy.agent import aggregation_network
 
         overrides["network"] = aggregation_network(args.algo, args.aggregation)
-    return make_config(algo=args.algo, seed=args.seed, init_from=args.init_from, sensor=args.sensor,
-                       randomize=args.randomize, sensor_profile=args.sensor_profile,
+    return make_config(algo=args.algo, preset=args.preset, seed=args.seed, init_from=args.init_from,
+                       sensor=args.sensor, randomize=args.randomize, sensor_profile=args.sensor_profile,
                        learning_starts=args.learning_starts, train_every=args.train_every, envs=args.envs,
                        actors=args.actors, ray_address=args.ray_address, replay_capacity=args.replay_capacity,
                        max_steps=args.max_steps, agent_overrides=overrides, **where)

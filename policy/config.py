@@ -15,6 +15,9 @@ class TrainConfig:
 
     algo: str = "lnd3qn"
     """dqn, ddqn, d3qn or lnd3qn."""
+    preset: str = "paper"
+    """The hyper-parameters `agent` started from: 'paper' (exactly the paper) or 'recommended' (the
+    deviations the ablations support, policy.agent.RECOMMENDED); `twin train` defaults to recommended."""
     scenes: str = "env1_open"
     """A built-in scene, a SceneSpec file, a folder of them, or a generator family (scenes drawn on the fly)."""
     family_count: int = 20
@@ -69,7 +72,7 @@ class TrainConfig:
 
 
 def make_config(**kwargs) -> TrainConfig:
-    """A TrainConfig whose agent section is the algorithm's preset (with any `agent_overrides`); EnvSetup's
+    """A TrainConfig whose agent section is the algorithm's `preset` (with any `agent_overrides`); EnvSetup's
     fields (max_steps, sensor, randomize, sensor_profile, frame_stack, control_hz, max_depth, actions) may
     be given flat."""
     agent_overrides = kwargs.pop("agent_overrides", {})
@@ -77,7 +80,7 @@ def make_config(**kwargs) -> TrainConfig:
     if env:
         kwargs["env"] = dataclasses.replace(kwargs.get("env", EnvSetup()), **env)
     cfg = TrainConfig(**kwargs)
-    return dataclasses.replace(cfg, agent=preset(cfg.algo, **agent_overrides))
+    return dataclasses.replace(cfg, agent=preset(cfg.algo, cfg.preset, **agent_overrides))
 
 
 TRAIN_FIELDS = tuple(f.name for f in dataclasses.fields(TrainConfig)) + ENV_SETUP_FIELDS

@@ -72,7 +72,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     gap.add_argument("--out", type=Path, default=Path("out/gap"), help="report folder (default out/gap)")
     gap.add_argument("--dynamic", action="append", default=[], metavar="LABEL",
                      help="a recording of the dynamic-person scenario (labels with 'dynamic' or 'person' are)")
-    gap.add_argument("--checkpoint", type=Path, default=None, help="policy for the agreement section")
+    gap.add_argument("--checkpoint", default=None,
+                     help="policy for the agreement section: a checkpoint or a shipped policy's name")
     gap.add_argument("--fail-above", action="append", default=[], metavar="METRIC=VALUE",
                      help="exit 1 if METRIC exceeds VALUE in any recording (e.g. abs_rel=0.05); repeatable")
     gap.set_defaults(func=cmd_gap)

@@ -420,3 +420,28 @@ def test_uniform_replay_batches_carry_no_weights():
     filled(replay.lanes[1], 500, 5)
     b = replay.sample(16, np.random.default_rng(0))
     assert b.weights is None and b.probs is None and len(b.slots) == 16
+
+
+def test_the_paper_preset_is_the_paper_and_the_recommended_one_changes_only_what_it_states():
+    from policy.agent import RECOMMENDED, preset
+
+    paper, recommended = preset("lnd3qn", "paper"), preset("lnd3qn", "recommended")
+    assert (paper.tau, paper.lr, paper.gamma, paper.batch_size, paper.network.leaky_aggregation) == (
+        0.001, 1e-4, 0.99, 32, True)
+    changed = {f: getattr(recommended, f) for f in ("tau", "lr", "gamma", "batch_size", "n_step", "priority_alpha")
+               if getattr(recommended, f) != getattr(paper, f)}
+    assert changed == {"tau": RECOMMENDED["tau"]}
+    assert dataclasses.replace(recommended.network, leaky_aggregation=True) == paper.network
+    assert preset("ddqn", "recommended").network == preset("ddqn", "paper").network  # no dueling head to change
+    with pytest.raises(ValueError, match="unknown preset"):
+        preset("lnd3qn", "fast")
+
+
+def test_twin_train_defaults_to_the_recommended_preset_and_paper_is_one_option_away():
+    from policy.commands import training_config
+    from twin.cli import build_parser
+
+    for flags, tau in (([], 0.01), (["--preset", "paper"], 0.001), (["--preset", "paper", "--tau", "0.05"], 0.05)):
+        args = build_parser().parse_args(["train", *flags])
+        config = training_config(args, scenes="open_few", steps=100)
+        assert config.agent.tau == tau and config.preset == (flags[1] if flags else "recommended")
