@@ -54,7 +54,7 @@ def model_card(name: str, policy_file: Path, evaluation: list[dict], notes: str 
         f"# Policy `{name}`",
         "",
         f"Evaluation-only weights ({size_mb:.1f} MB, bfloat16 mean weights, NoisyNet sigmas dropped). Use it by "
-        f"name: `twin eval {name}`, `twin drive-policy {name} ...`, `twin demo --policy {name}`.",
+        f"name: `twin eval {name}`, `twin drive-policy {name} ...`, `twin demo --trained-policy {name}`.",
         "",
         "## Training",
         f"- algorithm: {config.get('algo')}; scenes: {config.get('scenes')} (scene seed {config.get('seed')}, "

@@ -25,6 +25,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     demo.add_argument("--train-steps", type=NONNEGATIVE_INT, default=400,
                       help="then train LND3QN briefly in such scenes for this many steps and evaluate it "
                            "(default 400; 0 skips)")
+    demo.add_argument("--trained-policy", default="auto", metavar="NAME|CHECKPOINT",
+                      help="then drive this trained policy (a shipped policy's name or a checkpoint) through a "
+                           "cafe it never saw (held-out scene seed), with video; 'auto' (default) takes the "
+                           "shipped one if there is one, 'none' skips")
     demo.add_argument("--no-gap", action="store_true", help="skip the recording, gap report and calibration")
     demo.set_defaults(func=cmd_demo)
 

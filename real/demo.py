@@ -127,11 +127,49 @@ def run_demo(args) -> int:
     cmd_drive(args)
     checkpoint = train_and_evaluate(args.out, args.train_steps, args.seed, args.sensor, args.randomize) \
         if args.train_steps > 0 else None
+    trained = demo_policy(args.trained_policy)
+    if trained is not None:
+        drive_unseen_cafe(trained, args.out / "trained_policy", args.seed)
     if not args.no_gap:
         page = validate(args.out / "validation", checkpoint, args.seed)
         print(f"calibration: {args.out / 'validation' / 'calibration' / 'calibration.html'}")
         print(f"gap report (real vs twin depth; the 'real' recordings are synthetic, see the page): {page}")
     return 0
+
+
+def demo_policy(arg: str) -> str | None:
+    """The policy the demo drives: the argument, or with 'auto' the first shipped policy (None if none)."""
+    from policy.checkpoint import shipped_names
+
+    if arg == "none":
+        return None
+    if arg != "auto":
+        return arg
+    names = shipped_names()
+    if not names:
+        print("no shipped policy in assets/policies: skipping the trained-policy drive (twin export-policy "
+              "ships one)")
+        return None
+    return names[0]
+
+
+def drive_unseen_cafe(policy: str, out: Path, seed: int) -> dict:
+    """The trained policy drives a cafe with walking persons generated from a scene seed no training used,
+    through the RealSense model; writes OUT/episode.webm and OUT/eval.json."""
+    import json
+
+    from policy.env_setup import EnvSetup
+    from policy.evaluate import EvalConfig, evaluate, headline, write_summary
+
+    config = EvalConfig(scenes=DEMO_FAMILY, scene_seed=100_000 + seed, family_count=1, episodes=1,
+                        env=EnvSetup(max_steps=300, sensor="realsense"))
+    summary = evaluate(policy, config, video_path=out / "episode.webm")
+    write_summary(summary, out / "eval.json")
+    episode = summary["per_episode"][0]
+    print(json.dumps({"policy": policy, "scene": episode["scene"], **headline(summary)}, indent=2))
+    print(f"trained policy in an unseen cafe ({'survived' if episode['success'] else 'collided'} after "
+          f"{episode['length']} decisions, {episode['distance_m']:.1f} m): {out / 'episode.webm'}")
+    return summary
 
 
 def train_and_evaluate(out: Path, steps: int, seed: int, sensor: str, randomize: bool) -> Path:

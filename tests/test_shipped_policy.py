@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -77,3 +78,14 @@ def test_twin_eval_of_an_unknown_policy_name_is_a_one_line_error(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 2 and "no_such_policy" in r.stderr and "shipped:" in r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_the_demo_drives_a_trained_policy_through_a_cafe_no_training_saw(trained, tmp_path):
+    r = subprocess.run([sys.executable, "-m", "twin.cli", "demo", "--steps", "2", "--train-steps", "0", "--no-gap",
+                        "--trained-policy", str(trained), "--out", str(tmp_path)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((tmp_path / "trained_policy" / "eval.json").read_text())
+    assert summary["config"]["scenes"] == "cafe" and summary["config"]["scene_seed"] >= 100_000  # held out
+    assert summary["per_episode"][0]["length"] >= 1
+    assert (tmp_path / "trained_policy" / "episode.webm").read_bytes()[:4] == b"\x1a\x45\xdf\xa3"
+    assert "trained policy in an unseen cafe" in r.stdout

@@ -26,6 +26,7 @@ class VideoWriter:
         self.path, self.fps = Path(path), fps
         if self.path.suffix.lower().lstrip(".") not in VIDEO_FORMATS:
             raise ValueError(f"{self.path}: video must end in " + ", ".join(f".{f}" for f in VIDEO_FORMATS))
+        self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmp = temp_path(self.path)  # written as frames come, renamed over the path on close
         self._frames: list[np.ndarray] = []
         self._mp4 = None
