@@ -1,65 +1,240 @@
-"""Proof of learning: train LND3QN and D3QN on a simple scene family, then evaluate both and a random
-policy on 20 held-out scenes of that family. A benchmark (about 30 minutes on 2 cores), not a test.
+"""The acceptance protocol for a policy that navigates and transfers (hours; resumable; not a test).
 
-Both use the paper's hyper-parameters except the soft target update: tau = 0.01 instead of 0.001.
-With tau = 0.001 the target net trails the online net by about 1,000 updates, so in a 15,000-step run
-the bootstrapped values see only a few steps ahead: the agent learnt to drive straight at full speed
-and crash (success 0, 3.2 m per episode, no better than random). The paper's 1,500 episodes give it a
-hundred times more updates; tau x updates is what matters, so a short run needs a larger tau.
+Three parts, each over --seeds, every figure on held-out scenes (scene seed 1000, never used in training):
 
-Prints one JSON object (and writes it to OUT/learning.json) with each policy's success rate, mean
-distance driven per episode, collisions per 100 m and mean reward; `twin report OUT/lnd3qn OUT/d3qn`
-draws the curves. --ablate-aggregation adds LND3QN with the plain dueling aggregation (V + A - mean A,
-no LeakyReLU). Usage: python bench/learning.py [--steps 15000] [--out out/bench_learning]
-[--ablate-aggregation]
+- comparison: LND3QN, D3QN, DDQN and DQN with the paper's preset at equal budget (the paper's 1,500
+  episodes in env 1, open_many), evaluated there; the paper's panels come from `twin report` over the runs.
+- curriculum: the recommended preset through the paper's curriculum (open_many -> office -> cafe with
+  walking persons) with randomisation and the RealSense noise model; the final checkpoint is evaluated in
+  each family, and in the open family under every sensor model (clean, RealSense, active stereo, Kinect):
+  the zero-shot sensor shift.
+- clean: the same curriculum on clean depth without randomisation, evaluated the same way: the ablation
+  that shows what randomisation buys.
+
+Results go to bench/results/learning.json one unit (part x seed) at a time, each with the command that
+reruns it; running again skips finished units and resumes interrupted trainings from their checkpoints.
+`--table` prints the markdown tables and the acceptance verdicts from what is there. `--scale` multiplies
+every episode budget (0.01 for a smoke run).
+
+Usage: python bench/learning.py [--parts comparison,curriculum,clean] [--seeds 0,1,2] [--scale 1]
+       python bench/learning.py --table
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
-from policy.agent import aggregation_network
-from policy.config import make_config
-from policy.evaluate import EvalConfig, evaluate, headline, write_summary
-from policy.report import report
-from policy.run import train
+RESULTS = Path(__file__).parent / "results" / "learning.json"
+ALGOS = ("lnd3qn", "d3qn", "ddqn", "dqn")
+FAMILIES = ("open_many", "office", "cafe")
+SENSORS = ("clean", "realsense", "stereo", "kinect")
+STAGE_EPISODES = (1500, 150, 150)
+ACCEPT = {"open_many": 0.9, "office": 0.7, "cafe": 0.7}
+"""Held-out success each family must reach (the issue's acceptance)."""
+
+
+def episodes(n: int, scale: float) -> int:
+    return max(1, round(n * scale))
+
+
+def evaluate_rows(checkpoint: Path, grid: list[tuple[str, str]], a: argparse.Namespace) -> list[dict]:
+    from policy.env_setup import EnvSetup
+    from policy.evaluate import EvalConfig, evaluate, headline
+
+    rows = []
+    for family, sensor in grid:
+        config = EvalConfig(scenes=family, scene_seed=1000, episodes=a.eval_episodes,
+                            env=EnvSetup(sensor=sensor, max_steps=a.max_steps))
+        rows.append({"scenes": family, "sensor": sensor, **headline(evaluate(checkpoint, config,
+                                                                            progress=a.progress))})
+    return rows
+
+
+def comparison_unit(algo: str, seed: int, a: argparse.Namespace) -> dict:
+    from policy.config import make_config
+    from policy.run import finish_run
+
+    config = make_config(algo=algo, preset="paper", scenes=FAMILIES[0], episodes=episodes(STAGE_EPISODES[0], a.scale),
+                         seed=seed, max_steps=a.max_steps, replay_capacity=a.replay_capacity)
+    t = time.perf_counter()
+    ckpt = finish_run(config, a.out / "comparison" / f"{algo}_s{seed}", a.progress)
+    minutes = (time.perf_counter() - t) / 60
+    return {"train_minutes": round(minutes, 1), "run": str(ckpt.parent),
+            "evaluation": evaluate_rows(ckpt, [(FAMILIES[0], "clean")], a)}
+
+
+def curriculum_unit(randomised: bool, seed: int, a: argparse.Namespace) -> dict:
+    from policy.config import make_config
+    from policy.curriculum import CurriculumConfig, Stage, run_curriculum
+
+    stages = tuple(Stage(f, episodes(n, a.scale)) for f, n in zip(FAMILIES, STAGE_EPISODES, strict=True))
+    train = make_config(algo="lnd3qn", preset="recommended", seed=seed, max_steps=a.max_steps,
+                        replay_capacity=a.replay_capacity, randomize=randomised,
+                        sensor="realsense" if randomised else "clean")
+    t = time.perf_counter()
+    out = a.out / ("curriculum" if randomised else "clean") / f"s{seed}"
+    summary = run_curriculum(CurriculumConfig(stages=stages, train=train, eval_episodes=0), out, a.progress)
+    minutes = (time.perf_counter() - t) / 60
+    final = Path(summary["stages"][-1]["checkpoint"])
+    grid = [(FAMILIES[0], s) for s in SENSORS] + [(f, "realsense") for f in FAMILIES[1:]]
+    stage1 = out / f"1_{FAMILIES[0]}" / "episodes.csv"
+    return {"train_minutes": round(minutes, 1), "stage1_minutes": _logged_minutes(stage1), "run": str(out),
+            "checkpoint": str(final), "evaluation": evaluate_rows(final, grid, a)}
+
+
+def _logged_minutes(episodes_csv: Path) -> float | None:
+    """Wall-clock of a run from its episode log (the sum of its episodes' seconds)."""
+    import csv
+
+    if not episodes_csv.exists():
+        return None
+    with open(episodes_csv, newline="") as f:
+        return round(sum(float(r["seconds"]) for r in csv.DictReader(f)) / 60, 1)
+
+
+def load_results(path: Path) -> dict:
+    return json.loads(path.read_text()) if path.exists() else {"units": {}}
+
+
+def units(a: argparse.Namespace) -> list[tuple[str, object]]:
+    """(key, thunk) of every unit the arguments ask for, seed by seed so a partial run covers every part."""
+    todo = []
+    for seed in a.seeds:
+        if "comparison" in a.parts:
+            todo += [(f"comparison/{algo}/s{seed}", lambda algo=algo, seed=seed: comparison_unit(algo, seed, a))
+                     for algo in a.algos]
+        if "curriculum" in a.parts:
+            todo.append((f"curriculum/randomised/s{seed}", lambda seed=seed: curriculum_unit(True, seed, a)))
+        if "clean" in a.parts:
+            todo.append((f"curriculum/clean/s{seed}", lambda seed=seed: curriculum_unit(False, seed, a)))
+    return todo
+
+
+def mean_sd(values: list[float], fmt: str) -> str:
+    import numpy as np
+
+    x = np.array(values, float)
+    return f"{x.mean():{fmt}} ± {x.std():{fmt}}" if len(x) > 1 else f"{x.mean():{fmt}}"
+
+
+def tables(results: dict) -> str:
+    """The comparison table, the curriculum table with the sensor shift, and the acceptance verdicts."""
+    out: list[str] = []
+    by: dict[tuple, list[dict]] = {}
+    for key, unit in results["units"].items():
+        part, name, _ = key.split("/")
+        for row in unit["evaluation"]:
+            by.setdefault((part, name, row["scenes"], row["sensor"]), []).append({**row, **unit})
+    comparison = sorted({k[1] for k in by if k[0] == "comparison"}, key=lambda n: ALGOS.index(n))
+    if comparison:
+        out += ["### The paper's comparison (paper preset, equal budget, open_many held out, clean depth)", "",
+                "| algorithm | seeds | success | collisions / 100 m | m per episode | reward | train min |",
+                "|---|---|---|---|---|---|---|"]
+        for algo in comparison:
+            rows = by[("comparison", algo, FAMILIES[0], "clean")]
+            out.append(f"| {algo} | {len(rows)} | {mean_sd([r['success_rate'] for r in rows], '.0%')} | "
+                       f"{mean_sd([r['collisions_per_100m'] for r in rows], '.1f')} | "
+                       f"{mean_sd([r['mean_distance_before_end_m'] for r in rows], '.1f')} | "
+                       f"{mean_sd([r['reward_mean'] for r in rows], '.0f')} | "
+                       f"{mean_sd([r['train_minutes'] for r in rows], '.0f')} |")
+        means = {algo: sum(r["success_rate"] for r in by[("comparison", algo, FAMILIES[0], "clean")]) /
+                 len(by[("comparison", algo, FAMILIES[0], "clean")]) for algo in comparison}
+        order = sorted(means, key=means.get, reverse=True)
+        verdict = "reproduces" if order == [a for a in ALGOS if a in means] else "does not reproduce"
+        out += ["", f"Ordering by mean success: {' > '.join(order)}; the paper's (LND3QN > D3QN > DDQN > DQN) "
+                f"{verdict} here.", ""]
+    for part in ("randomised", "clean"):
+        keys = [k for k in by if k[0] == "curriculum" and k[1] == part]
+        if not keys:
+            continue
+        trained = "randomised, RealSense noise" if part == "randomised" else "clean depth, no randomisation"
+        out += [f"### Curriculum trained with {trained} (recommended preset)", "",
+                "| held-out scenes | sensor | seeds | success | collisions / 100 m | m per episode |",
+                "|---|---|---|---|---|---|"]
+        for k in sorted(keys, key=lambda k: (FAMILIES.index(k[2]), SENSORS.index(k[3]))):
+            rows = by[k]
+            out.append(f"| {k[2]} | {k[3]} | {len(rows)} | {mean_sd([r['success_rate'] for r in rows], '.0%')} | "
+                       f"{mean_sd([r['collisions_per_100m'] for r in rows], '.1f')} | "
+                       f"{mean_sd([r['mean_distance_before_end_m'] for r in rows], '.1f')} |")
+        out.append("")
+        out += acceptance(by, part)
+    return "\n".join(out)
+
+
+def acceptance(by: dict, part: str) -> list[str]:
+    """The issue's acceptance lines for one curriculum part."""
+    def success(family: str, sensor: str) -> float | None:
+        rows = by.get(("curriculum", part, family, sensor))
+        return sum(r["success_rate"] for r in rows) / len(rows) if rows else None
+
+    lines = []
+    train_sensor = "realsense" if part == "randomised" else "clean"
+    for family, need in ACCEPT.items():
+        s = success(family, train_sensor if family == FAMILIES[0] else "realsense")
+        if s is not None:
+            lines.append(f"- {family}: success {s:.0%} (needs >= {need:.0%}): {'PASS' if s >= need else 'FAIL'}")
+    clean = success(FAMILIES[0], "clean")
+    for sensor in ("stereo", "kinect"):
+        shifted = success(FAMILIES[0], sensor)
+        if clean and shifted is not None:
+            kept = shifted / clean
+            lines.append(f"- {sensor} keeps {kept:.0%} of clean success (needs >= 90 %): "
+                         f"{'PASS' if kept >= 0.9 else 'FAIL'}")
+    return [*lines, ""]
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--family", default="open_few", help="scene family (default open_few)")
-    p.add_argument("--steps", type=int, default=15000, help="env steps per algorithm (default 15000)")
-    p.add_argument("--train-every", type=int, default=1, help="env steps per learning step (default 1)")
-    p.add_argument("--tau", type=float, default=0.01, help="soft target update factor (default 0.01)")
-    p.add_argument("--eval-episodes", type=int, default=20, help="held-out evaluation episodes (default 20)")
-    p.add_argument("--out", type=Path, default=Path("out/bench_learning"), help="output folder")
-    p.add_argument("--ablate-aggregation", action="store_true",
-                   help="also train LND3QN with the plain dueling aggregation (run lnd3qn_plain)")
+    p.add_argument("--parts", default="comparison,curriculum,clean", help="which parts (default all three)")
+    p.add_argument("--algos", default=",".join(ALGOS), help="comparison algorithms (default all four)")
+    p.add_argument("--seeds", default="0,1,2", help="seeds (default 0,1,2)")
+    p.add_argument("--scale", type=float, default=1.0, help="multiplies every episode budget (default 1)")
+    p.add_argument("--max-steps", type=int, default=500, help="episode length limit (default 500)")
+    p.add_argument("--replay-capacity", type=int, default=50_000, help="replay frames (default 50000)")
+    p.add_argument("--eval-episodes", type=int, default=20, help="held-out episodes per row (default 20)")
+    p.add_argument("--threads", type=int, default=0, help="torch threads (default: torch's; 1 beside other work)")
+    p.add_argument("--out", type=Path, default=Path("out/bench_learning"), help="run folders")
+    p.add_argument("--results", type=Path, default=RESULTS, help=f"results file (default {RESULTS})")
+    p.add_argument("--table", action="store_true", help="print the tables and verdicts and stop")
+    p.add_argument("--quiet", dest="progress", action="store_false", help="no progress bars")
     a = p.parse_args()
-    results: dict = {"bench": "learning", "family": a.family, "steps": a.steps, "train_every": a.train_every,
-                     "tau": a.tau}
-    evaluation = EvalConfig(scenes=a.family, scene_seed=1000, episodes=a.eval_episodes)
-    runs = {"lnd3qn": ("lnd3qn", {}), "d3qn": ("d3qn", {})}
-    if a.ablate_aggregation:
-        runs["lnd3qn_plain"] = ("lnd3qn", {"network": aggregation_network("lnd3qn", "plain")})
-    for name, (algo, overrides) in runs.items():
-        t = time.perf_counter()
-        config = make_config(algo=algo, scenes=a.family, steps=a.steps, seed=0, learning_starts=2000,
-                             train_every=a.train_every, replay_capacity=30_000, checkpoint_every=50,
-                             agent_overrides={"tau": a.tau, **overrides})
-        ckpt = train(config, a.out / name)
-        results[f"{name}_train_minutes"] = round((time.perf_counter() - t) / 60, 1)
-        summary = evaluate(ckpt, evaluation)
-        write_summary(summary, a.out / name / "eval.json")
-        results[name] = headline(summary)
-    results["random"] = headline(evaluate(None, evaluation))
-    report([a.out / name for name in runs], a.out / "report")
-    write_summary(results, a.out / "learning.json")
-    print(json.dumps(results, indent=2))
+    a.parts, a.algos = a.parts.split(","), a.algos.split(",")
+    a.seeds = [int(s) for s in a.seeds.split(",")]
+    bad = [x for x in a.parts if x not in ("comparison", "curriculum", "clean")] + \
+          [x for x in a.algos if x not in ALGOS]
+    if bad:
+        raise SystemExit(f"unknown part or algorithm {bad[0]!r}")
+    if a.table:
+        print(tables(load_results(a.results)))
+        return
+    if a.threads:
+        import torch
+
+        torch.set_num_threads(a.threads)
+    from scenes.atomic import write_json_atomic
+
+    argv = {k: v for k, v in vars(a).items() if k in ("scale", "max_steps", "replay_capacity", "eval_episodes")}
+    a.results.parent.mkdir(parents=True, exist_ok=True)
+    for key, run in units(a):
+        if key in load_results(a.results)["units"]:
+            continue
+        unit = run()
+        part, name, seed = key.split("/")
+        flag = "comparison --algos " + name if part == "comparison" else ("curriculum" if name == "randomised"
+                                                                        else "clean")
+        unit["command"] = (f"python bench/learning.py --parts {flag} --seeds {seed[1:]} "
+                           + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in argv.items()))
+        results = load_results(a.results)  # another process may have added units meanwhile
+        results["units"][key] = unit
+        write_json_atomic(a.results, results)
+        print(json.dumps({key: unit}), flush=True)
+    print(tables(load_results(a.results)))
 
 
 if __name__ == "__main__":
+    os.environ.setdefault("LP_NUM_THREADS", "1")  # lavapipe's render threads: one core for the env
     main()
