@@ -55,18 +55,15 @@ def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
     """Trains (or resumes) one variant at one seed, evaluates it on the held-out scenes."""
     from policy.config import make_config
     from policy.evaluate import EvalConfig, evaluate, headline, write_summary
-    from policy.run import resume, train
+    from policy.run import finish_run
 
     algo, agent, training = VARIANTS[name]
-    run_dir = a.out / f"{name}_s{seed}"
     t = time.perf_counter()
-    if (run_dir / "checkpoint.pt").exists():
-        ckpt = resume(run_dir, progress=a.progress, steps=a.steps)
-    else:
-        config = make_config(algo=algo, scenes=a.family, steps=a.steps, seed=seed, learning_starts=2000,
-                             replay_capacity=30_000, checkpoint_every=25,
-                             agent_overrides=agent_overrides(algo, agent), **training)
-        ckpt = train(config, run_dir, progress=a.progress)
+    config = make_config(algo=algo, preset="paper", scenes=a.family, steps=a.steps, seed=seed,
+                         learning_starts=2000, replay_capacity=30_000, checkpoint_every=25,
+                         agent_overrides=agent_overrides(algo, agent), **training)
+    ckpt = finish_run(config, a.out / f"{name}_s{seed}", progress=a.progress)
+    run_dir = ckpt.parent
     minutes = (time.perf_counter() - t) / 60
     summary = evaluate(ckpt, EvalConfig(scenes=a.family, scene_seed=1000, episodes=a.eval_episodes),
                        progress=a.progress)
