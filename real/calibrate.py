@@ -131,20 +131,21 @@ def fit_realsense(real: list[np.ndarray], k: Intrinsics, clean: list[np.ndarray]
     return fitted, report
 
 
-def load_input(path: Path) -> tuple[list[np.ndarray], list[np.ndarray] | None, Intrinsics]:
-    """(real frames, the twin's clean frames or None, intrinsics) of a recording: `twin follow` pairs, a
-    bag with depth and camera_info, or a TUM folder."""
+def load_input(path: Path, reading=None) -> tuple[list[np.ndarray], list[np.ndarray] | None, Intrinsics, str]:
+    """(real frames, the twin's clean frames or None, intrinsics, what the reading assumed) of a recording:
+    `twin follow` pairs, a bag with depth and camera_info, or a folder of depth images (read with `reading`,
+    a real.tum.DepthReading)."""
     from real.config import BridgeConfig
     from real.gap_report import GapInputError, load_recording
 
-    kind, content, intrinsics = load_recording(path)
+    kind, content, intrinsics, note = load_recording(path, reading)
     if not content:
         raise GapInputError(f"{path}: an empty recording (no {'pairs' if kind == 'pairs' else 'depth frames'})")
     if kind == "pairs":
-        return [p.real for p in content], [p.twin for p in content], intrinsics
+        return [p.real for p in content], [p.twin for p in content], intrinsics, note
     if intrinsics is None:
         raise GapInputError(f"{path}: no {BridgeConfig().camera_info.name} in the bag: the intrinsics are missing")
-    return content, None, intrinsics
+    return content, None, intrinsics, note
 
 
 def write_report(out: Path, real: list[np.ndarray], clean: list[np.ndarray] | None, k: Intrinsics,

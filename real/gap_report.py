@@ -89,6 +89,8 @@ class RecordingResult:
 
     def summary(self) -> dict:
         s = self.static.summary()
+        if not self.paired and self.unpaired_real:
+            s["frames"] = self.unpaired_real["frames"]  # no pairs: the frames are the real ones assessed
         if "valid_ratio_diff" in s:
             s["abs_valid_ratio_diff"] = abs(s["valid_ratio_diff"])
         if self.unpaired_twin and self.unpaired_real:
@@ -186,15 +188,35 @@ def check_thresholds(summary: dict, thresholds: dict[str, tuple[str, float]]) ->
     return out
 
 
-def parse_fail_above(items: list[str]) -> dict[str, tuple[str, float]]:
-    """'metric=value' items -> thresholds that fail above the value."""
+def known_metrics() -> tuple[str, ...]:
+    """Every name a recording's summary can hold, so that a threshold on a misspelt one is refused instead
+    of never failing."""
+    from real.gap_metrics import PairMetrics
+
+    person = ("coverage_mean", "coverage_max", "frames_with_person", "mae_m")
+    policy = ("windows", "action_agreement", "q_gap_mean_abs", "max_q_gap_mean_abs")
+    return (*PairMetrics.__dataclass_fields__, "frames", "abs_valid_ratio_diff", "histogram_wasserstein_m",
+            "real_noise_b", "twin_noise_b", "real_hole_rate", "twin_hole_rate",
+            *(f"person_{k}" for k in person), *(f"policy_{k}" for k in policy))
+
+
+def parse_thresholds(fail_above: list[str], fail_below: list[str] = ()) -> dict[str, tuple[str, float]]:
+    """--fail-above and --fail-below 'metric=value' items -> thresholds ('max' fails above the value, 'min'
+    below it). An unknown metric or a malformed item is a GapInputError naming it."""
+    known = known_metrics()
     out = {}
-    for item in items:
-        name, _, value = item.partition("=")
-        try:
-            out[name.strip()] = ("max", float(value))
-        except ValueError:
-            raise GapInputError(f"--fail-above {item!r}: expected METRIC=NUMBER, e.g. abs_rel=0.05") from None
+    for flag, direction, items in (("--fail-above", "max", fail_above), ("--fail-below", "min", fail_below)):
+        for item in items:
+            name, _, value = (x.strip() for x in item.partition("="))
+            try:
+                limit = float(value)
+            except ValueError:
+                raise GapInputError(f"{flag} {item!r}: expected METRIC=NUMBER, e.g. abs_rel=0.05") from None
+            if name not in known:
+                close = [k for k in known if k.replace("_", "") == name.replace("_", "").lower()]
+                hint = f"; did you mean {close[0]}?" if close else ""
+                raise GapInputError(f"{flag} {item!r}: unknown metric {name!r}{hint} (known: {', '.join(known)})")
+            out[name] = (direction, limit)
     return out
 
 
@@ -215,22 +237,24 @@ def recording_kind(path: Path) -> str:
     return "tum"
 
 
-def load_recording(path: Path) -> tuple[str, list, Intrinsics | None]:
-    """('pairs', [Pair], intrinsics) for a `twin follow` output; ('frames', [depth], intrinsics) for a real
-    bag (intrinsics from its camera_info, None without one) or a TUM folder. Each file is read once."""
+def load_recording(path: Path, reading=None) -> tuple[str, list, Intrinsics | None, str]:
+    """('pairs', [Pair], intrinsics, note) for a `twin follow` output; ('frames', [depth], intrinsics, note) for
+    a real bag (intrinsics from its camera_info, None without one) or a folder of depth images read with
+    `reading` (a real.tum.DepthReading). The note says what the reading assumed and where it came from. Each
+    file is read once."""
     from real.bag import BagReader
     from real.config import BridgeConfig
     from real.messages import CameraInfo
     from real.pairs_io import read_pairs
-    from real.tum import read_tum
+    from real.tum import describe_reading, read_tum
 
     kind = recording_kind(path)
     if kind == "pairs":
         pairs = list(read_pairs(path))
-        return "pairs", pairs, pairs[0].intrinsics if pairs else None
+        return "pairs", pairs, pairs[0].intrinsics if pairs else None, "twin follow pairs (metres as written)"
     if kind == "tum":
-        tum = read_tum(path)
-        return "frames", [f.depth for f in tum], tum[0].intrinsics
+        tum = read_tum(path, reading)
+        return "frames", [f.depth for f in tum], tum[0].intrinsics, describe_reading(tum[0])
     depth, info = BridgeConfig().depth.name, BridgeConfig().camera_info.name
     frames, intrinsics = [], None
     with BagReader(path) as bag:
@@ -241,4 +265,5 @@ def load_recording(path: Path) -> tuple[str, list, Intrinsics | None]:
                 intrinsics = intrinsics or msg.intrinsics()
             else:
                 frames.append(msg.metres())
-    return "frames", frames, intrinsics
+    return "frames", frames, intrinsics, "ROS bag depth (16UC1 mm or 32FC1 m by its encoding); intrinsics " + (
+        "from camera_info" if intrinsics else "none (no camera_info)")

@@ -54,8 +54,10 @@ def action_label(action: Action) -> str:
     return f"turn {math.degrees(action.value):+.0f} deg/s"
 
 
-def recorded_depth(path: str | Path, depth_topic: str | None = None) -> Iterator[tuple[float, np.ndarray]]:
-    """(stamp s, metres) of every depth frame of a recording, in order."""
+def recorded_depth(path: str | Path, depth_topic: str | None = None,
+                   reading=None) -> Iterator[tuple[float, np.ndarray]]:
+    """(stamp s, metres) of every depth frame of a recording, in order (a folder read with `reading`, a
+    real.tum.DepthReading)."""
     from real.bag import BagReader
     from real.config import BridgeConfig
     from real.gap_report import GapInputError, recording_kind
@@ -66,7 +68,7 @@ def recorded_depth(path: str | Path, depth_topic: str | None = None) -> Iterator
     path = bundled_sample() if str(path) == BUNDLED else Path(path)
     kind = recording_kind(path)
     if kind == "tum":
-        for f in read_tum(path):
+        for f in read_tum(path, reading):
             yield f.stamp_s, f.depth
     elif kind == "pairs":
         for p in read_pairs(path):
@@ -157,13 +159,13 @@ def draw_strip(decisions: list[FrameDecision], seen: list[np.ndarray], actions: 
 
 
 def evaluate_recording(checkpoint: str | Path, recording: str | Path, out: Path, depth_topic: str | None = None,
-                       every_frame: bool | None = None, strip_frames: int = 12) -> dict:
+                       every_frame: bool | None = None, strip_frames: int = 12, reading=None) -> dict:
     """Replays the recording through the policy; writes OUT/decisions.jsonl, OUT/summary.json, OUT/strip.png
     and returns the summary."""
     from policy.checkpoint import load_policy
 
     policy = load_policy(checkpoint)
-    frames = list(recorded_depth(recording, depth_topic))
+    frames = list(recorded_depth(recording, depth_topic, reading))
     if not frames:
         raise ValueError(f"{recording}: holds no depth frames")
     stills = every_frame if every_frame is not None else _are_stills(frames)

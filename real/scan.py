@@ -129,8 +129,9 @@ def scene_from_frames(frames: list[tuple[np.ndarray, Intrinsics, np.ndarray]], o
         fused.unlink()
 
 
-def posed_frames(src: Path) -> list[tuple[np.ndarray, Intrinsics, np.ndarray]]:
-    """(depth, intrinsics, camera pose) of a TUM folder with groundtruth.txt or of twin-follow pairs."""
+def posed_frames(src: Path, reading=None) -> list[tuple[np.ndarray, Intrinsics, np.ndarray]]:
+    """(depth, intrinsics, camera pose) of a TUM folder with groundtruth.txt (read with `reading`, a
+    real.tum.DepthReading) or of twin-follow pairs."""
     from real.gap_report import GapInputError, recording_kind
     from real.pairs_io import read_pairs
     from real.tum import read_tum
@@ -140,7 +141,7 @@ def posed_frames(src: Path) -> list[tuple[np.ndarray, Intrinsics, np.ndarray]]:
         return [(p.real, p.intrinsics, p.camera_pose) for p in read_pairs(src)]
     if kind == "bag":
         raise GapInputError(f"{src}: no posed frames: a bag has no camera poses; run `twin follow` on it first")
-    frames = [f for f in read_tum(src) if f.pose is not None]
+    frames = [f for f in read_tum(src, reading) if f.pose is not None]
     if not frames:
         raise GapInputError(f"{src}: no posed frames (a TUM folder needs groundtruth.txt; a bag needs `twin follow` "
                             f"first)")

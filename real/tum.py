@@ -1,9 +1,18 @@
-"""TUM RGB-D style recordings: 16-bit depth PNGs (value / 5000 = metres, 0 invalid), an optional
-groundtruth.txt of poses (timestamp tx ty tz qx qy qz qw), and intrinsics.
+"""Folders of depth images: the TUM RGB-D layout and plain folders of 16-bit PNGs, with optional poses.
 
 Two layouts are read: the benchmark's own (depth.txt listing "timestamp path", files in depth/) and a
-flat folder of *depth*.png files (such as ../shared/realdepth-sample). Intrinsics come from the caller,
-else from a meta.json beside the frames (as the shared sample has), else it is an error.
+flat folder of PNG files (those named *depth* when there are any, else every PNG; such as
+../shared/realdepth-sample). What a reader could guess wrong is settled in this order, and each frame
+says which source settled it (`TumFrame.assumed`):
+- scale (metres per unit): DepthReading.scale (--depth-scale), else meta.json's `scale_m_per_unit`, else
+  TUM's 1/5000 for the benchmark layout, else inferred from the data: of TUM's 1/5000 and millimetres,
+  the one whose median depth is room-scale (0.3-8 m); when both are, it is an error naming the flag,
+  never a guess (a millimetre folder read as TUM is 5x too short).
+- invalid values: 0 and 65535 ("no return" in Kinect v1 sets such as 7-Scenes), plus meta.json's
+  `invalid` and DepthReading.invalid.
+- intrinsics: DepthReading.intrinsics (--intrinsics), else meta.json (a top-level `depth.intrinsics`
+  or a `files` pattern's), else it is an error.
+A median valid depth outside 0.3-8 m after all that is refused with the fix named.
 """
 
 from __future__ import annotations
@@ -34,6 +43,25 @@ class TumError(ValueError):
     """A TUM folder that cannot be read; names the file and what is wrong."""
 
 
+ROOM_SCALE_M = (0.3, 8.0)
+"""Median valid depth a room-scale sensor's frame has; outside it, the scale was read wrong."""
+ALWAYS_INVALID = (0, 65535)
+"""Raw values that are never a depth: 0, and 65535 ("no return" in Kinect v1 sets)."""
+
+
+@dataclass(frozen=True)
+class DepthReading:
+    """What the user says about a depth folder instead of letting the reader guess."""
+
+    scale: float | None = None
+    """Metres per unit of the 16-bit images (0.001 for millimetres, 0.0002 for TUM); None: meta.json, the
+    TUM layout, or inferred from the data."""
+    invalid: tuple[float, ...] = ()
+    """Further raw values that mean no return (0 and 65535 always do)."""
+    intrinsics: tuple[float, float, float, float] | None = None
+    """Pinhole (fx, fy, cx, cy) in pixels of the images as stored; None: from meta.json."""
+
+
 @dataclass
 class TumFrame:
     """One depth frame."""
@@ -48,32 +76,98 @@ class TumFrame:
     """Pinhole intrinsics."""
     pose: np.ndarray | None = None
     """4x4 camera pose from groundtruth.txt (nearest stamp), if any."""
+    assumed: dict | None = None
+    """What the reading assumed and where it came from: scale, invalid values, intrinsics."""
 
 
-def _read_depth(path: Path, scale: float) -> np.ndarray:
+def _read_raw(path: Path) -> np.ndarray:
+    """The image as stored: uint16 units (PNG) or float32 metres (.npy)."""
+    if path.suffix.lower() == ".npy":
+        try:
+            raw = np.load(path)
+        except (OSError, ValueError) as e:
+            raise TumError(f"{path}: not a readable .npy ({e})") from None
+        if raw.ndim != 2 or raw.dtype.kind != "f":
+            raise TumError(f"{path}: a .npy depth frame must be a 2-D float array in metres, got {raw.dtype} "
+                           f"with shape {raw.shape}")
+        return raw.astype(np.float32)
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise TumError(f"{path}: not a readable image")
     if img.dtype != np.uint16 or img.ndim != 2:
         raise TumError(f"{path}: depth must be a single-channel 16-bit PNG, got {img.dtype} with shape {img.shape}")
-    return img.astype(np.float32) / np.float32(scale)
+    return img
 
 
-def _intrinsics_from_meta(folder: Path, name: str, size: tuple[int, int]) -> Intrinsics | None:
-    meta = folder / "meta.json"
-    if not meta.exists():
+def _meta(folder: Path) -> dict:
+    path = folder / "meta.json"
+    if not path.exists():
+        return {}
+    try:
+        meta = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise TumError(f"{path}: not valid JSON ({e})") from None
+    return meta if isinstance(meta, dict) else {}
+
+
+def _meta_entry(meta: dict, name: str) -> dict:
+    """meta.json's settings for one file: its `files` pattern's entry over the top-level `depth` block."""
+    out = dict(meta.get("depth") or {}) if isinstance(meta.get("depth"), dict) else {}
+    for pattern, entry in (meta.get("files") or {}).items():
+        regex = _brace_regex(pattern)
+        if re.fullmatch(regex, name) and isinstance(entry, dict):
+            out |= entry
+    return out
+
+
+def _brace_regex(pattern: str) -> str:
+    """A file pattern with shell braces ({1,2} alternatives, {1..5} ranges) as a regular expression."""
+    def group(m: re.Match) -> str:
+        body = m.group(1)
+        span = re.fullmatch(r"(\d+)\.\.(\d+)", body)
+        choices = [str(i) for i in range(int(span[1]), int(span[2]) + 1)] if span else body.split(",")
+        return "(" + "|".join(re.escape(c) for c in choices) + ")"
+
+    parts = re.split(r"(\{[^}]*\})", pattern)
+    return "".join(group(re.fullmatch(r"\{([^}]*)\}", p)) if p.startswith("{") and p.endswith("}")
+                   else re.escape(p) for p in parts)
+
+
+def _intrinsics(entry: dict, size: tuple[int, int], where: Path) -> Intrinsics | None:
+    k = entry.get("intrinsics")
+    if not isinstance(k, dict):
         return None
     try:
-        files = json.loads(meta.read_text()).get("files", {})
-    except json.JSONDecodeError as e:
-        raise TumError(f"{meta}: not valid JSON ({e})") from None
-    for pattern, entry in files.items():
-        regex = re.escape(pattern).replace(r"\{1,2\}", r"[12]").replace(r"\{", "(").replace(r"\}", ")")
-        regex = re.sub(r"\(([^)]*)\)", lambda m: "(" + m.group(1).replace(",", "|") + ")", regex)
-        if re.fullmatch(regex, name) and "intrinsics" in entry:
-            k = entry["intrinsics"]
-            return Intrinsics(size[0], size[1], float(k["fx"]), float(k["fy"]), float(k["cx"]), float(k["cy"]))
-    return None
+        return Intrinsics(size[0], size[1], float(k["fx"]), float(k["fy"]), float(k["cx"]), float(k["cy"]))
+    except (KeyError, TypeError, ValueError) as e:
+        raise TumError(f"{where}: intrinsics need fx, fy, cx, cy numbers ({e})") from None
+
+
+def _sentinels(entry: dict, where: Path) -> tuple[float, ...]:
+    extra = entry.get("invalid")
+    if extra is None:
+        return ()
+    try:
+        return tuple(float(x) for x in (extra if isinstance(extra, list) else [extra]))
+    except (TypeError, ValueError):
+        raise TumError(f"{where}: invalid: expected a number or a list of numbers, got {extra!r}") from None
+
+
+def _infer_scale(raw: np.ndarray, path: Path) -> tuple[float, str]:
+    """TUM's 1/5000 or millimetres, whichever gives a room-scale median; an error when both or neither do."""
+    valid = raw[(raw > 0) & (raw < 65535)]
+    if valid.size == 0:
+        raise TumError(f"{path}: no valid depth to infer the scale from; pass --depth-scale")
+    median = float(np.median(valid))
+    lo, hi = ROOM_SCALE_M
+    fits = [(s, name) for s, name in ((1 / TUM_DEPTH_SCALE, "TUM 1/5000 m"), (0.001, "millimetres"))
+            if lo <= median * s <= hi]
+    if len(fits) == 1:
+        return fits[0][0], f"inferred ({fits[0][1]}: the only reading with a room-scale median, " \
+                           f"{median * fits[0][0]:.2f} m)"
+    readings = f"TUM 1/5000 m gives a median of {median / TUM_DEPTH_SCALE:.2f} m, millimetres {median / 1000:.2f} m"
+    raise TumError(f"{path}: cannot tell the depth scale ({readings}); pass --depth-scale 0.001 or 0.0002, or "
+                   f"put scale_m_per_unit in {path.parent / 'meta.json'}")
 
 
 def _groundtruth(folder: Path) -> tuple[list[float], list[np.ndarray]]:
@@ -95,12 +189,8 @@ def _groundtruth(folder: Path) -> tuple[list[float], list[np.ndarray]]:
     return stamps, poses
 
 
-def read_tum(folder: Path | str, intrinsics: Intrinsics | None = None, scale: float = TUM_DEPTH_SCALE,
-             max_pose_gap_s: float = 0.05) -> list[TumFrame]:
-    """Every depth frame of a TUM-style folder, in time order."""
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise TumError(f"{folder}: not a folder")
+def _listing(folder: Path) -> tuple[list[tuple[float, Path]], bool]:
+    """(stamp, file) of every frame, and whether it is the TUM benchmark's own layout (depth.txt)."""
     listing = folder / "depth.txt"
     if listing.exists():
         entries = []
@@ -111,27 +201,88 @@ def read_tum(folder: Path | str, intrinsics: Intrinsics | None = None, scale: fl
                     entries.append((float(stamp), folder / rel))
                 except ValueError:
                     raise TumError(f"{listing}:{n}: expected 'timestamp path', got {line!r}") from None
-    else:
-        files = sorted(folder.glob("*depth*.png"))
-        entries = [(float(i), p) for i, p in enumerate(files)]
+        return entries, True
+    files = sorted(folder.glob("*depth*.png")) or sorted(folder.glob("*depth*.npy"))
+    if not files:  # a plain numbered folder: every PNG (or .npy), in natural order (2 before 10)
+        files = sorted([*folder.glob("*.png"), *folder.glob("*.npy")],
+                       key=lambda p: [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", p.name)])
+    return [(float(i), p) for i, p in enumerate(files)], False
+
+
+def read_tum(folder: Path | str, reading: DepthReading | None = None, max_pose_gap_s: float = 0.05) -> list[TumFrame]:
+    """Every depth frame of a folder, in time order, in metres with 0 for no return (see the module's
+    docstring for how scale, invalid values and intrinsics are settled)."""
+    folder, reading = Path(folder), reading or DepthReading()
+    if not folder.is_dir():
+        raise TumError(f"{folder}: not a folder")
+    entries, tum_layout = _listing(folder)
     if not entries:
-        raise TumError(f"{folder}: no depth frames (neither depth.txt nor *depth*.png)")
+        raise TumError(f"{folder}: no depth frames (no depth.txt, and no .png or .npy depth images)")
+    meta = _meta(folder)
     gt_stamps, gt_poses = _groundtruth(folder)
     frames = []
     for stamp, path in sorted(entries):
-        depth = _read_depth(path, scale)
+        entry = _meta_entry(meta, path.name)
+        raw = _read_raw(path)
+        assumed: dict = {}
+        if raw.dtype == np.float32:
+            depth = np.nan_to_num(raw, nan=0.0, posinf=0.0, neginf=0.0)
+            assumed["scale"] = (1.0, "float metres (.npy)")
+        else:
+            if reading.scale is not None:
+                scale, source = reading.scale, "--depth-scale"
+            elif "scale_m_per_unit" in entry:
+                scale, source = float(entry["scale_m_per_unit"]), "meta.json"
+            elif tum_layout:
+                scale, source = 1 / TUM_DEPTH_SCALE, "TUM layout (depth.txt)"
+            else:
+                scale, source = _infer_scale(raw, path)
+            sentinels = (*ALWAYS_INVALID, *_sentinels(entry, folder / "meta.json"), *reading.invalid)
+            invalid = np.isin(raw, np.array(sentinels))
+            depth = np.where(invalid, 0.0, raw.astype(np.float32) * np.float32(scale)).astype(np.float32)
+            assumed["scale"] = (scale, source)
+            assumed["invalid"] = (sorted(set(sentinels)), int(invalid.sum()))
+        _check_room_scale(depth, path)
         size = (depth.shape[1], depth.shape[0])
-        k = intrinsics or _intrinsics_from_meta(folder, path.name, size)
+        if reading.intrinsics is not None:
+            k, k_source = Intrinsics(size[0], size[1], *map(float, reading.intrinsics)), "--intrinsics"
+        else:
+            k, k_source = _intrinsics(entry, size, folder / "meta.json"), "meta.json"
         if k is not None and (k.width, k.height) != size:
             k = k.scaled(*size)
         if k is None:
             raise TumError(f"{path}: no intrinsics: pass --intrinsics fx,fy,cx,cy or put them in "
                            f"{folder / 'meta.json'}")
+        assumed["intrinsics"] = ((k.fx, k.fy, k.cx, k.cy), k_source)
         pose = None
         if gt_stamps:
             i = bisect.bisect_left(gt_stamps, stamp)
             near = [j for j in (i - 1, i) if 0 <= j < len(gt_stamps)]
             j = min(near, key=lambda j: abs(gt_stamps[j] - stamp))
             pose = gt_poses[j] if abs(gt_stamps[j] - stamp) <= max_pose_gap_s else None
-        frames.append(TumFrame(stamp, path, depth, k, pose))
+        frames.append(TumFrame(stamp, path, depth, k, pose, assumed))
     return frames
+
+
+def _check_room_scale(depth: np.ndarray, path: Path) -> None:
+    valid = depth[depth > 0]
+    if valid.size == 0:
+        return
+    median, (lo, hi) = float(np.median(valid)), ROOM_SCALE_M
+    if not lo <= median <= hi:
+        raise TumError(f"{path}: median depth {median:.3g} m is not room-scale ({lo}-{hi} m): the depth scale is "
+                       f"likely wrong; pass --depth-scale (metres per unit: 0.001 for millimetres, 0.0002 for TUM)")
+
+
+def describe_reading(frame: TumFrame) -> str:
+    """One line: what was assumed reading the frame, and from where."""
+    a = frame.assumed or {}
+    parts = []
+    if "scale" in a:
+        parts.append(f"scale {a['scale'][0]:g} m/unit ({a['scale'][1]})")
+    if "invalid" in a:
+        parts.append(f"invalid values {', '.join(f'{v:g}' for v in a['invalid'][0])} ({a['invalid'][1]} pixels)")
+    if "intrinsics" in a:
+        parts.append("intrinsics fx,fy,cx,cy " + ",".join(f"{v:.1f}" for v in a["intrinsics"][0]) +
+                     f" ({a['intrinsics'][1]})")
+    return "; ".join(parts)

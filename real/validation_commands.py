@@ -22,7 +22,40 @@ def add_scene_commands(scenes_sub: argparse._SubParsersAction) -> None:
     scan.add_argument("--out", type=Path, required=True, help="SceneSpec YAML to write")
     scan.add_argument("--name", default="", help="scene name (default: OUT's stem)")
     scan.add_argument("--voxel", type=float, default=0.02, help="TSDF voxel size in m (default 0.02)")
+    add_depth_reading_options(scan)
     scan.set_defaults(func=cmd_from_scan)
+
+
+def add_depth_reading_options(p: argparse.ArgumentParser) -> None:
+    """--depth-scale, --invalid-value, --intrinsics: what a reader of a folder of depth images would otherwise
+    take from meta.json or infer (and refuse when it cannot tell)."""
+    from twin.options import POSITIVE
+
+    p.add_argument("--depth-scale", type=POSITIVE, default=None, metavar="M_PER_UNIT",
+                   help="metres per unit of 16-bit depth images: 0.001 for millimetres, 0.0002 for TUM (default: "
+                        "meta.json's scale_m_per_unit, TUM's for its depth.txt layout, else inferred from the "
+                        "data and refused when ambiguous)")
+    p.add_argument("--invalid-value", type=float, action="append", default=[], metavar="RAW",
+                   help="a raw value that means no return, besides 0 and 65535 (repeatable)")
+    p.add_argument("--intrinsics", type=_intrinsics, default=None, metavar="FX,FY,CX,CY",
+                   help="pinhole intrinsics in pixels of the images as stored (default: meta.json)")
+
+
+def _intrinsics(text: str) -> tuple[float, float, float, float]:
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 4 or not all(v > 0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected four positive numbers fx,fy,cx,cy, got {text!r}")
+    return values  # type: ignore[return-value]
+
+
+def depth_reading(args: argparse.Namespace):
+    """The real.tum.DepthReading of add_depth_reading_options' arguments."""
+    from real.tum import DepthReading
+
+    return DepthReading(scale=args.depth_scale, invalid=tuple(args.invalid_value), intrinsics=args.intrinsics)
 
 
 def add_recording_options(eval_parser: argparse.ArgumentParser) -> None:
@@ -38,6 +71,7 @@ def add_recording_options(eval_parser: argparse.ArgumentParser) -> None:
                              help="--recording: the bag's depth topic (default /camera/depth/image_rect_raw)")
     eval_parser.add_argument("--strip-frames", type=int, default=12,
                              help="--recording: frames drawn in strip.png, spread over the recording (default 12)")
+    add_depth_reading_options(eval_parser)
     eval_parser.set_defaults(func=functools.partial(_eval_or_replay, eval_parser.get_default("func")))
 
 
@@ -53,7 +87,7 @@ def _eval_or_replay(evaluate_in_scenes, args: argparse.Namespace) -> int:
     if args.strip_frames < 2:
         raise ValueError(f"--strip-frames must be >= 2, got {args.strip_frames}")
     summary = evaluate_recording(args.checkpoint, args.recording, args.out, args.depth_topic,
-                                 strip_frames=args.strip_frames)
+                                 strip_frames=args.strip_frames, reading=depth_reading(args))
     print(json.dumps(summary, indent=2))
     return 0
 
@@ -75,7 +109,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     gap.add_argument("--checkpoint", default=None,
                      help="policy for the agreement section: a checkpoint or a shipped policy's name")
     gap.add_argument("--fail-above", action="append", default=[], metavar="METRIC=VALUE",
-                     help="exit 1 if METRIC exceeds VALUE in any recording (e.g. abs_rel=0.05); repeatable")
+                     help="exit 1 if METRIC exceeds VALUE in any recording (e.g. abs_rel=0.05); repeatable; an "
+                          "unknown metric is refused")
+    gap.add_argument("--fail-below", action="append", default=[], metavar="METRIC=VALUE",
+                     help="exit 1 if METRIC is under VALUE in any recording (e.g. delta1=0.9); repeatable")
+    add_depth_reading_options(gap)
     gap.set_defaults(func=cmd_gap)
 
     cal = sub.add_parser(
@@ -89,6 +127,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                      help="sensor model to fit (default realsense)")
     cal.add_argument("--out", type=Path, default=Path("out/calibration"),
                      help="output folder (default out/calibration)")
+    add_depth_reading_options(cal)
     cal.set_defaults(func=cmd_calibrate)
 
 
@@ -101,10 +140,11 @@ def cmd_gap(args: argparse.Namespace) -> int:
         assess_unpaired,
         check_thresholds,
         load_recording,
-        parse_fail_above,
+        parse_thresholds,
     )
 
-    failing = parse_fail_above(args.fail_above)
+    failing = parse_thresholds(args.fail_above, args.fail_below)
+    reading = depth_reading(args)
     policy = load_policy(args.checkpoint) if args.checkpoint else None
     results = []
     for spec in args.recordings:
@@ -112,7 +152,8 @@ def cmd_gap(args: argparse.Namespace) -> int:
         path = Path(path)
         label = label or path.name
         dynamic = label in args.dynamic or any(w in label.lower() for w in ("dynamic", "person"))
-        kind, content, _ = load_recording(path)
+        kind, content, _, note = load_recording(path, reading)
+        print(f"{label}: {note}")
         if kind == "pairs":
             results.append(assess_pairs(label, content, "dynamic" if dynamic else "static", str(path), policy))
         else:
@@ -120,11 +161,12 @@ def cmd_gap(args: argparse.Namespace) -> int:
     page = write_report(results, {**DEFAULT_THRESHOLDS, **failing}, args.out)
     failed = []
     for rec in report_json(results, failing)["recordings"]:
-        line = ", ".join(f"{k} {v:.4g}" for k, v in rec["summary"].items()
-                         if k in ("abs_rel", "rmse", "delta1", "person_coverage_mean") and v is not None)
+        shown = ("frames", "abs_rel", "rmse", "delta1", "person_coverage_mean") if rec["paired"] else (
+            "frames", "real_noise_b", "real_hole_rate")
+        line = ", ".join(f"{k} {rec['summary'][k]:.4g}" for k in shown if rec["summary"].get(k) is not None)
         print(f"{rec['label']} ({rec['scenario']}, {'paired' if rec['paired'] else 'real only'}): {line}")
-        failed += [f"{rec['label']}: {k} = {c['value']:.4g} > {c['limit']:g}"
-                   for k, c in check_thresholds(rec["summary"], failing).items() if not c["passed"]]
+        failed += [f"{rec['label']}: {k} = {c['value']:.4g} {'>' if c['direction'] == 'max' else '<'} "
+                   f"{c['limit']:g}" for k, c in check_thresholds(rec["summary"], failing).items() if not c["passed"]]
     print(f"report: {page}")
     for f in failed:
         print(f"FAIL {f}")
@@ -135,7 +177,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from randomization.sensor_profile import write_profile
     from real.calibrate import FITTED, fit_realsense, load_input, write_report
 
-    real, clean, k = load_input(args.recording)
+    real, clean, k, note = load_input(args.recording, depth_reading(args))
+    print(f"{args.recording}: {note}")
     fitted, report = fit_realsense(real, k, clean)
     page = write_report(args.out, real, clean, k, fitted, report)
     profile = write_profile(args.out / "sensor_profile.yaml", "realsense", report["params"],
@@ -155,7 +198,7 @@ def cmd_from_scan(args: argparse.Namespace) -> int:
     if src.is_file():
         spec = scene_from_mesh(src, args.out, args.name)
     else:
-        frames = posed_frames(src)
+        frames = posed_frames(src, depth_reading(args))
         spec = scene_from_frames(frames, args.out, args.name, args.voxel)
     print(f"scene: {args.out} ({spec.description}); robot_start {spec.robot_start.x}, {spec.robot_start.y}")
     return 0

@@ -157,7 +157,7 @@ def test_the_tum_reader_reads_the_shared_real_frames():
 def test_a_tum_folder_without_intrinsics_is_a_clear_error(tmp_path):
     import cv2
 
-    cv2.imwrite(str(tmp_path / "a_depth.png"), np.full((4, 4), 5000, np.uint16))
+    cv2.imwrite(str(tmp_path / "a_depth.png"), np.full((4, 4), 20000, np.uint16))  # 4 m at TUM scale
     with pytest.raises(TumError, match=r"a_depth\.png: no intrinsics: pass --intrinsics"):
         read_tum(tmp_path)
     empty = tmp_path / "empty"

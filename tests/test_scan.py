@@ -80,8 +80,8 @@ def test_a_folder_without_poses_is_a_clear_error(tmp_path):
     import cv2
 
     cv2.imwrite(str(tmp_path / "x_depth.png"), np.full((8, 8), 5000, np.uint16))
-    (tmp_path / "meta.json").write_text('{"files": {"x_depth.png": {"intrinsics": '
-                                        '{"fx": 5, "fy": 5, "cx": 4, "cy": 4}}}}')
+    (tmp_path / "meta.json").write_text('{"depth": {"scale_m_per_unit": 0.0002}, "files": {"x_depth.png": '
+                                        '{"intrinsics": {"fx": 5, "fy": 5, "cx": 4, "cy": 4}}}}')
     run = subprocess.run([sys.executable, "-m", "twin.cli", "scenes", "from-scan", str(tmp_path), "--out",
                           str(tmp_path / "o.yaml")], capture_output=True, text=True, timeout=300)
     assert run.returncode == 2 and "no posed frames" in run.stderr and "Traceback" not in run.stderr

@@ -1,0 +1,104 @@
+"""Folders of real depth images read right: scale, sentinels, layouts, intrinsics, and what was assumed.
+
+Fixtures are the bundled real Kinect frames (TUM RGB-D benchmark, CC BY 4.0) rewritten in the layouts other
+datasets ship in; each test states what a wrong reading would have given.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from real.tum import DepthReading, TumError, bundled_sample, describe_reading, read_tum
+
+K = {"fx": 520.9, "fy": 521.0, "cx": 325.1, "cy": 249.7}
+
+
+@pytest.fixture(scope="module")
+def real_metres() -> list[np.ndarray]:
+    return [f.depth for f in read_tum(bundled_sample())]
+
+
+def write_mm_folder(folder, frames, names=None, meta: dict | None = None, sentinel: int | None = None):
+    folder.mkdir(parents=True, exist_ok=True)
+    for i, d in enumerate(frames):
+        mm = np.round(d * 1000).astype(np.uint16)
+        if sentinel is not None:
+            mm[d <= 0] = sentinel  # "no return" as this dataset writes it
+        cv2.imwrite(str(folder / (names[i] if names else f"{i}.png")), mm)
+    if meta is not None:
+        (folder / "meta.json").write_text(json.dumps(meta))
+    return folder
+
+
+def test_a_millimetre_folder_with_its_scale_in_meta_json_reads_in_metres(tmp_path, real_metres):
+    folder = write_mm_folder(tmp_path / "mm", real_metres[:2], meta={"depth": {"scale_m_per_unit": 0.001,
+                                                                               "intrinsics": K}})
+    frames = read_tum(folder)
+    truth = float(np.median(real_metres[0][real_metres[0] > 0]))
+    got = float(np.median(frames[0].depth[frames[0].depth > 0]))
+    assert got == pytest.approx(truth, abs=0.002)  # read as TUM's 1/5000 it would be 5x too short
+    assert frames[0].assumed["scale"] == (0.001, "meta.json") and frames[0].intrinsics.fx == 520.9
+    assert "scale 0.001 m/unit (meta.json)" in describe_reading(frames[0])
+
+
+def test_a_folder_whose_scale_cannot_be_told_is_refused_with_the_flag_named_and_the_flag_reads_it(
+        tmp_path, real_metres):
+    folder = write_mm_folder(tmp_path / "mm", real_metres[:1])
+    with pytest.raises(TumError, match=r"cannot tell the depth scale .* pass --depth-scale"):
+        read_tum(folder, DepthReading(intrinsics=(520.9, 521.0, 325.1, 249.7)))
+    frames = read_tum(folder, DepthReading(scale=0.001, intrinsics=(520.9, 521.0, 325.1, 249.7)))
+    assert frames[0].assumed["scale"][1] == "--depth-scale" and frames[0].assumed["intrinsics"][1] == "--intrinsics"
+    with pytest.raises(TumError, match=r"not room-scale .* --depth-scale"):  # a scale that makes the room 0.2 m
+        read_tum(folder, DepthReading(scale=0.0001, intrinsics=(520.9, 521.0, 325.1, 249.7)))
+
+
+def test_65535_no_return_pixels_are_invalid_not_65_metres(tmp_path, real_metres):
+    folder = write_mm_folder(tmp_path / "sentinel", real_metres[:1], sentinel=65535,
+                             meta={"depth": {"scale_m_per_unit": 0.001, "intrinsics": K}})
+    depth = read_tum(folder)[0].depth
+    assert depth.max() < 10.0  # read as a depth, 65535 would be 65.5 m
+    assert np.array_equal(depth > 0, real_metres[0] > 0)
+    other = write_mm_folder(tmp_path / "other", real_metres[:1], sentinel=7,
+                            meta={"depth": {"scale_m_per_unit": 0.001, "invalid": 7, "intrinsics": K}})
+    assert np.array_equal(read_tum(other)[0].depth > 0, real_metres[0] > 0)  # meta.json's own sentinel
+
+
+def test_a_plain_numbered_folder_reads_in_natural_order_with_per_file_intrinsics(tmp_path, real_metres):
+    names = ["frame_2.png", "frame_10.png", "frame_1.png"]
+    meta = {"depth": {"scale_m_per_unit": 0.001},
+            "files": {"frame_{1..2}.png": {"intrinsics": K}, "frame_10.png": {"intrinsics": {**K, "fx": 600.0}}}}
+    frames = read_tum(write_mm_folder(tmp_path / "plain", real_metres, names, meta))
+    assert [f.path.name for f in frames] == ["frame_1.png", "frame_2.png", "frame_10.png"]  # not 1, 10, 2
+    assert [f.intrinsics.fx for f in frames] == [520.9, 520.9, 600.0]
+
+
+def test_float_metre_npy_frames_read_with_nan_as_no_return(tmp_path, real_metres):
+    folder = tmp_path / "npy"
+    folder.mkdir()
+    d = np.where(real_metres[0] > 0, real_metres[0], np.nan).astype(np.float32)
+    np.save(folder / "0001.npy", d)
+    (folder / "meta.json").write_text(json.dumps({"depth": {"intrinsics": K}}))
+    frame = read_tum(folder)[0]
+    assert np.array_equal(frame.depth, real_metres[0]) and frame.assumed["scale"][1] == "float metres (.npy)"
+
+
+def test_twin_gap_says_what_it_assumed_refuses_unknown_metrics_and_fails_below_a_floor(tmp_path, real_metres):
+    folder = write_mm_folder(tmp_path / "mm", real_metres[:2])
+    base = [sys.executable, "-m", "twin.cli", "gap", str(folder), "--out", str(tmp_path / "report")]
+    ambiguous = subprocess.run([*base, "--intrinsics", "520.9,521,325.1,249.7"], capture_output=True, text=True)
+    assert ambiguous.returncode == 2 and "--depth-scale" in ambiguous.stderr and "Traceback" not in ambiguous.stderr
+    read = [*base, "--depth-scale", "0.001", "--intrinsics", "520.9,521,325.1,249.7"]
+    ok = subprocess.run(read, capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stderr
+    assert "scale 0.001 m/unit (--depth-scale)" in ok.stdout and "frames 2" in ok.stdout  # the real-only line
+    assert json.loads((tmp_path / "report" / "report.json").read_text())["recordings"][0]["summary"]["frames"] == 2
+    typo = subprocess.run([*read, "--fail-above", "absrel=0.05"], capture_output=True, text=True)
+    assert typo.returncode == 2 and "unknown metric 'absrel'; did you mean abs_rel?" in typo.stderr
+    floor = subprocess.run([*read, "--fail-below", "real_hole_rate=0.99"], capture_output=True, text=True)
+    assert floor.returncode == 1 and "FAIL mm: real_hole_rate" in floor.stdout
