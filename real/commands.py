@@ -4,6 +4,7 @@ the validation commands are in real/validation_commands.py."""
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from twin.options import NONNEGATIVE, NONNEGATIVE_INT, POSITIVE, SENSORS, field_help
@@ -376,9 +377,13 @@ def cmd_follow(args: argparse.Namespace) -> int:
             _follow_live(args, follower)
         else:
             with BagReader(args.bag) as bag:
-                depth_count = bag.topics().get(b.depth.name)
+                topics = bag.topics()
+                depth_count = topics.get(b.depth.name)
                 if depth_count is None:
                     raise ValueError(f"{args.bag}: no {b.depth.name} topic to follow")
+                if b.odom.name not in topics:
+                    raise ValueError(f"{args.bag}: no {b.odom.name} to place the camera: the twin cannot follow a "
+                                     f"bag without odometry (topics: {', '.join(sorted(topics))})")
                 wanted = [b.depth.name, b.camera_info.name, b.odom.name, b.tf.name]
                 with PairWriter(args.out, args.format) as out, tqdm(total=depth_count.count, unit="pair",
                                                                     desc="follow") as bar:
@@ -391,6 +396,10 @@ def cmd_follow(args: argparse.Namespace) -> int:
     print(f"follow: {st.pairs} pairs from {st.depth_frames} depth frames into {args.out}; dropped "
           f"{st.dropped_no_odometry} without odometry, {st.dropped_no_camera_info} before camera_info, "
           f"{st.bad_messages} undecodable messages")
+    if st.depth_frames and not st.pairs:
+        print(f"twin follow: no pair was made from {st.depth_frames} depth frames (see the drops above)",
+              file=sys.stderr)
+        return 1
     return 0
 
 
@@ -442,7 +451,6 @@ def cmd_drive_policy(args: argparse.Namespace) -> int:
     import logging
     import os
     import subprocess
-    import sys
     import time
 
     from policy.checkpoint import load_policy

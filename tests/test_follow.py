@@ -127,6 +127,16 @@ def test_twin_follow_without_depth_is_a_clear_error(tmp_path):
     assert run.returncode == 2 and "no /camera/depth/image_rect_raw topic" in run.stderr
 
 
+def test_twin_follow_of_a_bag_without_odometry_is_an_error_not_zero_pairs(tmp_path):
+    from real.messages import DepthImage
+
+    with BagWriter(tmp_path / "bag") as bag:
+        bag.write(CFG.depth.name, DepthImage.from_metres(np.full((12, 16), 2.0, np.float32), 10, "camera"))
+    run = subprocess.run([sys.executable, "-m", "twin.cli", "follow", str(tmp_path / "bag"), "--scene", SCENE,
+                          "--out", str(tmp_path / "o")], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 2 and "no /odom to place the camera" in run.stderr and "Traceback" not in run.stderr
+
+
 def test_the_camera_extrinsics_come_from_the_tf_chain_with_its_pan_and_tilt():
     from real.frames import quaternion_matrix, rotation_quaternion, yaw_quaternion
     from real.messages import TFMessage, Transform, serialize
