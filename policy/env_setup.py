@@ -11,13 +11,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
-from randomization.domain import DomainRandomization
-from randomization.sensor_profile import load_profile
 from scenes.catalog import builtin_names, resolve_scene
 from scenes.contract import D435_MAX_DEPTH_M, ActionTable, ObservationContract
 from scenes.generate import FAMILIES, generate_one
 from scenes.spec import SceneSpec, SceneSpecError, load_spec
-from twin.env import EnvConfig
+from twin.env import EnvConfig, sensor_setup
 from twin.sim import SimConfig
 
 
@@ -45,11 +43,8 @@ class EnvSetup:
 
     def env_config(self) -> EnvConfig:
         """The TrackedNav env config of this set-up."""
-        params, ranges, sensor = {}, None, self.sensor
-        if self.sensor_profile:
-            sensor, params, ranges = load_profile(self.sensor_profile)
-        base = EnvConfig(max_steps=self.max_steps, sensor=sensor, sensor_params=params,
-                         randomization=DomainRandomization(sensor=ranges) if self.randomize else None)
+        sensor, params, randomization = sensor_setup(self.sensor, self.sensor_profile, self.randomize)
+        base = EnvConfig(max_steps=self.max_steps, sensor=sensor, sensor_params=params, randomization=randomization)
         return base.with_contract(self.contract(sensor, params))
 
     def contract(self, sensor: str | None = None, sensor_params: dict | None = None) -> ObservationContract:

@@ -4,6 +4,7 @@ profile it writes drives training and evaluation; bad profiles are refused clear
 from __future__ import annotations
 
 import dataclasses
+import json
 import subprocess
 import sys
 
@@ -64,6 +65,14 @@ def test_twin_calibrate_writes_a_profile_that_training_uses(tmp_path):
     cfg = EnvSetup(50, "clean", True, str(tmp_path / "cal" / "sensor_profile.yaml")).env_config()
     assert cfg.sensor == "realsense" and cfg.sensor_params["disparity_sigma_px"] == params["disparity_sigma_px"]
     assert cfg.randomization.sensor["disparity_sigma_px"] == r
+    # twin drive renders what the profile says, so a user can look at it.
+    drive = subprocess.run([sys.executable, "-m", "twin.cli", "drive", "env1_open", "--sensor-profile",
+                            str(tmp_path / "cal" / "sensor_profile.yaml"), "--steps", "2", "--png-every", "0",
+                            "--out", str(tmp_path / "drive")], capture_output=True, text=True, timeout=300)
+    assert drive.returncode == 0, drive.stderr
+    summary = json.loads((tmp_path / "drive" / "summary.json").read_text())
+    assert summary["sensor"] == "realsense" and summary["sensor_params"]["disparity_sigma_px"] == \
+        params["disparity_sigma_px"]
 
 
 def test_bad_profiles_name_the_file_and_the_field(tmp_path):

@@ -7,9 +7,8 @@ import argparse
 import json
 from pathlib import Path
 
-from randomization.domain import DomainRandomization
 from twin.drive import POLICIES, drive
-from twin.env import EnvConfig
+from twin.env import EnvConfig, sensor_setup
 from twin.options import COUNT, NONNEGATIVE_INT, SENSORS
 from twin.recording import VIDEO_FORMATS
 from twin.sim import SimConfig
@@ -54,15 +53,19 @@ def add_drive_options(p: argparse.ArgumentParser, steps: int, out: str, sensor: 
     p.add_argument("--randomize", action=argparse.BooleanOptionalAction, default=randomize,
                    help="randomise lighting, materials, track slip, person speeds and sensor parameters "
                         f"(default {'on' if randomize else 'off'})")
+    p.add_argument("--sensor-profile", default="", metavar="YAML",
+                   help="a calibrated sensor profile (twin calibrate): its model and values replace --sensor, and "
+                        "its ranges centre the sensor randomisation (default none)")
 
 
 def cmd_drive(args: argparse.Namespace) -> int:
     """Drives the scene in args.scene (a name, a file or a SceneSpec) and prints the summary."""
-    if args.native and args.sensor == "stereo":
+    sensor, params, randomization = sensor_setup(args.sensor, args.sensor_profile, args.randomize)
+    if args.native and sensor == "stereo":
         raise ValueError("--native with --sensor stereo: the stereo sensor renders its own infrared pair and "
                          "has no native-resolution depth of its own to write; drop --native")
-    config = EnvConfig(sim=SimConfig(head_pan=args.pan, head_tilt=args.tilt), sensor=args.sensor,
-                       randomization=DomainRandomization() if args.randomize else None)
+    config = EnvConfig(sim=SimConfig(head_pan=args.pan, head_tilt=args.tilt), sensor=sensor, sensor_params=params,
+                       randomization=randomization)
     result = drive(args.scene, args.out, steps=args.steps, policy=args.policy, seed=args.seed,
                    video_format=args.format, png_every=args.png_every, config=config, native=args.native)
     print(json.dumps(result.as_dict(), indent=2))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -73,6 +73,10 @@ class DriveResult:
     distance_m: float
     video: str
     frames_dir: str
+    sensor: str = "clean"
+    """The depth sensor model rendered."""
+    sensor_params: dict = field(default_factory=dict)
+    """Its parameters that differ from the model's defaults (a calibrated profile's)."""
 
     def as_dict(self) -> dict:
         return self.__dict__.copy()
@@ -128,7 +132,8 @@ def drive(scene: SceneSpec | str, out_dir: Path, steps: int = 100, policy: str =
         finally:
             path = video.close()  # an interrupted drive still leaves a playable video of what it did
         result = DriveResult(steps=steps, collisions=collisions, distance_m=round(distance, 3), video=str(path),
-                             frames_dir=str(frames))
+                             frames_dir=str(frames), sensor=env.config.sensor,
+                             sensor_params=dict(env.config.sensor_params))
         (out_dir / "summary.json").write_text(json.dumps(result.as_dict(), indent=2) + "\n")
         return result
     finally:

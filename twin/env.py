@@ -86,6 +86,19 @@ class EnvConfig:
                        sim=replace(self.sim, control_hz=contract.rate_hz, camera=camera))
 
 
+def sensor_setup(sensor: str = "clean", sensor_profile: str = "", randomize: bool = False
+                 ) -> tuple[str, dict[str, float], DomainRandomization | None]:
+    """(sensor model, its parameters, randomisation) of a sensor name or a calibrated profile (`twin
+    calibrate`): the profile's model and values replace `sensor`, and its ranges centre the sensor
+    randomisation when `randomize` is on."""
+    params, ranges = {}, None
+    if sensor_profile:
+        from randomization.sensor_profile import load_profile
+
+        sensor, params, ranges = load_profile(sensor_profile)
+    return sensor, params, DomainRandomization(sensor=ranges) if randomize else None
+
+
 class TrackedNavEnv(gym.Env):
     """The tracked robot in one scene; see the module docstring for spaces and reward."""
 
