@@ -22,6 +22,7 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from real.bag_salvage import data_files, salvage_samples, salvage_topics
 from real.config import RELIABLE, BridgeConfig, QosProfile, Topic
 from real.messages import TYPESTORE, Message, deserialize, format_stamp, serialize
+from real.ros1_bag import Ros1Bag, Ros1BagError, is_ros1_bag
 from real.transport import Sample, Transport
 
 log = logging.getLogger(__name__)
@@ -132,7 +133,8 @@ class TopicSummary:
 
 
 class BagReader:
-    """Reads a bag folder (or its .mcap / .db3 file); every failure is a BagError."""
+    """Reads a rosbag2 folder (or its .mcap / .db3 file) or a ROS 1 .bag file (as ROS 2 messages,
+    real.ros1_bag); every failure is a BagError."""
 
     def __init__(self, path: Path | str):
         self.path = Path(path)
@@ -142,6 +144,13 @@ class BagReader:
         self.folder = folder
         self.salvaged = False  # True: read from the data files alone (the recording never closed)
         self._reader = None
+        self._ros1 = None
+        if self.path.is_file() and is_ros1_bag(self.path):
+            try:
+                self._ros1 = Ros1Bag(self.path)
+            except Ros1BagError as e:
+                raise BagError(self.path, str(e).split(": ", 1)[-1]) from None
+            return
         problem = "no metadata.yaml"
         if (folder / "metadata.yaml").exists():
             try:
@@ -162,6 +171,12 @@ class BagReader:
                     sum(t.count for t in self._salvaged_topics.values()))
 
     def topics(self) -> dict[str, TopicSummary]:
+        if self._ros1 is not None:
+            out: dict[str, TopicSummary] = {}
+            for c in self._ros1.connections:
+                prev = out.get(c.topic)
+                out[c.topic] = TopicSummary(c.msgtype, c.msgcount + (prev.count if prev else 0), [])
+            return out
         if self._reader is None:
             return {t: TopicSummary(s.ros_type, s.count, []) for t, s in self._salvaged_topics.items()}
         out: dict[str, TopicSummary] = {}
@@ -174,6 +189,9 @@ class BagReader:
     def records(self, topics: Iterable[str] | None = None) -> Iterator[Sample]:
         """Stored messages in log-time order (file order when salvaged), as raw CDR."""
         wanted = set(topics) if topics is not None else None
+        if self._ros1 is not None:
+            yield from self._ros1.samples([c for c in self._ros1.connections if wanted is None or c.topic in wanted])
+            return
         if self._reader is None:
             yield from (s for s in salvage_samples(self.folder) if wanted is None or s.topic in wanted)
             return
@@ -199,6 +217,8 @@ class BagReader:
     def close(self) -> None:
         if self._reader is not None:
             self._reader.close()
+        if self._ros1 is not None:
+            self._ros1.close()
 
     def __enter__(self) -> BagReader:
         return self

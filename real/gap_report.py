@@ -225,13 +225,14 @@ def recording_kind(path: Path) -> str:
     from real.bag import BagReader
     from real.bag_salvage import data_files
     from real.pairs_io import TWIN_DEPTH
+    from real.ros1_bag import is_ros1_bag
 
     path = Path(path)
     if not path.exists():
         raise GapInputError(f"{path}: no such recording")
     if (path / "pairs.csv").exists():
         return "pairs"
-    if (path / "metadata.yaml").exists() or data_files(path):
+    if (path / "metadata.yaml").exists() or data_files(path) or (path.is_file() and is_ros1_bag(path)):
         with BagReader(path) as bag:
             return "pairs" if TWIN_DEPTH.name in bag.topics() else "bag"
     return "tum"

@@ -231,3 +231,52 @@ def test_a_recording_killed_halfway_still_opens_and_repairs(tmp_path, storage):
     assert run.returncode == 0, run.stderr
     fixed = BagReader(tmp_path / "bag_repaired")
     assert not fixed.salvaged and fixed.topics()[CFG.depth.name].count == len(got)
+
+
+def write_ros1_bag(path, frames_m, fx=520.9):
+    """A ROS 1 bag written by rosbags' own ROS 1 writer, as a RealSense or Kinect recording ships."""
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    t = ts.types
+    with Writer(path) as w:
+        info_c = w.add_connection(CFG.camera_info.name, "sensor_msgs/msg/CameraInfo", typestore=ts)
+        depth_c = w.add_connection(CFG.depth.name, "sensor_msgs/msg/Image", typestore=ts)
+        for i, d in enumerate(frames_m):
+            stamp = STAMP + i * 100_000_000
+            header = t["std_msgs/msg/Header"](seq=i, stamp=t["builtin_interfaces/msg/Time"](
+                sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id="camera_depth_optical_frame")
+            mm = np.round(d * 1000).astype(np.uint16)
+            h, wd = mm.shape
+            info = t["sensor_msgs/msg/CameraInfo"](
+                header=header, height=h, width=wd, distortion_model="plumb_bob", D=np.zeros(5),
+                K=np.array([fx, 0, wd / 2, 0, fx, h / 2, 0, 0, 1.0]), R=np.eye(3).ravel(), P=np.zeros(12),
+                binning_x=0, binning_y=0, roi=t["sensor_msgs/msg/RegionOfInterest"](
+                    x_offset=0, y_offset=0, height=0, width=0, do_rectify=False))
+            w.write(info_c, stamp, ts.serialize_ros1(info, "sensor_msgs/msg/CameraInfo"))
+            image = t["sensor_msgs/msg/Image"](header=header, height=h, width=wd, encoding="16UC1", is_bigendian=0,
+                                               step=2 * wd, data=mm.view(np.uint8).ravel())
+            w.write(depth_c, stamp, ts.serialize_ros1(image, "sensor_msgs/msg/Image"))
+    return path
+
+
+def test_a_ros1_bag_reads_as_the_same_depth_stamps_and_intrinsics(tmp_path):
+    from real.tum import bundled_sample, read_tum
+
+    real = [f.depth for f in read_tum(bundled_sample())[:2]]
+    path = write_ros1_bag(tmp_path / "robot.bag", real)
+    with BagReader(path) as bag:
+        assert bag.topics()[CFG.depth.name].count == 2
+        got = list(bag.messages())
+    depth = [m for _, m in got if isinstance(m, DepthImage)]
+    info = [m for _, m in got if isinstance(m, CameraInfo)]
+    # Read as CDR without conversion, ROS 1 bytes (header seq first) would not decode or would shift the pixels.
+    assert [d.stamp_ns for d in depth] == [STAMP, STAMP + 100_000_000]
+    for d, truth in zip(depth, real, strict=True):
+        assert np.allclose(d.metres(), np.round(truth * 1000) / 1000, atol=1e-6)
+    assert info[0].intrinsics().fx == 520.9  # ROS 1's upper-case K became ROS 2's k
+    out = subprocess.run([sys.executable, "-m", "twin.cli", "gap", str(path), "--out", str(tmp_path / "gap")],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "frames 2" in out.stdout and "from camera_info" in out.stdout
