@@ -7,6 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from real.validation_commands import add_depth_reading_options
 from twin.options import NONNEGATIVE, NONNEGATIVE_INT, POSITIVE, SENSORS, field_help
 
 SIM = ("real.sim_robot", "SimRobotConfig")
@@ -136,7 +137,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "the twin's depth there with the real intrinsics, and writes the time-aligned pairs to a "
                     "bag (/real/depth, /twin/depth, /real/camera_info, /twin/camera_pose) or a folder of .npz. "
                     "--live follows the robot's live topics instead.")
-    fol.add_argument("bag", type=Path, nargs="?", default=None, help="the real recording (bag folder)")
+    fol.add_argument("bag", type=Path, nargs="?", default=None,
+                     help="the real recording: a bag (rosbag2 folder or ROS 1 .bag) with odometry, or a folder of "
+                          "depth frames with groundtruth.txt poses (the scene's world frame, as `twin scenes "
+                          "from-scan` of the same folder builds it)")
     fol.add_argument("--live", action="store_true", help="follow live topics instead of a bag (see --transport)")
     fol.add_argument("--duration", type=NONNEGATIVE, default=0.0,
                      help="with --live: seconds from the first message (default: until Ctrl-C)")
@@ -159,6 +163,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                      help="camera clock minus base clock, seconds (default 0)")
     fol.add_argument("--max-odom-gap", type=float, default=0.2,
                      help="drop a frame without odometry within this many seconds of it (default 0.2)")
+    add_depth_reading_options(fol)
     fol.set_defaults(func=cmd_follow)
 
     pol = sub.add_parser(
@@ -353,6 +358,25 @@ def parse_pose(text: str):
     return Pose2D(x, y, yaw)
 
 
+def _follow_posed_frames(args: argparse.Namespace, follower) -> None:
+    """A folder of depth frames with a pose each (TUM groundtruth.txt): pairs without odometry."""
+    from tqdm import tqdm
+
+    from real.pairs_io import PairWriter
+    from real.tum import describe_reading, read_tum
+    from real.validation_commands import depth_reading
+
+    frames = read_tum(args.bag, depth_reading(args))
+    print(f"{args.bag}: {describe_reading(frames[0])}")
+    if not any(f.pose is not None for f in frames):
+        raise ValueError(f"{args.bag}: no camera poses to follow: a folder of frames needs groundtruth.txt "
+                         f"(timestamp tx ty tz qx qy qz qw), a bag needs odometry")
+    posed = ((round(f.stamp_s * 1e9), f.depth, f.intrinsics, f.pose) for f in frames)
+    with PairWriter(args.out, args.format) as out:
+        for pair in tqdm(follower.follow_posed(posed), total=len(frames), unit="pair", desc="follow"):
+            out.write(pair)
+
+
 def cmd_follow(args: argparse.Namespace) -> int:
     import logging
 
@@ -360,6 +384,7 @@ def cmd_follow(args: argparse.Namespace) -> int:
 
     from real.bag import BagReader
     from real.follow import FollowConfig, Follower
+    from real.gap_report import recording_kind
     from real.pairs_io import PairWriter
     from scenes.catalog import resolve_scene
 
@@ -375,6 +400,8 @@ def cmd_follow(args: argparse.Namespace) -> int:
     try:
         if args.live:
             _follow_live(args, follower)
+        elif recording_kind(args.bag) == "tum":
+            _follow_posed_frames(args, follower)
         else:
             with BagReader(args.bag) as bag:
                 topics = bag.topics()

@@ -242,11 +242,26 @@ class Follower:
             raise MessageError(self.config.bridge.depth.name, img.stamp_ns,
                                f"{real.shape[1]}x{real.shape[0]} depth but camera_info says "
                                f"{intrinsics.width}x{intrinsics.height}")
-        pose = self.camera_pose(base_pose)
+        return self.pair_at(img.stamp_ns, real, intrinsics, self.camera_pose(base_pose))
+
+    def pair_at(self, stamp_ns: int, real: np.ndarray, intrinsics: Intrinsics, camera_pose: np.ndarray) -> Pair:
+        """The pair of a real frame whose optical-frame world pose is known (posed frames: TUM groundtruth,
+        a pose per frame), rendered with its intrinsics."""
         self.stats.pairs += 1
-        twin = self.renderer.render(pose, intrinsics)
+        twin = self.renderer.render(camera_pose, intrinsics)
         person = self.renderer.person_mask(intrinsics) if self.renderer.has_persons else None
-        return Pair(img.stamp_ns, real, twin, pose, intrinsics, person)
+        return Pair(stamp_ns, real, twin, camera_pose, intrinsics, person)
+
+    def follow_posed(self, frames: Iterable[tuple[int, np.ndarray, Intrinsics, np.ndarray | None]]) -> Iterator[Pair]:
+        """Pairs of posed frames (stamp ns, metres, intrinsics, optical-frame world pose or None), without
+        odometry: the poses are taken as the scene's world frame (as `twin scenes from-scan` of the same frames
+        builds it). A frame without a pose is dropped and counted with those without odometry."""
+        for stamp_ns, real, intrinsics, pose in frames:
+            self.stats.depth_frames += 1
+            if pose is None:
+                self.stats.dropped_no_odometry += 1
+                continue
+            yield self.pair_at(stamp_ns, real, intrinsics, pose)
 
     def finish(self) -> Iterator[Pair]:
         """Yields what is still pending at the end of the stream."""

@@ -117,6 +117,47 @@ def test_twin_follow_cli_writes_pairs_that_read_back(real_bag, tmp_path, fmt):
     assert pairs[0].intrinsics.width == 160
 
 
+def test_twin_follow_pairs_posed_frames_without_odometry(real_bag, tmp_path):
+    """A TUM-layout folder (depth.txt, groundtruth.txt camera-to-world lines, mm PNGs) of the recording's
+    frames at their camera poses: the twin renders the same depth there. A pose read in the wrong convention
+    (quaternion order, camera-to-world inverted) would put the camera metres away and the error would be large."""
+    import json
+
+    import cv2
+
+    from real.frames import rotation_quaternion
+
+    truth = list(read_pairs_of(real_bag))[::5]
+    folder = tmp_path / "posed"
+    (folder / "depth").mkdir(parents=True)
+    listing, groundtruth = [], []
+    for p in truth:
+        stamp = p.stamp_ns / 1e9
+        cv2.imwrite(str(folder / "depth" / f"{stamp:.6f}.png"), np.round(p.real * 1000).astype(np.uint16))
+        listing.append(f"{stamp:.6f} depth/{stamp:.6f}.png")
+        t, q = p.camera_pose[:3, 3], rotation_quaternion(p.camera_pose[:3, :3])
+        groundtruth.append(f"{stamp:.6f} " + " ".join(f"{v:.9f}" for v in (*t, *q)))
+    (folder / "depth.txt").write_text("\n".join(listing) + "\n")
+    (folder / "groundtruth.txt").write_text("\n".join(groundtruth) + "\n")
+    k = truth[0].intrinsics
+    (folder / "meta.json").write_text(json.dumps({"depth": {"scale_m_per_unit": 0.001, "intrinsics": {
+        "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy}}}))
+    out = tmp_path / "pairs"
+    run = subprocess.run([sys.executable, "-m", "twin.cli", "follow", str(folder), "--scene", SCENE, "--out",
+                          str(out), "--format", "folder"], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert f"{len(truth)} pairs from {len(truth)} depth frames" in run.stdout and "(meta.json)" in run.stdout
+    pairs = list(read_pairs(out))
+    assert len(pairs) == len(truth) and all(depth_error(p) < 2e-3 for p in pairs)  # mm quantisation
+
+
+def read_pairs_of(bag_path):
+    follower = Follower(resolve_scene(SCENE))
+    with BagReader(bag_path) as bag:
+        yield from follower.follow(bag.records())
+    follower.close()
+
+
 def test_twin_follow_without_depth_is_a_clear_error(tmp_path):
     from real.messages import Odometry
 
