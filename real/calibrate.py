@@ -83,13 +83,31 @@ def _search(lo: float, hi: float, error: Callable[[float], float], steps: int = 
     return best
 
 
+def subsample(frames: list, most: int) -> list[int]:
+    """Indices of at most `most` frames spread evenly over the recording."""
+    n = len(frames)
+    return list(range(n)) if n <= most else sorted({round(i * (n - 1) / (most - 1)) for i in range(most)})
+
+
 def fit_realsense(real: list[np.ndarray], k: Intrinsics, clean: list[np.ndarray] | None = None,
-                  start: RealSenseParams | None = None) -> tuple[RealSenseParams, dict]:
-    """The fitted parameters and a report of the fit (target, default and fitted statistics)."""
+                  start: RealSenseParams | None = None, max_frames: int = 20,
+                  progress: bool = False) -> tuple[RealSenseParams, dict]:
+    """The fitted parameters and a report of the fit (target, default and fitted statistics, warnings).
+
+    The simulation fit runs the model on at most `max_frames` of the pairs (spread evenly; its time is
+    linear in them, 108 model runs each); the target statistics use every frame. The valid range is the
+    sensor model's own, widened only where the data shows valid depth beyond it: a room's nearest and
+    farthest surfaces are not the sensor's limits."""
     if not real:
         raise ValueError("calibration needs at least one real depth frame")
+    if max_frames < 1:
+        raise ValueError(f"max_frames must be >= 1, got {max_frames}")
     p0 = start or RealSenseParams()
     target = Statistics.of(real, clean)
+    warnings: list[str] = []
+    if clean is not None:
+        keep = subsample(clean, max_frames)
+        clean = [clean[i] for i in keep]
     f_ref_b = p0.reference_focal_px * p0.baseline_m
     total = target.noise_b * f_ref_b if math.isfinite(target.noise_b) else p0.disparity_sigma_px
     # 8x8 plane fits absorb the spatially correlated part (12 px correlation length): what they see is
@@ -97,28 +115,45 @@ def fit_realsense(real: list[np.ndarray], k: Intrinsics, clean: list[np.ndarray]
     closed_sigma = math.sqrt(max(total ** 2 - p0.subpixel_step_px ** 2 / 12, 1e-6))
     scale = k.fx / p0.reference_focal_px
     hole_area = math.pi * max(1.0, p0.hole_size_px * scale) ** 2 / 4
+    edge_prob = float(np.clip((target.hole_near - target.hole_far) / max(1e-9, 1 - target.hole_far), 0, 1))
+    if clean is None:
+        # Without the true geometry a hole at an edge hides the edge it sits on: dropout is not identifiable.
+        warnings.append("edge dropout is not identifiable from real frames alone (a hole at a depth edge hides "
+                        f"the edge); kept at the model's {p0.edge_hole_prob:g}. Calibrate on `twin follow` "
+                        "pairs to fit it")
+        edge_prob = p0.edge_hole_prob
     closed = dataclasses.replace(
-        p0, disparity_sigma_px=closed_sigma, min_depth=max(0.05, target.min_valid_m * 0.98),
-        max_depth=target.max_valid_m * 1.02,
-        hole_rate=float(-math.log(max(1e-9, 1 - target.hole_far)) / hole_area),
-        edge_hole_prob=float(np.clip((target.hole_near - target.hole_far) / max(1e-9, 1 - target.hole_far), 0, 1)))
+        p0, disparity_sigma_px=closed_sigma, min_depth=min(p0.min_depth, max(0.05, target.min_valid_m * 0.98)),
+        max_depth=max(p0.max_depth, target.max_valid_m * 1.02),
+        hole_rate=float(-math.log(max(1e-9, 1 - target.hole_far)) / hole_area), edge_hole_prob=edge_prob)
     fitted = closed
 
     def stat(params: RealSenseParams) -> Statistics:
         return Statistics.of(_simulate(params, clean, k), clean)
 
     if clean is not None:
+        from tqdm import tqdm
+
         # Coordinate search: each parameter against the statistic it drives, twice round.
         searches = [("disparity_sigma_px", "noise_b", max(0.4, 3 * closed_sigma)),
                     ("hole_rate", "hole_far", max(0.02, 3 * closed.hole_rate)),
                     ("edge_hole_prob", "hole_near", 1.0)]
-        for _ in range(2):
-            for name, statistic, high in searches:
-                def error(x: float, base=fitted, name=name, statistic=statistic) -> float:
-                    model = getattr(stat(dataclasses.replace(base, **{name: x})), statistic)
-                    return abs(model - getattr(target, statistic))
+        with tqdm(total=2 * len(searches) * 2 * 9, desc=f"calibrate ({len(clean)} frames)", unit="run",
+                  disable=not progress) as bar:
+            for _ in range(2):
+                for name, statistic, high in searches:
+                    def error(x: float, base=fitted, name=name, statistic=statistic) -> float:
+                        bar.update(1)
+                        model = getattr(stat(dataclasses.replace(base, **{name: x})), statistic)
+                        return abs(model - getattr(target, statistic))
 
-                fitted = dataclasses.replace(fitted, **{name: _search(0.0, high, error)})
+                    fitted = dataclasses.replace(fitted, **{name: _search(0.0, high, error)})
+    if fitted.disparity_sigma_px < 0.01:
+        warnings.append(f"degenerate fit: disparity noise {fitted.disparity_sigma_px:.3g} px is below any real "
+                        "sensor's (0.05-0.2 px); the frames may be smoothed, synthetic, or too few planes were "
+                        "found. Check the sigma(z) plot before using this profile")
+    if fitted.hole_rate <= 0 and target.hole_far > 0:
+        warnings.append("degenerate fit: hole rate 0 while the frames have holes away from edges")
     report = {"method": "simulation on the twin's clean frames" if clean is not None else "closed form",
               "target": dataclasses.asdict(target)}
     if clean is not None:
@@ -128,6 +163,8 @@ def fit_realsense(real: list[np.ndarray], k: Intrinsics, clean: list[np.ndarray]
                                for name in ("noise_b", "hole_far", "hole_near")}
     report["params"] = {name: getattr(fitted, name) for name in FITTED}
     report["default_params"] = {name: getattr(p0, name) for name in FITTED}
+    report["frames_used"] = {"statistics": len(real), "simulation": len(clean) if clean is not None else 0}
+    report["warnings"] = warnings
     return fitted, report
 
 

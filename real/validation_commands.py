@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import argparse
 import functools
+import sys
 from pathlib import Path
+
+from twin.options import COUNT, POSITIVE
 
 
 def add_scene_commands(scenes_sub: argparse._SubParsersAction) -> None:
@@ -29,8 +32,6 @@ def add_scene_commands(scenes_sub: argparse._SubParsersAction) -> None:
 def add_depth_reading_options(p: argparse.ArgumentParser) -> None:
     """--depth-scale, --invalid-value, --intrinsics: what a reader of a folder of depth images would otherwise
     take from meta.json or infer (and refuse when it cannot tell)."""
-    from twin.options import POSITIVE
-
     p.add_argument("--depth-scale", type=POSITIVE, default=None, metavar="M_PER_UNIT",
                    help="metres per unit of 16-bit depth images: 0.001 for millimetres, 0.0002 for TUM (default: "
                         "meta.json's scale_m_per_unit, TUM's for its depth.txt layout, else inferred from the "
@@ -127,6 +128,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                      help="sensor model to fit (default realsense)")
     cal.add_argument("--out", type=Path, default=Path("out/calibration"),
                      help="output folder (default out/calibration)")
+    cal.add_argument("--max-frames", type=COUNT, default=20,
+                     help="pairs the simulation fit runs the model on, spread over the recording; its time is "
+                          "linear in them (default 20); the target statistics use every frame")
     add_depth_reading_options(cal)
     cal.set_defaults(func=cmd_calibrate)
 
@@ -179,7 +183,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
     real, clean, k, note = load_input(args.recording, depth_reading(args))
     print(f"{args.recording}: {note}")
-    fitted, report = fit_realsense(real, k, clean)
+    fitted, report = fit_realsense(real, k, clean, max_frames=args.max_frames, progress=True)
     page = write_report(args.out, real, clean, k, fitted, report)
     profile = write_profile(args.out / "sensor_profile.yaml", "realsense", report["params"],
                             {k_: v for k_, v in report.items() if k_ != "params"}, str(args.recording))
@@ -187,6 +191,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         print(f"{name:20s} default {report['default_params'][name]:9.5g}  calibrated {report['params'][name]:9.5g}")
     if "fit_error" in report:
         print("fit error: " + ", ".join(f"{k_} {v:.3g}" for k_, v in report["fit_error"].items()))
+    for warning in report["warnings"]:
+        print(f"warning: {warning}", file=sys.stderr)
     print(f"profile: {profile}\nreport: {page}")
     return 0
 

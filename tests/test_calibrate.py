@@ -120,3 +120,25 @@ def test_noise_fitted_on_real_kinect_frames_reproduces_their_noise():
     assert Statistics.of(geometry, None).noise_b < 0.5 * real_b  # the smoothing removed most of the noise
     model_b = Statistics.of(_simulate(fitted, geometry, k, seed=0), None).noise_b
     assert model_b == pytest.approx(real_b, rel=0.25)
+
+
+def test_the_range_is_the_sensors_and_what_real_frames_cannot_show_is_said():
+    """On the real TUM frames the nearest surface is about 0.5 m: a fit that took the room's nearest thing as
+    the sensor's minimum would blind a policy below it. Edge dropout is not identifiable without geometry."""
+    from real.tum import bundled_sample, read_tum
+
+    frames = read_tum(bundled_sample())
+    real = [f.depth for f in frames]
+    nearest = min(float(np.percentile(d[d > 0], 0.1)) for d in real)
+    fitted, report = fit_realsense(real, frames[0].intrinsics)
+    p0 = RealSenseParams()
+    assert nearest > 0.4 and fitted.min_depth == p0.min_depth and fitted.max_depth == p0.max_depth
+    assert fitted.edge_hole_prob == p0.edge_hole_prob
+    assert any("edge dropout is not identifiable" in w for w in report["warnings"])
+
+
+def test_a_noise_free_recording_is_a_degenerate_fit_that_warns():
+    clean = clean_frames(4)
+    _, report = fit_realsense(clean, K, clean, max_frames=2)
+    assert any(w.startswith("degenerate fit: disparity noise") for w in report["warnings"])
+    assert report["frames_used"] == {"statistics": 4, "simulation": 2}
