@@ -267,8 +267,14 @@ def hole_statistics(frames: list[np.ndarray], edge_width: int = 2) -> dict:
 
 def temporal_noise(frames: list[np.ndarray], edges: np.ndarray = RANGE_EDGES,
                    max_median_change: float = 0.01) -> list[dict]:
-    """Per-range sigma from consecutive frames, std(d_t - d_t-1) / sqrt 2, using only pairs of frames
-    whose median change is small (a still camera); empty when the camera never stood still."""
+    """Per-range sigma from consecutive frames of a still camera (pairs whose median change is small; empty
+    when the camera never stood still).
+
+    Quantisation-aware: real sensors report depth in steps (Kinect v1: several mm at 2 m), so most
+    frame-to-frame differences are exactly 0 and a median-based spread reads 0. Instead the RMS of the
+    differences (trimmed at their 99th percentile, against edge flicker) gives var(d_t - d_t-1) = 2 sigma^2 +
+    2 q^2 / 12 for a step q, which is taken out (Sheppard's correction); q is the smallest step the
+    differences show. Each bin reports sigma, q and the pixels used."""
     diffs, depths = [], []
     for a, b in itertools.pairwise(frames):
         both = (a > 0) & (b > 0)
@@ -285,11 +291,26 @@ def temporal_noise(frames: list[np.ndarray], edges: np.ndarray = RANGE_EDGES,
     out = []
     for lo, hi in itertools.pairwise(edges):
         sel = (z >= lo) & (z < hi)
-        if sel.sum() >= 50:
-            mad = np.median(np.abs(d[sel] - np.median(d[sel])))
-            out.append({"from_m": float(lo), "to_m": float(hi), "pixels": int(sel.sum()),
-                        "sigma_m": float(1.4826 * mad / np.sqrt(2))})
+        if sel.sum() < 50:
+            continue
+        x = d[sel] - np.median(d[sel])
+        x = x[np.abs(x) <= np.percentile(np.abs(x), 99)]
+        step = quantisation_step(d[sel])
+        variance = float(np.mean(x ** 2)) / 2 - step ** 2 / 12
+        out.append({"from_m": float(lo), "to_m": float(hi), "pixels": int(sel.sum()), "step_m": step,
+                    "sigma_m": float(np.sqrt(max(variance, 0.0)))})
     return out
+
+
+def quantisation_step(differences: np.ndarray, resolution: float = 1e-5) -> float:
+    """The smallest non-zero |difference| that recurs (at least 1 % of the non-zero ones): the sensor's depth
+    step; 0 for unquantised data (no value recurs)."""
+    nonzero = np.round(np.abs(differences[np.abs(differences) > resolution]) / resolution).astype(np.int64)
+    if nonzero.size == 0:
+        return 0.0
+    values, counts = np.unique(nonzero, return_counts=True)
+    recurring = values[counts >= max(2, 0.01 * nonzero.size)]
+    return float(recurring.min() * resolution) if recurring.size else 0.0
 
 
 def unpaired_statistics(frames: list[np.ndarray]) -> dict:

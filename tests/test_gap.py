@@ -207,3 +207,18 @@ def test_policy_agreement_is_total_on_identical_stacks_and_drops_when_they_diffe
     assert same["windows"] == 5 and same["action_agreement"] == 1.0 and same["q_gap_mean_abs"] == 0.0
     other = policy_agreement(agent, frames, [np.full_like(f, 0.5) for f in frames])
     assert other["q_gap_mean_abs"] > 0
+
+
+@pytest.mark.parametrize("sigma,step", [(0.003, 0.005), (0.002, 0.0), (0.004, 0.002)])
+def test_temporal_noise_of_quantised_depth_is_the_sensor_noise_not_zero(sigma, step):
+    """Kinect-like depth in 5 mm steps: most frame-to-frame differences are exactly 0, so a median-based
+    spread read 0.0 mm; the Sheppard-corrected RMS recovers the noise."""
+    from real.gap_metrics import temporal_noise
+
+    rng = np.random.default_rng(0)
+    frames = []
+    for _ in range(20):
+        d = 2.5 + rng.normal(0, sigma, (60, 80))
+        frames.append((np.round(d / step) * step if step else d).astype(np.float32))
+    (row,) = temporal_noise(frames)
+    assert row["step_m"] == pytest.approx(step, abs=1e-5) and row["sigma_m"] == pytest.approx(sigma, rel=0.1)
