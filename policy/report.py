@@ -126,11 +126,14 @@ def embedded_png(data: bytes, alt: str = "") -> str:
 
 
 def html_table(rows: list[dict]) -> str:
-    """An HTML table of rows of dicts (the keys of the first row are the header)."""
+    """An HTML table of rows of dicts: every key any row has is a column (in order of first appearance), and a
+    row without one shows '-' there, so cells never slide under another header."""
     if not rows:
         return ""
-    head = "".join(f"<th>{html.escape(str(k))}</th>" for k in rows[0])
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(v))}</td>" for v in r.values()) + "</tr>" for r in rows)
+    columns = list(dict.fromkeys(k for r in rows for k in r))
+    head = "".join(f"<th>{html.escape(str(k))}</th>" for k in columns)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(r.get(k, '-')))}</td>" for k in columns) + "</tr>"
+                   for r in rows)
     return f"<table><tr>{head}</tr>{body}</table>"
 
 

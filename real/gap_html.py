@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from policy.report import embedded_png, figure_png, html_table, write_page
-from real.gap_metrics import HIST_EDGES
+from real.gap_metrics import HIST_EDGES, RANGE_EDGES
 from real.gap_report import RecordingResult, check_thresholds
 from scenes.atomic import write_text_atomic
 
@@ -103,11 +103,13 @@ def _frames_figure(plt, r: RecordingResult, out: Path) -> bytes:
     fig, axes = plt.subplots(len(r.shown), cols, figsize=(4 * cols, 2.6 * len(r.shown)), squeeze=False)
     for row, shot in zip(axes, r.shown, strict=True):
         vmax = float(np.percentile(shot["real"][shot["real"] > 0], 99)) if (shot["real"] > 0).any() else 10.0
-        row[0].imshow(shot["real"], cmap="turbo", vmin=0, vmax=vmax)
-        row[0].set_title(f"real, frame {shot['index']}")
+        depth_image = row[0].imshow(np.where(shot["real"] > 0, shot["real"], np.nan), cmap="turbo", vmin=0,
+                                    vmax=vmax)
+        row[0].set_title(f"real, frame {shot['index']} (white: no depth)")
+        fig.colorbar(depth_image, ax=row[0], fraction=0.046, label="depth (m)")
         if r.paired:
-            row[1].imshow(shot["twin"], cmap="turbo", vmin=0, vmax=vmax)
-            row[1].set_title("twin")
+            row[1].imshow(np.where(shot["twin"] > 0, shot["twin"], np.nan), cmap="turbo", vmin=0, vmax=vmax)
+            row[1].set_title("twin (same colour scale)")
             both = (shot["real"] > 0) & (shot["twin"] > 0)
             err = np.where(both, shot["twin"] - shot["real"], np.nan)
             im = row[2].imshow(err, cmap="coolwarm", vmin=-0.3, vmax=0.3)
@@ -127,11 +129,22 @@ def _plots_figure(plt, r: RecordingResult, out: Path) -> bytes:
     fig, axes = plt.subplots(1, 4, figsize=(18, 3.6))
     by_range = r.static.error_by_range()
     if by_range:
-        mid = [(b["from_m"] + b["to_m"]) / 2 for b in by_range]
-        axes[0].plot(mid, [b["mae_m"] for b in by_range], "o-", label="MAE")
-        axes[0].plot(mid, [b["bias_m"] for b in by_range], "s--", label="bias (twin - real)")
+        mid = np.array([(b["from_m"] + b["to_m"]) / 2 for b in by_range])
+        pixels = np.array([b["pixels"] for b in by_range])
+        # A bin of a handful of pixels says nothing: drawn hollow, with every bin's pixel count behind.
+        enough = pixels >= max(100, 0.001 * pixels.sum())
+        for key, style, label in (("mae_m", "o", "MAE"), ("bias_m", "s", "bias (twin - real)")):
+            values = np.array([b[key] for b in by_range])
+            line, = axes[0].plot(mid[enough], values[enough], style + "-", label=label)
+            axes[0].plot(mid[~enough], values[~enough], style, mfc="none", color=line.get_color())
+        counts = axes[0].twinx()
+        counts.bar(mid, pixels, width=0.8 * float(np.min(np.diff(RANGE_EDGES))), color="grey", alpha=0.2)
+        counts.set_yscale("log")
+        counts.set_ylabel("pixels per bin (grey)")
+        axes[0].set_zorder(counts.get_zorder() + 1)
+        axes[0].patch.set_visible(False)
         axes[0].legend(fontsize=8)
-        axes[0].set(title="error vs range", xlabel="real depth (m)", ylabel="m")
+        axes[0].set(title="error vs range (hollow: < 0.1 % of pixels)", xlabel="real depth (m)", ylabel="m")
     elif r.unpaired_real:  # real frames only: where paired errors would be, the holes
         sizes = r.unpaired_real["holes"]["size_histogram"]
         axes[0].bar(list(sizes), list(sizes.values()))
