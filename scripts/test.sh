@@ -7,5 +7,11 @@ echo "[test] ruff check"
 .venv/bin/ruff check .
 echo "[test] import order (lint-imports: scenes <- randomization <- twin <- policy <- real, the CLI on top)"
 .venv/bin/lint-imports
+if ! command -v chromium >/dev/null; then  # the report tests open the pages in a real headless browser
+  echo "[test] installing chromium"
+  as_root() { if [ "$(id -u)" = 0 ]; then "$@"; else sudo "$@"; fi; }
+  as_root apt-get install -y -qq --no-install-recommends chromium >/dev/null ||
+    { as_root apt-get update -qq && as_root apt-get install -y -qq --no-install-recommends chromium >/dev/null; }
+fi
 echo "[test] pytest"
 exec .venv/bin/python -m pytest "$@"
