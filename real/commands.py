@@ -363,6 +363,7 @@ def _follow_posed_frames(args: argparse.Namespace, follower) -> None:
     from tqdm import tqdm
 
     from real.pairs_io import PairWriter
+    from real.scan import scan_transform_path, scene_from_scan
     from real.tum import describe_reading, read_tum
     from real.validation_commands import depth_reading
 
@@ -372,8 +373,11 @@ def _follow_posed_frames(args: argparse.Namespace, follower) -> None:
         raise ValueError(f"{args.bag}: no camera poses to follow: a folder of frames needs groundtruth.txt "
                          f"(timestamp tx ty tz qx qy qz qw), a bag needs odometry")
     posed = ((round(f.stamp_s * 1e9), f.depth, f.intrinsics, f.pose) for f in frames)
+    transform = scene_from_scan(args.scene) if Path(args.scene).is_file() else None
+    if transform is not None:
+        print(f"{args.bag}: poses mapped into {args.scene} with {scan_transform_path(Path(args.scene))}")
     with PairWriter(args.out, args.format) as out:
-        for pair in tqdm(follower.follow_posed(posed), total=len(frames), unit="pair", desc="follow"):
+        for pair in tqdm(follower.follow_posed(posed, transform), total=len(frames), unit="pair", desc="follow"):
             out.write(pair)
 
 

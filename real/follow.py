@@ -252,16 +252,19 @@ class Follower:
         person = self.renderer.person_mask(intrinsics) if self.renderer.has_persons else None
         return Pair(stamp_ns, real, twin, camera_pose, intrinsics, person)
 
-    def follow_posed(self, frames: Iterable[tuple[int, np.ndarray, Intrinsics, np.ndarray | None]]) -> Iterator[Pair]:
-        """Pairs of posed frames (stamp ns, metres, intrinsics, optical-frame world pose or None), without
-        odometry: the poses are taken as the scene's world frame (as `twin scenes from-scan` of the same frames
-        builds it). A frame without a pose is dropped and counted with those without odometry."""
+    def follow_posed(self, frames: Iterable[tuple[int, np.ndarray, Intrinsics, np.ndarray | None]],
+                     scene_from_frames: np.ndarray | None = None) -> Iterator[Pair]:
+        """Pairs of posed frames (stamp ns, metres, intrinsics, optical-frame pose or None), without odometry.
+        The poses are mapped into the scene by `scene_from_frames` (the transform `twin scenes from-scan` wrote
+        for a scene fused from these frames); None: they are in the scene's frame already. A frame without a
+        pose is dropped and counted with those without odometry."""
+        transform = np.eye(4) if scene_from_frames is None else np.asarray(scene_from_frames, float)
         for stamp_ns, real, intrinsics, pose in frames:
             self.stats.depth_frames += 1
             if pose is None:
                 self.stats.dropped_no_odometry += 1
                 continue
-            yield self.pair_at(stamp_ns, real, intrinsics, pose)
+            yield self.pair_at(stamp_ns, real, intrinsics, transform @ pose)
 
     def finish(self) -> Iterator[Pair]:
         """Yields what is still pending at the end of the stream."""

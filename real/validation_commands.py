@@ -15,16 +15,21 @@ def add_scene_commands(scenes_sub: argparse._SubParsersAction) -> None:
     """`twin scenes from-scan`, added to the scenes group by the CLI (it needs real-data readers)."""
     scan = scenes_sub.add_parser(
         "from-scan", help="a SceneSpec of a real room from a scanned mesh or posed depth frames",
-        description="INPUT is a mesh (PLY, OBJ, GLB; world frame, z up, floor at z = 0) or posed depth "
-                    "frames: a TUM folder with groundtruth.txt, or `twin follow` pairs (their real frames "
-                    "and camera poses), fused with open3d TSDF. The floor is cut off (the twin has its own) "
-                    "and the rest becomes one mesh obstacle; OUT and OUT_mesh.ply are written. The twin "
-                    "renders such a scene (follow, gap); its footprint is the mesh's hull, so it is not for "
-                    "driving.")
+        description="INPUT is a mesh (PLY, OBJ, GLB, in its world frame) or posed depth frames: a TUM folder "
+                    "with groundtruth.txt, or `twin follow` pairs (their real frames and camera poses), fused "
+                    "with open3d TSDF. The scan is turned so --world-up is up, its floor is fitted (not its "
+                    "lowest point) and moved to z = 0, then cut off (the twin has its own); the rest becomes one "
+                    "mesh obstacle at its fitted heights. OUT, OUT_mesh.ply and OUT_scan.json (the transform "
+                    "`twin follow` applies to the same posed frames) are written; from posed frames the robot "
+                    "starts where the first frame's camera stood. The twin renders such a scene (follow, gap); "
+                    "its footprint is the mesh's hull, so it is not for driving.")
     scan.add_argument("input", type=Path, help="mesh file, TUM folder with poses, or twin-follow pairs")
     scan.add_argument("--out", type=Path, required=True, help="SceneSpec YAML to write")
     scan.add_argument("--name", default="", help="scene name (default: OUT's stem)")
     scan.add_argument("--voxel", type=float, default=0.02, help="TSDF voxel size in m (default 0.02)")
+    scan.add_argument("--world-up", choices=("z", "y", "-y"), default="z",
+                      help="the input's up axis: z (default), y, or -y (y down: KinectFusion, 7-Scenes); checked "
+                           "against the scan's floor, with a warning when they disagree")
     add_depth_reading_options(scan)
     scan.set_defaults(func=cmd_from_scan)
 
@@ -202,10 +207,10 @@ def cmd_from_scan(args: argparse.Namespace) -> int:
 
     src = args.input
     if src.is_file():
-        spec = scene_from_mesh(src, args.out, args.name)
+        spec = scene_from_mesh(src, args.out, args.name, up=args.world_up)
     else:
         frames = posed_frames(src, depth_reading(args))
-        spec = scene_from_frames(frames, args.out, args.name, args.voxel)
+        spec = scene_from_frames(frames, args.out, args.name, args.voxel, up=args.world_up)
     print(f"scene: {args.out} ({spec.description}); robot_start {spec.robot_start.x}, {spec.robot_start.y}")
     return 0
 

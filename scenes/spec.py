@@ -114,7 +114,7 @@ class Cylinder:
 
 @dataclass(frozen=True)
 class Mesh:
-    """A user mesh (OBJ, PLY, STL, GLB), placed with its lowest point on the floor."""
+    """A user mesh (OBJ, PLY, STL, GLB), placed with its lowest point on the floor (or at `z`)."""
 
     path: str
     """Mesh file, relative to the scene file's folder or absolute."""
@@ -128,6 +128,9 @@ class Mesh:
     """Uniform scale applied to the file's coordinates."""
     color: RGB = (0.5, 0.5, 0.5)
     """Base colour, linear RGB in [0, 1]."""
+    z: float | None = None
+    """Height of the file's z = 0 above the floor (m), for meshes whose heights are right as they are (a scan
+    with its floor fitted to 0); None: the mesh's lowest point sits on the floor."""
 
     def validate(self, err) -> None:
         """Raises SceneSpecError naming the field if the mesh entry is unusable."""

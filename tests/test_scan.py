@@ -85,3 +85,60 @@ def test_a_folder_without_poses_is_a_clear_error(tmp_path):
     run = subprocess.run([sys.executable, "-m", "twin.cli", "scenes", "from-scan", str(tmp_path), "--out",
                           str(tmp_path / "o.yaml")], capture_output=True, text=True, timeout=300)
     assert run.returncode == 2 and "no posed frames" in run.stderr and "Traceback" not in run.stderr
+
+
+def test_a_y_down_world_is_turned_and_seated_on_its_fitted_floor_and_its_poses_map_into_the_scene(
+        turn_in_place, tmp_path, caplog):
+    """The same views in a KinectFusion / 7-Scenes style world (y down, origin 1.3 m above the floor). Read as z
+    up, the room would lie on its side (the warning says so); with --world-up -y the twin re-renders the views,
+    mapped by the scan transform, within the voxel size, and the robot starts where the first view was taken."""
+    from real.scan import UP_ROTATIONS, scene_from_scan
+
+    y_down = np.eye(4)
+    y_down[:3, :3] = UP_ROTATIONS["-y"].T  # z-up world -> y-down world
+    y_down[:3, 3] = (0.4, 1.3, -0.2)
+    frames = [(d, k, y_down @ p) for d, k, p in turn_in_place]
+    spec = scene_from_frames(frames, tmp_path / "room.yaml", up="-y")
+    transform = scene_from_scan(tmp_path / "room.yaml")
+    again = PoseRenderer(load_spec(tmp_path / "room.yaml"))
+    errors = []
+    for (depth, k, pose), (_, _, original) in zip(frames, turn_in_place, strict=True):
+        walls = above_floor(depth, original)
+        new = again.render(transform @ pose, k)
+        both = walls & (new > 0)
+        assert both.sum() > 0.9 * walls.sum()
+        errors.append(np.abs(depth[both] - new[both]))
+    again.close()
+    err = np.concatenate(errors)
+    assert np.median(err) < 0.01 and np.percentile(err, 90) < 0.04
+    # The scene frame is the z-up world up to a shift: the start is the first view's, under its camera.
+    first = transform @ frames[0][2]
+    assert (spec.robot_start.x, spec.robot_start.y) == pytest.approx((first[0, 3], first[1, 3]), abs=1e-3)
+    assert abs(spec.robot_start.yaw) < 0.01
+    assert "floor looks like" not in caplog.text  # the stated up agrees with the floor the depth shows
+    with caplog.at_level("WARNING"):
+        scene_from_frames(frames, tmp_path / "sideways.yaml", up="z")
+    assert "bottom of the -y axis" in caplog.text and "--world-up -y" in caplog.text
+
+
+def test_the_fitted_floor_is_the_floor_not_the_lowest_point(tmp_path):
+    """A floor plane at z = 0 with 1.5 cm of scan noise and a box on it: seated by its lowest point the box
+    would sink by the noise; the fitted floor keeps it within 3 mm."""
+    import trimesh
+
+    from real.scan import fit_floor
+
+    rng = np.random.default_rng(0)
+    xs, ys = np.meshgrid(np.linspace(-2, 2, 81), np.linspace(-2, 2, 81))
+    zs = np.clip(rng.normal(0, 0.005, xs.shape), -0.015, 0.015)
+    zs[0, 0] = -0.015  # the lowest point, a noise spike
+    floor = trimesh.Trimesh(np.stack([xs.ravel(), ys.ravel(), zs.ravel()], 1),
+                            trimesh.creation.box().faces[:0], process=False)
+    grid = np.arange(81 * 81).reshape(81, 81)
+    faces = np.concatenate([np.stack([grid[:-1, :-1].ravel(), grid[1:, :-1].ravel(), grid[:-1, 1:].ravel()], 1),
+                            np.stack([grid[1:, :-1].ravel(), grid[1:, 1:].ravel(), grid[:-1, 1:].ravel()], 1)])
+    box = trimesh.creation.box((0.5, 0.5, 0.8))
+    box.apply_translation((0.5, 0.5, 0.4))
+    vertices = np.concatenate([floor.vertices, box.vertices])
+    triangles = np.concatenate([faces, box.faces + len(floor.vertices)])
+    assert abs(fit_floor(vertices, triangles)) < 0.003 and vertices[:, 2].min() <= -0.015

@@ -86,7 +86,8 @@ def _add_obstacle(scene, spec: SceneSpec, obstacle, name: str, material):
         path, scale = str(spec.resolve(obstacle)), [obstacle.scale] * 3
         b.add_nonconvex_collision_from_file(path, scale=scale)
         b.add_visual_from_file(path, scale=scale, material=material)
-        z, yaw = -mesh_extent(spec, obstacle)[0], obstacle.yaw
+        z = obstacle.z if obstacle.z is not None else -mesh_extent(spec, obstacle)[0]
+        yaw = obstacle.yaw
     else:
         raise TypeError(f"unknown obstacle {obstacle!r}")
     actor = b.build_static(name=name)
