@@ -3,8 +3,8 @@
 Posed depth frames (a TUM folder with groundtruth.txt, or `twin follow` pairs, whose real frames come
 with camera poses) are fused with open3d's TSDF integration into a mesh. The mesh (fused, or a PLY / OBJ
 / GLB from any scanner) is turned so that the world's up (`--world-up`: z, y or -y, the KinectFusion /
-7-Scenes convention) is the twin's z, and the floor is fitted: the height holding the most upward-facing
-area in the lower part of the scan, refined to the median of those faces, is moved to z = 0 (not the lowest
+7-Scenes convention) is the twin's z, and the floor is fitted: the lowest height holding a good share of
+the upward-facing area, refined to the median of those faces, is moved to z = 0 (not the lowest
 point, which sits below the floor by the scan's noise). The stated up is checked against the scan's
 largest flat area, with a warning when they disagree. The floor is then cut off (the twin has its own, and
 a scanned floor would count as an obstacle) and the rest becomes one mesh obstacle at its fitted heights
@@ -105,9 +105,9 @@ def floor_side(vertices: np.ndarray, triangles: np.ndarray, slab_m: float = 0.05
 
 
 def fit_floor(vertices: np.ndarray, triangles: np.ndarray, bin_m: float = 0.01) -> float | None:
-    """Height of the floor (z up): the 1 cm level holding the most upward-facing area in the lowest 40 % of
-    the scan's height, refined to the area-weighted median of the faces within 2 cm of it; None when the
-    scan shows no such area."""
+    """Height of the floor (z up): the lowest 1 cm level holding at least a fifth of the largest upward-facing
+    area found in the lowest 40 % of the scan's height (a table top may hold more than the visible floor),
+    refined to the area-weighted median of the faces within 2 cm of it; None when the scan shows no such area."""
     normals, area = _face_normals_areas(vertices, triangles)
     z = vertices[triangles][:, :, 2].mean(axis=1)
     lo, hi = float(vertices[:, 2].min()), float(vertices[:, 2].max())
@@ -116,7 +116,8 @@ def fit_floor(vertices: np.ndarray, triangles: np.ndarray, bin_m: float = 0.01) 
         return None
     edges = np.arange(lo, lo + 0.4 * (hi - lo) + 2 * bin_m, bin_m)
     mass, _ = np.histogram(z[up], bins=edges, weights=area[up])
-    level = edges[int(np.argmax(mass))] + bin_m / 2
+    # The lowest level with a good share of the flat area: a table top can hold more than the visible floor.
+    level = edges[int(np.flatnonzero(mass >= 0.2 * mass.max())[0])] + bin_m / 2
     near = up & (np.abs(z - level) <= 0.02)
     order = np.argsort(z[near])
     cumulative = np.cumsum(area[near][order])

@@ -254,14 +254,60 @@ def read_tum(folder: Path | str, reading: DepthReading | None = None, max_pose_g
             raise TumError(f"{path}: no intrinsics: pass --intrinsics fx,fy,cx,cy or put them in "
                            f"{folder / 'meta.json'}")
         assumed["intrinsics"] = ((k.fx, k.fy, k.cx, k.cy), k_source)
-        pose = None
+        pose, pose_source = None, None
         if gt_stamps:
             i = bisect.bisect_left(gt_stamps, stamp)
             near = [j for j in (i - 1, i) if 0 <= j < len(gt_stamps)]
             j = min(near, key=lambda j: abs(gt_stamps[j] - stamp))
-            pose = gt_poses[j] if abs(gt_stamps[j] - stamp) <= max_pose_gap_s else None
+            if abs(gt_stamps[j] - stamp) <= max_pose_gap_s:
+                pose, pose_source = gt_poses[j], "groundtruth.txt (nearest stamp)"
+        elif (matrix := _matrix_pose_file(path)) is not None:
+            pose, pose_source = _read_matrix_pose(matrix), f"{matrix.name} (4x4 camera-to-world)"
+        if pose_source:
+            assumed["pose"] = pose_source
         frames.append(TumFrame(stamp, path, depth, k, pose, assumed))
+    _attach_pose_lists(folder, meta, frames)
     return frames
+
+
+def _matrix_pose_file(depth_file: Path) -> Path | None:
+    """7-Scenes style: frame-000000.depth.png beside frame-000000.pose.txt."""
+    stem = depth_file.name.split(".")[0]
+    candidate = depth_file.with_name(f"{stem}.pose.txt")
+    return candidate if candidate.exists() else None
+
+
+def _read_matrix_pose(path: Path) -> np.ndarray:
+    try:
+        m = np.loadtxt(path, dtype=float)
+    except ValueError as e:
+        raise TumError(f"{path}: expected a 4x4 matrix of numbers ({e})") from None
+    if m.shape != (4, 4) or not np.allclose(m[3], (0, 0, 0, 1), atol=1e-6):
+        raise TumError(f"{path}: expected a 4x4 camera-to-world matrix with last row 0 0 0 1, got shape {m.shape}")
+    return m
+
+
+def _attach_pose_lists(folder: Path, meta: dict, frames: list[TumFrame]) -> None:
+    """Poses from a list file named by meta.json's `poses` for a `files` pattern: one line 'tx ty tz qx qy qz
+    qw' (camera-to-world) per matching frame, in file order (the slambook / NYU-family layout)."""
+    from real.frames import quaternion_matrix
+
+    for pattern, entry in (meta.get("files") or {}).items():
+        if not isinstance(entry, dict) or not isinstance(entry.get("poses"), str):
+            continue
+        listing = folder / entry["poses"].split(":")[0].split()[0]
+        if not listing.is_file():
+            continue
+        regex = _brace_regex(pattern)
+        matching = [f for f in frames if re.fullmatch(regex, f.path.name) and f.pose is None]
+        lines = [ln.split() for ln in listing.read_text().splitlines() if ln.strip() and not ln.startswith("#")]
+        if len(lines) != len(matching) or any(len(ln) != 7 for ln in lines):
+            raise TumError(f"{listing}: expected one 'tx ty tz qx qy qz qw' line per frame matching {pattern!r} "
+                           f"({len(matching)}), got {len(lines)} lines")
+        for f, line in zip(matching, lines, strict=True):
+            v = np.array([float(x) for x in line])
+            f.pose = quaternion_matrix(v[:3], v[3:])
+            f.assumed = {**(f.assumed or {}), "pose": f"{listing.name} (line per frame, camera-to-world)"}
 
 
 def _check_room_scale(depth: np.ndarray, path: Path) -> None:
@@ -285,4 +331,5 @@ def describe_reading(frame: TumFrame) -> str:
     if "intrinsics" in a:
         parts.append("intrinsics fx,fy,cx,cy " + ",".join(f"{v:.1f}" for v in a["intrinsics"][0]) +
                      f" ({a['intrinsics'][1]})")
+    parts.append(f"pose from {a['pose']}" if "pose" in a else "no pose")
     return "; ".join(parts)

@@ -204,3 +204,12 @@ def test_drive_native_writes_848x480_depth_and_tilt_looks_down(tmp_path):
     assert native.shape == (480, 848) and native.dtype == np.uint16
     # Tilted 0.5 rad down from 0.245 m, the image centre sees the floor about half a metre away.
     assert 350 < native[240, 424] < 650
+
+
+def test_values_that_start_with_a_dash_are_read_as_values_not_options():
+    from twin.cli import build_parser, join_dashed_values
+
+    argv = join_dashed_values(["scenes", "from-scan", "in", "--world-up", "-y", "--out", "o.yaml"])
+    assert build_parser().parse_args(argv).world_up == "-y"
+    argv = join_dashed_values(["follow", "bag", "--scene", "s", "--out", "o", "--initial-pose", "-3,0,0"])
+    assert build_parser().parse_args(argv).initial_pose == "-3,0,0"

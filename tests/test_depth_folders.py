@@ -102,3 +102,40 @@ def test_twin_gap_says_what_it_assumed_refuses_unknown_metrics_and_fails_below_a
     assert typo.returncode == 2 and "unknown metric 'absrel'; did you mean abs_rel?" in typo.stderr
     floor = subprocess.run([*read, "--fail-below", "real_hole_rate=0.99"], capture_output=True, text=True)
     assert floor.returncode == 1 and "FAIL mm: real_hole_rate" in floor.stdout
+
+
+def test_seven_scenes_frames_read_with_their_4x4_poses_and_65535_holes(tmp_path, real_metres):
+    """frame-XXXXXX.depth.png (mm, 65535 = no return) beside frame-XXXXXX.pose.txt (camera-to-world 4x4)."""
+    folder = tmp_path / "seq-01"
+    folder.mkdir()
+    poses = []
+    for i, d in enumerate(real_metres[:2]):
+        mm = np.where(d > 0, np.round(d * 1000), 65535).astype(np.uint16)
+        cv2.imwrite(str(folder / f"frame-{i:06d}.depth.png"), mm)
+        pose = np.eye(4)
+        pose[:3, 3] = (0.1 * i, -1.2, 0.5)
+        pose[:3, :3] = cv2.Rodrigues(np.array([0.0, 0.3 * i, 0.0]))[0]
+        np.savetxt(folder / f"frame-{i:06d}.pose.txt", pose)
+        poses.append(pose)
+    (folder / "meta.json").write_text(json.dumps({"depth": {"scale_m_per_unit": 0.001, "intrinsics": K}}))
+    frames = read_tum(folder)
+    assert [f.path.name for f in frames] == ["frame-000000.depth.png", "frame-000001.depth.png"]
+    for f, pose, truth in zip(frames, poses, real_metres[:2], strict=True):
+        assert np.allclose(f.pose, pose) and f.assumed["pose"].endswith("(4x4 camera-to-world)")
+        assert np.array_equal(f.depth > 0, truth > 0)  # 65535 read as 65.5 m would be "valid"
+
+
+def test_a_pose_list_named_in_meta_json_gives_each_matching_frame_its_line(tmp_path, real_metres):
+    """The slambook / NYU-family layout: one 'tx ty tz qx qy qz qw' line per frame, in file order."""
+    names = [f"shot_{i}_depth_mm.png" for i in (1, 2, 3)]
+    lines = ["0 0 0 0 0 0 1", "1 2 3 0 0 0.7071068 0.7071068", "-1 0 0.5 0 0.3826834 0 0.9238795"]
+    meta = {"depth": {"scale_m_per_unit": 0.001},
+            "files": {"shot_{1..3}_depth_mm.png": {"intrinsics": K, "poses": "shot_pose.txt: one line per frame"}}}
+    folder = write_mm_folder(tmp_path / "nyu", real_metres, names, meta)
+    (folder / "shot_pose.txt").write_text("\n".join(lines) + "\n")
+    frames = read_tum(folder)
+    assert np.allclose(frames[1].pose[:3, 3], (1, 2, 3))
+    assert np.allclose(frames[1].pose[:3, :3], [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-6)  # 90 deg about z
+    (folder / "shot_pose.txt").write_text("\n".join(lines[:2]) + "\n")
+    with pytest.raises(TumError, match=r"one 'tx ty tz qx qy qz qw' line per frame .* \(3\), got 2 lines"):
+        read_tum(folder)

@@ -48,12 +48,32 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+DASHED_VALUE_OPTIONS = ("--world-up", "--initial-pose", "--clock-offset")
+"""Options whose values may start with '-' (-y, -3,0,0, -0.02): argparse would take such a value for an
+option, so `--world-up -y` is read as `--world-up=-y`."""
+
+
+def join_dashed_values(argv: Sequence[str]) -> list[str]:
+    out: list[str] = []
+    tokens = list(argv)
+    i = 0
+    while i < len(tokens):
+        if tokens[i] in DASHED_VALUE_OPTIONS and i + 1 < len(tokens) and tokens[i + 1].startswith("-") \
+                and not tokens[i + 1].startswith("--"):
+            out.append(f"{tokens[i]}={tokens[i + 1]}")
+            i += 2
+        else:
+            out.append(tokens[i])
+            i += 1
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     # A crash inside SAPIEN, lavapipe, OpenCV or torch then prints the Python stack that led to it.
     with contextlib.suppress(io.UnsupportedOperation, ValueError, AttributeError):  # stderr without a file
         faulthandler.enable()
     interrupts.install()
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(join_dashed_values(sys.argv[1:] if argv is None else argv))
     try:
         return int(args.func(args) or 0)
     except NoRenderDeviceError as e:
