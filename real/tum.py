@@ -11,7 +11,8 @@ says which source settled it (`TumFrame.assumed`):
 - invalid values: 0 and 65535 ("no return" in Kinect v1 sets such as 7-Scenes), plus meta.json's
   `invalid` and DepthReading.invalid.
 - intrinsics: DepthReading.intrinsics (--intrinsics), else meta.json (a top-level `depth.intrinsics`
-  or a `files` pattern's), else it is an error.
+  or a `files` pattern's), else it is an error. Distortion coefficients in meta.json's intrinsics
+  (OpenCV order) undistort the depth image to the pinhole the twin renders.
 A median valid depth outside 0.3-8 m after all that is refused with the fix named.
 """
 
@@ -60,6 +61,9 @@ class DepthReading:
     """Further raw values that mean no return (0 and 65535 always do)."""
     intrinsics: tuple[float, float, float, float] | None = None
     """Pinhole (fx, fy, cx, cy) in pixels of the images as stored; None: from meta.json."""
+    distortion: tuple[float, ...] | None = None
+    """OpenCV distortion coefficients (k1, k2, p1, p2[, k3[, k4, k5, k6]]) of the images as stored; None:
+    meta.json's, if any (the images are undistorted to the pinhole before use)."""
 
 
 @dataclass
@@ -141,6 +145,36 @@ def _intrinsics(entry: dict, size: tuple[int, int], where: Path) -> Intrinsics |
         return Intrinsics(size[0], size[1], float(k["fx"]), float(k["fy"]), float(k["cx"]), float(k["cy"]))
     except (KeyError, TypeError, ValueError) as e:
         raise TumError(f"{where}: intrinsics need fx, fy, cx, cy numbers ({e})") from None
+
+
+DISTORTION_KEYS = ("distortion_opencv", "distortion_k1k2p1p2k3", "distortion")
+"""meta.json names for OpenCV distortion coefficients (k1 k2 p1 p2 [k3 [k4 k5 k6]])."""
+
+
+def _distortion(entry: dict, where: Path) -> np.ndarray | None:
+    k = entry.get("intrinsics")
+    if not isinstance(k, dict):
+        return None
+    for key in DISTORTION_KEYS:
+        if key in k:
+            try:
+                coeffs = np.array([float(x) for x in k[key]], np.float64)
+            except (TypeError, ValueError):
+                raise TumError(f"{where}: intrinsics.{key}: expected a list of numbers") from None
+            if coeffs.size not in (4, 5, 8, 12, 14):
+                raise TumError(f"{where}: intrinsics.{key}: OpenCV takes 4, 5, 8, 12 or 14 coefficients, "
+                               f"got {coeffs.size}")
+            return coeffs if np.any(coeffs != 0) else None
+    return None
+
+
+def undistort_depth(depth: np.ndarray, k: Intrinsics, coeffs: np.ndarray) -> np.ndarray:
+    """The depth image as a pinhole camera with the same fx, fy, cx, cy would see it: each output pixel takes
+    the nearest input pixel (holes never blend with their neighbours). Depth along the optical axis is kept,
+    as a camera's z-image is."""
+    matrix = np.array([[k.fx, 0, k.cx], [0, k.fy, k.cy], [0, 0, 1]], np.float64)
+    map_x, map_y = cv2.initUndistortRectifyMap(matrix, coeffs, None, matrix, (k.width, k.height), cv2.CV_32FC1)
+    return cv2.remap(depth, map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
 
 def _sentinels(entry: dict, where: Path) -> tuple[float, ...]:
@@ -254,6 +288,15 @@ def read_tum(folder: Path | str, reading: DepthReading | None = None, max_pose_g
             raise TumError(f"{path}: no intrinsics: pass --intrinsics fx,fy,cx,cy or put them in "
                            f"{folder / 'meta.json'}")
         assumed["intrinsics"] = ((k.fx, k.fy, k.cx, k.cy), k_source)
+        if reading.distortion is not None:
+            coeffs, d_source = np.array(reading.distortion, np.float64), "--distortion"
+        elif reading.intrinsics is None:
+            coeffs, d_source = _distortion(entry, folder / "meta.json"), "meta.json"
+        else:
+            coeffs = None
+        if coeffs is not None and np.any(coeffs != 0):
+            depth = undistort_depth(depth, k, coeffs)
+            assumed["distortion"] = f"undistorted with {coeffs.size} OpenCV coefficients ({d_source})"
         pose, pose_source = None, None
         if gt_stamps:
             i = bisect.bisect_left(gt_stamps, stamp)
@@ -331,5 +374,7 @@ def describe_reading(frame: TumFrame) -> str:
     if "intrinsics" in a:
         parts.append("intrinsics fx,fy,cx,cy " + ",".join(f"{v:.1f}" for v in a["intrinsics"][0]) +
                      f" ({a['intrinsics'][1]})")
+    if "distortion" in a:
+        parts.append(a["distortion"])
     parts.append(f"pose from {a['pose']}" if "pose" in a else "no pose")
     return "; ".join(parts)

@@ -45,6 +45,9 @@ def add_depth_reading_options(p: argparse.ArgumentParser) -> None:
                    help="a raw value that means no return, besides 0 and 65535 (repeatable)")
     p.add_argument("--intrinsics", type=_intrinsics, default=None, metavar="FX,FY,CX,CY",
                    help="pinhole intrinsics in pixels of the images as stored (default: meta.json)")
+    p.add_argument("--distortion", type=_coefficients, default=None, metavar="K1,K2,P1,P2[,K3...]",
+                   help="OpenCV distortion coefficients of the images as stored; they are undistorted to the "
+                        "pinhole before use (default: meta.json's, else none)")
 
 
 def _intrinsics(text: str) -> tuple[float, float, float, float]:
@@ -57,11 +60,22 @@ def _intrinsics(text: str) -> tuple[float, float, float, float]:
     return values  # type: ignore[return-value]
 
 
+def _coefficients(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) not in (4, 5, 8, 12, 14):
+        raise argparse.ArgumentTypeError(f"expected 4, 5, 8, 12 or 14 comma-separated numbers, got {text!r}")
+    return values
+
+
 def depth_reading(args: argparse.Namespace):
     """The real.tum.DepthReading of add_depth_reading_options' arguments."""
     from real.tum import DepthReading
 
-    return DepthReading(scale=args.depth_scale, invalid=tuple(args.invalid_value), intrinsics=args.intrinsics)
+    return DepthReading(scale=args.depth_scale, invalid=tuple(args.invalid_value), intrinsics=args.intrinsics,
+                        distortion=args.distortion)
 
 
 def add_recording_options(eval_parser: argparse.ArgumentParser) -> None:

@@ -139,3 +139,35 @@ def test_a_pose_list_named_in_meta_json_gives_each_matching_frame_its_line(tmp_p
     (folder / "shot_pose.txt").write_text("\n".join(lines[:2]) + "\n")
     with pytest.raises(TumError, match=r"one 'tx ty tz qx qy qz qw' line per frame .* \(3\), got 2 lines"):
         read_tum(folder)
+
+
+def test_a_distorted_depth_image_is_undistorted_to_the_pinhole_the_twin_renders(tmp_path):
+    """A box in front of a wall seen by a camera with strong barrel distortion (as the Azure Kinect's depth
+    image is stored). Undistorted, the box sits where a pinhole camera sees it; read as if it were a
+    pinhole image, its outline is off by pixels."""
+    h, w = 240, 320
+    k = {"fx": 250.0, "fy": 250.0, "cx": 160.0, "cy": 120.0}
+    coeffs = [-0.3, 0.08, 0.0, 0.0, 0.0]
+    pinhole = np.full((h, w), 3.0, np.float32)
+    pinhole[40:120, 200:300] = 1.5  # a box near the corner, where the distortion is strong
+    matrix = np.array([[250.0, 0, 160], [0, 250, 120], [0, 0, 1]])
+    # The distorted image: each stored pixel shows the pinhole pixel its ray goes through.
+    v, u = np.mgrid[0:h, 0:w].astype(np.float32)
+    rays = cv2.undistortPoints(np.stack([u.ravel(), v.ravel()], 1)[:, None], matrix, np.array(coeffs), P=matrix)
+    src = rays.reshape(h, w, 2)
+    distorted = cv2.remap(pinhole, src[..., 0], src[..., 1], cv2.INTER_NEAREST, borderValue=0)
+    folder = tmp_path / "azure"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "depth.png"), np.round(distorted * 1000).astype(np.uint16))
+    (folder / "meta.json").write_text(json.dumps({"depth": {"scale_m_per_unit": 0.001, "intrinsics": {
+        **k, "distortion_opencv": coeffs}}}))
+    frame = read_tum(folder)[0]
+    box, truth, raw = np.isclose(frame.depth, 1.5), pinhole == 1.5, np.isclose(distorted, 1.5)
+
+    def iou(a, b):
+        return (a & b).sum() / (a | b).sum()
+
+    assert iou(box, truth) > 0.95 and iou(raw, truth) < 0.85
+    assert "undistorted with 5 OpenCV coefficients (meta.json)" in describe_reading(frame)
+    flag = read_tum(folder, DepthReading(intrinsics=(250, 250, 160, 120), distortion=tuple(coeffs)))[0]
+    assert np.array_equal(flag.depth, frame.depth) and "(--distortion)" in describe_reading(flag)
