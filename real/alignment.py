@@ -7,10 +7,15 @@ points rendered at that pose; the correction (kept planar: x, y, yaw) moves the 
 
 from __future__ import annotations
 
+import logging
+import math
+
 import numpy as np
 
 from real.frames import planar_part
 from scenes.contract import Intrinsics
+
+log = logging.getLogger(__name__)
 
 
 def backproject(depth: np.ndarray, k: Intrinsics, stride: int = 4) -> np.ndarray:
@@ -35,6 +40,8 @@ def align_odom_origin(follower, frames: list[tuple[np.ndarray, tuple[float, floa
     import open3d as o3d
 
     world_from_odom = follower.world_from_odom.copy()
+    start = world_from_odom.copy()
+    log.info("aligning the odometry origin by ICP on %d frames (%d rounds)...", len(frames), rounds)
     for r in range(rounds):
         real_pts, twin_pts = [], []
         for depth, base_pose, k in frames:
@@ -52,4 +59,13 @@ def align_odom_origin(follower, frames: list[tuple[np.ndarray, tuple[float, floa
             o3d.pipelines.registration.TransformationEstimationPointToPlane(),
             o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=60))
         world_from_odom = planar_part(result.transformation) @ world_from_odom
+        log.info("ICP round %d/%d: fitness %.2f, inlier RMSE %.3f m", r + 1, rounds, result.fitness,
+                    result.inlier_rmse)
+    moved = start[:2, 3] - world_from_odom[:2, 3]
+    turned = math.degrees(math.atan2(world_from_odom[1, 0], world_from_odom[0, 0]) - math.atan2(start[1, 0],
+                                                                                             start[0, 0]))
+    log.info("ICP moved the odometry origin by %.3f m and %.1f deg: now x %.3f, y %.3f, yaw %.1f deg "
+                "(pass it as --initial-pose to skip the alignment)", float(np.hypot(*moved)), turned,
+                world_from_odom[0, 3], world_from_odom[1, 3],
+                math.degrees(math.atan2(world_from_odom[1, 0], world_from_odom[0, 0])))
     return world_from_odom

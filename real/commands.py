@@ -393,6 +393,7 @@ def cmd_follow(args: argparse.Namespace) -> int:
     from scenes.catalog import resolve_scene
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(message)s")
+    logging.getLogger("real.alignment").setLevel(logging.INFO)  # --align-icp says what it does and finds
     config = FollowConfig(initial_pose=parse_pose(args.initial_pose) if args.initial_pose else None,
                           align_icp=args.align_icp, clock_offset_s=args.clock_offset,
                           max_odom_gap_s=args.max_odom_gap)

@@ -93,12 +93,14 @@ def test_a_clock_offset_is_corrected(real_bag):
     assert isinstance(fixed[0].stamp_ns, int) and DepthImage
 
 
-def test_icp_alignment_recovers_a_wrong_initial_pose(real_bag):
+def test_icp_alignment_recovers_a_wrong_initial_pose_and_says_what_it_found(real_bag, caplog):
     start = resolve_scene(SCENE).robot_start
     truth, _ = pairs_of(real_bag)
     off = Pose2D(start.x + 0.08, start.y - 0.06, start.yaw + math.radians(2.0))
     guessed, _ = pairs_of(real_bag, FollowConfig(initial_pose=off))
-    aligned, _ = pairs_of(real_bag, FollowConfig(initial_pose=off, align_icp=True))
+    with caplog.at_level("INFO", logger="real.alignment"):
+        aligned, _ = pairs_of(real_bag, FollowConfig(initial_pose=off, align_icp=True))
+    assert "ICP round 3/3: fitness" in caplog.text and "ICP moved the odometry origin by 0.1" in caplog.text
     moved = np.linalg.norm(guessed[0].camera_pose[:2, 3] - truth[0].camera_pose[:2, 3])
     left = np.linalg.norm(aligned[0].camera_pose[:2, 3] - truth[0].camera_pose[:2, 3])
     assert moved > 0.08 and left < 0.02
