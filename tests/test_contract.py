@@ -63,7 +63,7 @@ def test_the_policy_node_preprocesses_stacks_and_commands_with_the_checkpoints_c
         decision = node.tick()
         node.close()
     assert node.latest.max() == pytest.approx(6.0)  # clipped at the trained range, not the default 10 m
-    assert len(node.stack) == 3 and len(decision.q_values) == 3
+    assert len(node.policy.stack) == 3 and len(decision.q_values) == 3
     assert (decision.v, decision.w) in {(0.3, 0.0), (0.3, 0.5), (0.3, -0.5)}  # the custom table
 
 
