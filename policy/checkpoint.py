@@ -93,6 +93,8 @@ def resolve_policy(arg: str | Path) -> Path:
     if shipped.is_file():
         return shipped
     names = ", ".join(shipped_names()) or "none"
+    if path.suffix or len(path.parts) > 1:  # it names a file
+        raise CheckpointError(f"{path}: checkpoint not found (or give a shipped policy's name: {names})")
     raise CheckpointError(f"{arg}: neither a checkpoint file nor a shipped policy (shipped: {names})")
 
 

@@ -91,7 +91,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         print("twin: interrupted", file=sys.stderr)
-        return 130
+        sys.stdout.flush()
+        sys.stderr.flush()
+        # Interrupted while SAPIEN was still starting, its half-built scene can segfault when the frames
+        # holding it are freed (seen 1 in 3 on a loaded 2-core CI). Every finally block has run by now and
+        # everything written is closed, so leave without running those destructors.
+        os._exit(130)
 
 
 if __name__ == "__main__":
