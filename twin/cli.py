@@ -9,6 +9,7 @@ import io
 import os
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 import policy.commands
 import real.commands
@@ -76,27 +77,38 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(join_dashed_values(sys.argv[1:] if argv is None else argv))
     try:
         return int(args.func(args) or 0)
-    except NoRenderDeviceError as e:
-        print(f"twin: {e}", file=sys.stderr)
-        sys.stdout.flush()
-        sys.stderr.flush()
-        # SAPIEN's half-initialised renderer can segfault in its exit-time destructors; nothing is left
-        # to clean up here, so leave without running them.
-        os._exit(3)
-    except (ValueError, OSError) as e:
-        # Bad input of every kind (SceneSpecError, GeneratorError, RandomizationConfigError, ... are
-        # ValueErrors): one line naming the file and field, exit 2, no traceback.
-        kind = "invalid scene: " if isinstance(e, SceneSpecError) else ""
-        print(f"twin: {kind}{e}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
-        print("twin: interrupted", file=sys.stderr)
-        sys.stdout.flush()
-        sys.stderr.flush()
-        # Interrupted while SAPIEN was still starting, its half-built scene can segfault when the frames
-        # holding it are freed (seen 1 in 3 on a loaded 2-core CI). Every finally block has run by now and
-        # everything written is closed, so leave without running those destructors.
-        os._exit(130)
+        leave_interrupted()
+    except Exception as e:
+        # A Ctrl-C that landed inside native start-up code comes out as another exception (`import sapien`
+        # turns it into "ImportError: initialization failed"): it is still the user's interrupt.
+        if interrupts.requested():
+            leave_interrupted()
+        if isinstance(e, NoRenderDeviceError):
+            print(f"twin: {e}", file=sys.stderr)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            # SAPIEN's half-initialised renderer can segfault in its exit-time destructors; nothing is left
+            # to clean up here, so leave without running them.
+            os._exit(3)
+        if isinstance(e, (ValueError, OSError)):
+            # Bad input of every kind (SceneSpecError, GeneratorError, RandomizationConfigError, ... are
+            # ValueErrors): one line naming the file and field, exit 2, no traceback.
+            kind = "invalid scene: " if isinstance(e, SceneSpecError) else ""
+            print(f"twin: {kind}{e}", file=sys.stderr)
+            return 2
+        raise
+    return 130  # not reached: leave_interrupted exits
+
+
+def leave_interrupted() -> NoReturn:
+    print("twin: interrupted", file=sys.stderr)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    # Interrupted while SAPIEN was still starting, its half-built scene can segfault when the frames
+    # holding it are freed (seen 1 in 3 on a loaded 2-core CI). Every finally block has run by now and
+    # everything written is closed, so leave without running those destructors.
+    os._exit(130)
 
 
 if __name__ == "__main__":

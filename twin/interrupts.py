@@ -28,6 +28,11 @@ def check() -> None:
         raise KeyboardInterrupt
 
 
+def requested() -> bool:
+    """Whether Ctrl-C was pressed (an exception a library made of it may be another type: ImportError)."""
+    return _requested
+
+
 def clear() -> None:
     """Forgets a handled interrupt (for a caller that goes on, such as a test)."""
     global _requested
