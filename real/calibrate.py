@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from randomization.depth_models import DepthFrame, RealSenseModel, RealSenseParams
-from real.gap_metrics import depth_edges, fit_quadratic_noise, hole_statistics, sigma_by_range
+from real.gap_metrics import depth_edges, fit_quadratic_noise, hole_statistics, sigma_by_range, spread_indices
 from scenes.atomic import write_text_atomic
 from scenes.contract import Intrinsics
 
@@ -83,12 +83,6 @@ def _search(lo: float, hi: float, error: Callable[[float], float], steps: int = 
     return best
 
 
-def subsample(frames: list, most: int) -> list[int]:
-    """Indices of at most `most` frames spread evenly over the recording."""
-    n = len(frames)
-    return list(range(n)) if n <= most else sorted({round(i * (n - 1) / (most - 1)) for i in range(most)})
-
-
 def fit_realsense(real: list[np.ndarray], k: Intrinsics, clean: list[np.ndarray] | None = None,
                   start: RealSenseParams | None = None, max_frames: int = 20,
                   progress: bool = False) -> tuple[RealSenseParams, dict]:
@@ -106,7 +100,7 @@ def fit_realsense(real: list[np.ndarray], k: Intrinsics, clean: list[np.ndarray]
     target = Statistics.of(real, clean)
     warnings: list[str] = []
     if clean is not None:
-        keep = subsample(clean, max_frames)
+        keep = spread_indices(len(clean), max_frames)
         clean = [clean[i] for i in keep]
     f_ref_b = p0.reference_focal_px * p0.baseline_m
     total = target.noise_b * f_ref_b if math.isfinite(target.noise_b) else p0.disparity_sigma_px

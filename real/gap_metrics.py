@@ -265,6 +265,13 @@ def hole_statistics(frames: list[np.ndarray], edge_width: int = 2) -> dict:
             "hole_rate_away_from_edges": far_holes / max(far_total, 1)}
 
 
+def spread_indices(n: int, most: int) -> list[int]:
+    """At most `most` indices of n items, spread evenly from the first to the last (all when n <= most)."""
+    if n <= most:
+        return list(range(n))
+    return sorted({round(i * (n - 1) / (most - 1)) for i in range(most)}) if most > 1 else [0]
+
+
 def temporal_noise(frames: list[np.ndarray], edges: np.ndarray = RANGE_EDGES,
                    max_median_change: float = 0.01) -> list[dict]:
     """Per-range sigma from consecutive frames of a still camera (pairs whose median change is small; empty

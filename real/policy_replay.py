@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from real.gap_metrics import spread_indices
 from real.policy_node import PolicyNodeConfig, StackedPolicy
 from scenes.atomic import write_json_atomic, write_text_atomic
 from scenes.contract import Action
@@ -113,11 +114,6 @@ def replay(policy, frames: Iterator[tuple[float, np.ndarray]], every_frame: bool
     return decisions, seen
 
 
-def strip_indices(n: int, most: int) -> list[int]:
-    """At most `most` decisions spread evenly over n."""
-    return list(range(n)) if n <= most else sorted({round(i * (n - 1) / (most - 1)) for i in range(most)})
-
-
 def draw_strip(decisions: list[FrameDecision], seen: list[np.ndarray], actions: tuple[Action, ...], path: Path,
                max_depth: float, most: int = 12, stills: bool = False) -> Path:
     """A row per frame shown: the depth as the policy sees it, and the Q-values with the chosen action."""
@@ -126,7 +122,7 @@ def draw_strip(decisions: list[FrameDecision], seen: list[np.ndarray], actions: 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    shown = strip_indices(len(decisions), most)
+    shown = spread_indices(len(decisions), most)
     fig, axes = plt.subplots(2, len(shown), figsize=(2.2 * len(shown), 4.4), squeeze=False,
                              gridspec_kw={"height_ratios": [1.1, 1]})
     labels = [action_label(a) for a in actions]
