@@ -104,7 +104,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "contract and provenance: about a tenth of a checkpoint) and OUT_DIR/NAME.md, its model card "
                     "(config, commit, scenes, contract, and an evaluation on held-out scenes of each --eval-scenes "
                     "family under each --eval-sensors model). Then `twin eval NAME`, `twin drive-policy NAME` "
-                    "and `twin demo --policy NAME` use it by name.")
+                    "and `twin demo --trained-policy NAME` use it by name.")
     x.add_argument("checkpoint", type=Path, help="checkpoint.pt of a training run")
     x.add_argument("--name", required=True, help="the policy's name (letters, digits, _ and -)")
     x.add_argument("--eval-scenes", default="open_few,office,cafe",

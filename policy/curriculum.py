@@ -15,7 +15,7 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from policy.config import TrainConfig, config_from_dict
+from policy.config import TrainConfig
 from policy.env_setup import EnvSetup
 from scenes.atomic import write_json_atomic
 
@@ -79,11 +79,6 @@ class CurriculumConfig:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
-
-    @staticmethod
-    def from_dict(d: dict) -> CurriculumConfig:
-        return CurriculumConfig(stages=tuple(Stage(**s) for s in d["stages"]), train=config_from_dict(d["train"]),
-                                eval_episodes=d["eval_episodes"], eval_scene_seed=d["eval_scene_seed"])
 
 
 def stage_dir(out: Path, index: int, stage: Stage) -> Path:

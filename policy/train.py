@@ -158,8 +158,7 @@ class Trainer:
         started = np.full(n, time.perf_counter())
         resetting = np.zeros(n, bool)  # the next step of this env is Gymnasium's autoreset step
         updates_done = self.updates_due()
-        finished = False
-        while not finished and not self.done():
+        while not self.done():
             interrupts.check()
             actions = self.agent.act_batch(obs)
             if c.overlap:  # the twins step in their processes while this one learns
@@ -188,7 +187,6 @@ class Trainer:
                            "distance_m": round(float(distance[i]), 3),
                            "seconds": round(time.perf_counter() - started[i], 3)}
                     if self.done():
-                        finished = True
                         break
             if not c.overlap:  # overlapped, the next step's wait does this step's learning
                 updates_done = self.learn(updates_done)
