@@ -149,7 +149,7 @@ class BagReader:
             try:
                 self._ros1 = Ros1Bag(self.path)
             except Ros1BagError as e:
-                raise BagError(self.path, str(e).split(": ", 1)[-1]) from None
+                raise BagError(self.path, str(e)) from None
             return
         problem = "no metadata.yaml"
         if (folder / "metadata.yaml").exists():

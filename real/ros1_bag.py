@@ -12,14 +12,12 @@ from collections.abc import Iterator
 from dataclasses import fields, is_dataclass
 from pathlib import Path
 
-import numpy as np
-
 from real.messages import TYPESTORE
 from real.transport import Sample
 
 
 class Ros1BagError(ValueError):
-    """A ROS 1 bag that cannot be read; names the file."""
+    """A ROS 1 bag, or one of its messages, that cannot be read (BagReader names the file)."""
 
 
 def is_ros1_bag(path: Path) -> bool:
@@ -50,17 +48,16 @@ def to_ros2(source, ros2_type: str):
             value = _field_of(source, f.name)
         except KeyError:
             raise Ros1BagError(f"{ros2_type}.{f.name}: not in the ROS 1 message") from None
-        values[f.name] = _convert(value, f.type)
+        values[f.name] = _convert(value)
     return cls(**values)
 
 
-def _convert(value, annotation):
+def _convert(value):
+    """Nested messages (and lists of them) are rebuilt; numbers, strings and arrays pass as they are."""
     if is_dataclass(value):
-        return to_ros2(value, value.__msgtype__ if hasattr(value, "__msgtype__") else str(annotation))
+        return to_ros2(value, value.__msgtype__)
     if isinstance(value, list):
-        return [_convert(v, annotation) for v in value]
-    if isinstance(value, np.ndarray):
-        return value
+        return [_convert(v) for v in value]
     return value
 
 
@@ -75,7 +72,7 @@ class Ros1Bag:
             self._reader = Reader(path)
             self._reader.open()
         except Exception as e:  # rosbags raises ReaderError and struct errors alike
-            raise Ros1BagError(f"{path}: not a readable ROS 1 bag ({type(e).__name__}: {e})") from None
+            raise Ros1BagError(f"not a readable ROS 1 bag ({type(e).__name__}: {e})") from None
         self._typestore = self._bag_typestore()
 
     def _bag_typestore(self):
