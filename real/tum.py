@@ -147,6 +147,8 @@ def _intrinsics(entry: dict, size: tuple[int, int], where: Path) -> Intrinsics |
         raise TumError(f"{where}: intrinsics need fx, fy, cx, cy numbers ({e})") from None
 
 
+DISTORTION_COUNTS = (4, 5, 8, 12, 14)
+"""How many distortion coefficients OpenCV takes (k1 k2 p1 p2 [k3 [k4 k5 k6 [s1-s4 [tx ty]]]])."""
 DISTORTION_KEYS = ("distortion_opencv", "distortion_k1k2p1p2k3", "distortion")
 """meta.json names for OpenCV distortion coefficients (k1 k2 p1 p2 [k3 [k4 k5 k6]])."""
 
@@ -161,10 +163,10 @@ def _distortion(entry: dict, where: Path) -> np.ndarray | None:
                 coeffs = np.array([float(x) for x in k[key]], np.float64)
             except (TypeError, ValueError):
                 raise TumError(f"{where}: intrinsics.{key}: expected a list of numbers") from None
-            if coeffs.size not in (4, 5, 8, 12, 14):
+            if coeffs.size not in DISTORTION_COUNTS:
                 raise TumError(f"{where}: intrinsics.{key}: OpenCV takes 4, 5, 8, 12 or 14 coefficients, "
                                f"got {coeffs.size}")
-            return coeffs if np.any(coeffs != 0) else None
+            return coeffs
     return None
 
 

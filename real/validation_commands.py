@@ -8,7 +8,8 @@ import functools
 import sys
 from pathlib import Path
 
-from twin.options import COUNT, POSITIVE
+from real.tum import DISTORTION_COUNTS
+from twin.options import COUNT, POSITIVE, number, numbers
 
 
 def add_scene_commands(scenes_sub: argparse._SubParsersAction) -> None:
@@ -43,31 +44,12 @@ def add_depth_reading_options(p: argparse.ArgumentParser) -> None:
                         "data and refused when ambiguous)")
     p.add_argument("--invalid-value", type=float, action="append", default=[], metavar="RAW",
                    help="a raw value that means no return, besides 0 and 65535 (repeatable)")
-    p.add_argument("--intrinsics", type=_intrinsics, default=None, metavar="FX,FY,CX,CY",
+    p.add_argument("--intrinsics", type=numbers((4,), positive=True, what="fx,fy,cx,cy"), default=None,
+                   metavar="FX,FY,CX,CY",
                    help="pinhole intrinsics in pixels of the images as stored (default: meta.json)")
-    p.add_argument("--distortion", type=_coefficients, default=None, metavar="K1,K2,P1,P2[,K3...]",
+    p.add_argument("--distortion", type=numbers(DISTORTION_COUNTS), default=None, metavar="K1,K2,P1,P2[,K3...]",
                    help="OpenCV distortion coefficients of the images as stored; they are undistorted to the "
                         "pinhole before use (default: meta.json's, else none)")
-
-
-def _intrinsics(text: str) -> tuple[float, float, float, float]:
-    try:
-        values = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        values = ()
-    if len(values) != 4 or not all(v > 0 for v in values):
-        raise argparse.ArgumentTypeError(f"expected four positive numbers fx,fy,cx,cy, got {text!r}")
-    return values  # type: ignore[return-value]
-
-
-def _coefficients(text: str) -> tuple[float, ...]:
-    try:
-        values = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        values = ()
-    if len(values) not in (4, 5, 8, 12, 14):
-        raise argparse.ArgumentTypeError(f"expected 4, 5, 8, 12 or 14 comma-separated numbers, got {text!r}")
-    return values
 
 
 def depth_reading(args: argparse.Namespace):
@@ -89,7 +71,7 @@ def add_recording_options(eval_parser: argparse.ArgumentParser) -> None:
              "Q-values)")
     eval_parser.add_argument("--depth-topic", default=None,
                              help="--recording: the bag's depth topic (default /camera/depth/image_rect_raw)")
-    eval_parser.add_argument("--strip-frames", type=int, default=12,
+    eval_parser.add_argument("--strip-frames", type=number(int, 2), default=12,
                              help="--recording: frames drawn in strip.png, spread over the recording (default 12)")
     add_depth_reading_options(eval_parser)
     eval_parser.set_defaults(func=functools.partial(_eval_or_replay, eval_parser.get_default("func")))
@@ -104,8 +86,6 @@ def _eval_or_replay(evaluate_in_scenes, args: argparse.Namespace) -> int:
 
     if args.checkpoint == "random":
         raise ValueError("--recording needs a trained policy, not 'random'")
-    if args.strip_frames < 2:
-        raise ValueError(f"--strip-frames must be >= 2, got {args.strip_frames}")
     summary = evaluate_recording(args.checkpoint, args.recording, args.out, args.depth_topic,
                                  strip_frames=args.strip_frames, reading=depth_reading(args))
     print(json.dumps(summary, indent=2))

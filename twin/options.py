@@ -64,6 +64,23 @@ def number(kind: type, low: float | None = None, high: float | None = None, stri
     return parse
 
 
+def numbers(counts: tuple[int, ...], positive: bool = False, what: str = "numbers"):
+    """An argparse type: comma-separated numbers, as many as one of `counts` (all > 0 with `positive`)."""
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            values = tuple(float(x) for x in text.split(","))
+        except ValueError:
+            values = ()
+        if len(values) not in counts or (positive and not all(v > 0 for v in values)):
+            many = " or ".join(str(c) for c in counts)
+            raise argparse.ArgumentTypeError(f"expected {many} comma-separated {'positive ' if positive else ''}"
+                                             f"numbers{' ' + what if what != 'numbers' else ''}, got {text!r}")
+        return values
+
+    parse.__name__ = "numbers"
+    return parse
+
+
 POSITIVE = number(float, 0, strict_low=True)
 """A number > 0."""
 NONNEGATIVE = number(float, 0)
