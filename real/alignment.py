@@ -60,12 +60,10 @@ def align_odom_origin(follower, frames: list[tuple[np.ndarray, tuple[float, floa
             o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=60))
         world_from_odom = planar_part(result.transformation) @ world_from_odom
         log.info("ICP round %d/%d: fitness %.2f, inlier RMSE %.3f m", r + 1, rounds, result.fitness,
-                    result.inlier_rmse)
+                 result.inlier_rmse)
     moved = start[:2, 3] - world_from_odom[:2, 3]
-    turned = math.degrees(math.atan2(world_from_odom[1, 0], world_from_odom[0, 0]) - math.atan2(start[1, 0],
-                                                                                             start[0, 0]))
+    yaw, yaw_before = (math.degrees(math.atan2(m[1, 0], m[0, 0])) for m in (world_from_odom, start))
     log.info("ICP moved the odometry origin by %.3f m and %.1f deg: now x %.3f, y %.3f, yaw %.1f deg "
-                "(pass it as --initial-pose to skip the alignment)", float(np.hypot(*moved)), turned,
-                world_from_odom[0, 3], world_from_odom[1, 3],
-                math.degrees(math.atan2(world_from_odom[1, 0], world_from_odom[0, 0])))
+             "(pass it as --initial-pose to skip the alignment)", float(np.hypot(*moved)), yaw - yaw_before,
+             world_from_odom[0, 3], world_from_odom[1, 3], yaw)
     return world_from_odom

@@ -5,9 +5,10 @@ with camera poses) are fused with open3d's TSDF integration into a mesh. The mes
 / GLB from any scanner) is turned so that the world's up (`--world-up`: z, y or -y, the KinectFusion /
 7-Scenes convention) is the twin's z, and the floor is fitted: the lowest height holding a good share of
 the upward-facing area, refined to the median of those faces, is moved to z = 0 (not the lowest
-point, which sits below the floor by the scan's noise). The stated up is checked against the scan's
-largest flat area, with a warning when they disagree. The floor is then cut off (the twin has its own, and
-a scanned floor would count as an obstacle) and the rest becomes one mesh obstacle at its fitted heights
+point, which sits below the floor by the scan's noise). The stated up is checked against the end of the
+scan that holds the most flat area (where its floor is), with a warning when they disagree. The floor
+is then cut off (the twin has its own, and a scanned floor would count as an obstacle) and the rest
+becomes one mesh obstacle at its fitted heights
 (`Mesh.z = 0`), written beside the SceneSpec. From posed frames the robot starts under the first frame's
 camera, looking where it looked, so `twin follow` of the same recording starts where it did. The twin
 then renders the real room for twin-follows-real and gap reports. Its footprint is the mesh's convex
