@@ -156,11 +156,36 @@ def _bernoulli(mask: np.ndarray, prob: float | np.ndarray, rng: np.random.Genera
     return out
 
 
-def _speckle_holes(shape: tuple[int, int], rate: float, size_px: int, rng: np.random.Generator) -> np.ndarray:
-    seeds = (rng.random(shape, dtype=np.float32) < rate).astype(np.uint8)
-    if size_px > 1:
-        seeds = cv2.dilate(seeds, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size_px, size_px)))
-    return seeds.astype(bool)
+def _speckle_holes(shape: tuple[int, int], rate: float, size_px: int, rng: np.random.Generator,
+                   min_size_px: int = 0) -> np.ndarray:
+    """Round holes grown from seeds at `rate` per pixel: of diameter `size_px`, or, with `min_size_px` > 0,
+    of diameters drawn uniformly from min_size_px to size_px."""
+    draw = rng.random(shape, dtype=np.float32)
+    seeds = draw < rate
+    if min_size_px <= 0 or min_size_px >= size_px or not seeds.any():
+        sizes = {size_px: seeds}
+    else:  # a seed's own draw, rescaled to [0, 1), picks its diameter: no second draw
+        n = size_px - min_size_px + 1
+        pick = np.full(shape, -1, np.int32)
+        pick[seeds] = np.minimum((draw[seeds] / rate * n).astype(np.int32), n - 1)
+        sizes = {min_size_px + i: pick == i for i in range(n)}
+    out = np.zeros(shape, np.uint8)
+    for size, mask in sizes.items():
+        m = mask.astype(np.uint8)
+        if size > 1:
+            m = cv2.dilate(m, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size)))
+        out |= m
+    return out.astype(bool)
+
+
+def _edge_holes(edges: np.ndarray, prob: float, size_px: int, rng: np.random.Generator) -> np.ndarray:
+    """Edge pixels lost, each with probability about `prob`: alone (size 1) or in clumps of about `size_px`
+    pixels along the edge, grown from seeds drawn `size_px` times more rarely."""
+    if size_px <= 1:
+        return _bernoulli(edges, prob, rng)
+    seeds = _bernoulli(edges, prob / size_px, rng).astype(np.uint8)
+    grown = cv2.dilate(seeds, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size_px, size_px))) > 0
+    return grown & edges
 
 
 def _flying_pixels(z: np.ndarray, edges: np.ndarray, prob: float, rng: np.random.Generator) -> np.ndarray:
@@ -223,6 +248,11 @@ class RealSenseParams:
     """Correlation length of that noise (px at the reference size)."""
     subpixel_step_px: float = 1.0 / 32.0
     """Disparity quantisation step (px); an assumed 5 fractional bits."""
+    depth_sigma_floor_m: float = 0.0
+    """Per-pixel depth noise that does not grow with range (m RMS): 0 for stereo; what a calibration on a
+    time-of-flight sensor's frames needs, whose noise is nearly flat in range."""
+    depth_sigma_relative: float = 0.0
+    """Per-pixel depth noise proportional to range (fraction of z, RMS); 0 for stereo."""
     min_depth: float = 0.2
     """Nearer returns are invalid (m); about a D435's MinZ at 848x480."""
     max_depth: float = D435_MAX_DEPTH_M
@@ -231,12 +261,21 @@ class RealSenseParams:
     """A depth step larger than this fraction of the depth is a discontinuity."""
     edge_hole_prob: float = 0.5
     """Probability that a pixel at a discontinuity is invalid."""
+    edge_hole_size_px: int = 1
+    """Edge holes come in clumps of about this many pixels along the edge (px at the reference size; 1 =
+    each pixel alone). Real sensors lose whole stretches of an edge."""
     flying_pixel_prob: float = 0.3
     """Probability that a remaining discontinuity pixel takes a mixed foreground/background depth."""
     hole_rate: float = 0.002
     """Rate of random hole seeds per pixel (texture-less patches, specular glints)."""
     hole_size_px: int = 3
-    """Diameter of those holes (px at the reference size; at least 1 px at any size)."""
+    """Diameter of those holes (px at the reference size; at least 1 px at any size)..."""
+    hole_size_min_px: int = 0
+    """...or, when this is above 0, the largest of diameters drawn uniformly from this one up (real speckle
+    ranges from single pixels to patches)."""
+    occlusion_dropout: float = 1.0
+    """Probability that a pixel the right imager cannot see is invalid: 1 for stereo, near 0 when a
+    calibration fits the model to a sensor with one imager (time of flight)."""
     projector_offset_m: float = 0.025
     """Projector position along x from the left imager (m); its shadow has no dot pattern."""
     projector_shadow_dropout: float = 0.6
@@ -253,7 +292,8 @@ class RealSenseParams:
     def depth_sigma(self, z: np.ndarray | float) -> np.ndarray | float:
         """Expected depth noise (m) at depth z from the per-frame, correlated and quantisation terms."""
         var = self.disparity_sigma_px ** 2 + self.correlated_sigma_px ** 2 + self.subpixel_step_px ** 2 / 12
-        return np.square(z) * np.sqrt(var) / (self.reference_focal_px * self.baseline_m)
+        stereo = np.square(z) * np.sqrt(var) / (self.reference_focal_px * self.baseline_m)
+        return np.sqrt(stereo ** 2 + self.depth_sigma_floor_m ** 2 + (self.depth_sigma_relative * np.asarray(z)) ** 2)
 
 
 REALSENSE_RANGES: Mapping[str, Uniform] = {
@@ -298,8 +338,13 @@ class RealSenseModel:
         np.rint(noisy, out=noisy)
         noisy *= step
         out = np.divide(fb, noisy, out=np.zeros(z.shape, np.float32), where=valid & (noisy > 0))
+        if p.depth_sigma_floor_m > 0 or p.depth_sigma_relative > 0:  # drawn only when used: seeds stay stable
+            sigma = np.sqrt(p.depth_sigma_floor_m ** 2 + np.square(p.depth_sigma_relative * z, dtype=np.float32))
+            out += np.where(out > 0, rng.standard_normal(z.shape, dtype=np.float32) * sigma, 0).astype(np.float32)
 
         drop = occluded_from(z, frame.fx, p.baseline_m)  # the right imager cannot see these
+        if p.occlusion_dropout < 1:  # no draw at the default: seeds stay stable
+            drop = _bernoulli(drop, p.occlusion_dropout, rng)
         shadow = occluded_from(z, frame.fx, p.projector_offset_m)
         drop |= _bernoulli(shadow, p.projector_shadow_dropout, rng)
         if frame.segmentation is not None or frame.default_reflectivity < p.dark_reflectivity:
@@ -310,8 +355,9 @@ class RealSenseModel:
         # A discontinuity is not a grazing surface: the edge terms handle it.
         grazing = valid & ~edges & (incidence_cosine(frame) < np.cos(np.radians(p.grazing_angle_deg)))
         drop |= _bernoulli(grazing, p.grazing_dropout, rng)
-        drop |= _speckle_holes(z.shape, p.hole_rate, max(1, round(p.hole_size_px * scale)), rng)
-        drop |= _bernoulli(edges, p.edge_hole_prob, rng)
+        drop |= _speckle_holes(z.shape, p.hole_rate, max(1, round(p.hole_size_px * scale)), rng,
+                               round(p.hole_size_min_px * scale) if p.hole_size_min_px > 0 else 0)
+        drop |= _edge_holes(edges, p.edge_hole_prob, max(1, round(p.edge_hole_size_px * scale)), rng)
         out = _flying_pixels(out, edges & ~drop, p.flying_pixel_prob, rng)
         out[drop] = 0.0
         return _limit_range(out, p.min_depth, p.max_depth)

@@ -1,11 +1,15 @@
 """`twin calibrate`: fit the twin's RealSense model to a real recording, from unpaired statistics.
 
-Fitted: disparity noise (from the plane-fit sigma(z): sigma_z = z^2 sigma_d / (f B)), the random hole
-rate (holes away from depth edges), edge dropout (holes near edges) and the valid range (the real
-histogram's extent). With paired frames (`twin follow` output) the fit is by simulation: the model runs
-on the twin's clean frames and each parameter is searched until the model's statistic matches the real
-one. With real frames only, closed forms from the same statistics are used. The result is a sensor
-profile (randomization.sensor_profile) whose values the randomisation uses as the centre of its ranges.
+Every fit is by simulation: the model runs on clean frames of the same scene and each parameter is searched
+until the model's statistic matches the real one. The clean frames are the twin's at the real poses
+(`twin follow` pairs) or, for real frames alone, the frames' own geometry (`frame_geometry`: small holes
+filled from the background, noise smoothed away, large holes kept, as a scan of the frame would be).
+Fitted: the depth noise against range (disparity noise, plus a flat and a proportional term that
+time-of-flight sensors need), the speckle hole rate and size, net of the holes the model makes by itself
+(shadows, occlusion, grazing angles), the edge dropout where the scene has depth edges, and the valid range
+(the sensor's, widened only where the data shows depth beyond it). The round trip (`round_trip`) renders the
+fitted model on the clean frames and compares the same unpaired statistics with the real ones.
+The result is a sensor profile (randomization.sensor_profile) whose values the randomisation centres on.
 """
 
 from __future__ import annotations
@@ -16,61 +20,146 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from randomization.depth_models import DepthFrame, RealSenseModel, RealSenseParams
-from real.gap_metrics import depth_edges, fit_quadratic_noise, hole_statistics, sigma_by_range, spread_indices
+from real.gap_metrics import depth_edges, hole_statistics, sigma_by_range, spread_indices
 from scenes.atomic import write_text_atomic
 from scenes.contract import Intrinsics
 
-FITTED = ("disparity_sigma_px", "hole_rate", "edge_hole_prob", "min_depth", "max_depth")
+FITTED = ("disparity_sigma_px", "correlated_sigma_px", "subpixel_step_px", "depth_sigma_floor_m",
+          "depth_sigma_relative", "hole_rate", "hole_size_px", "hole_size_min_px", "edge_hole_prob",
+          "edge_hole_size_px",
+          "occlusion_dropout", "projector_offset_m", "projector_shadow_dropout", "grazing_dropout", "min_depth",
+          "max_depth")
 EDGE_WIDTH = 1
 """Pixels this close to a depth edge of the clean geometry count as near the edge."""
+MIN_EDGE_PIXELS = 500
+"""Fewer edge pixels than this in the clean frames and edge dropout is not identifiable."""
+GEOMETRY_HOLE_PX = 64
+"""Holes of at least this many pixels are the scene's (no surface in range), not the sensor's speckle."""
+MIN_BIN_PATCHES = 20
+"""A range bin needs this many flat patches in both streams for its sigma to be compared."""
+SIGMA_TOLERANCE = 0.20
+"""Round trip: the twin's sigma(z) within this fraction of the real one in every compared bin."""
+INVALID_TOLERANCE = 0.03
+"""Round trip: invalid-pixel ratios within this (3 points)."""
+HOLE_SIZE_TOLERANCE_PX = 1.0
+"""Round trip: median hole sizes within this many pixels."""
+HOLE_SIZES = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64)
+"""Hole areas (px) at which the fit compares the size distributions."""
 
 
 @dataclass
 class Statistics:
     """The unpaired statistics the fit matches."""
 
-    noise_b: float
-    """b of sigma_z = a + b z^2 (m^-1)."""
+    sigma_bins: list[dict]
+    """Plane-fit noise per range bin (real.gap_metrics.sigma_by_range)."""
     hole_far: float
-    """Hole rate away from depth edges."""
+    """Hole rate away from depth edges, over pixels the clean geometry sees."""
     hole_near: float
-    """Hole rate near depth edges."""
+    """Hole rate near depth edges, over pixels the clean geometry sees."""
+    edge_pixels: int
+    """Pixels near depth edges of the clean geometry (what hole_near is measured on)."""
+    invalid_ratio: float
+    """Fraction of all pixels invalid."""
+    median_hole_px: float
+    """Median area of the connected invalid regions (px)."""
+    hole_size_cdf: list[float]
+    """Fraction of those regions with at most HOLE_SIZES[i] pixels."""
     min_valid_m: float
     """0.1th percentile of valid depth."""
     max_valid_m: float
     """99.9th percentile of valid depth."""
 
     @classmethod
-    def of(cls, frames: list[np.ndarray], clean: list[np.ndarray] | None = None) -> Statistics:
-        """With `clean` (the twin's frames at the same poses) the edges come from the true geometry;
-        without, from the frames themselves (where a hole at an edge also hides the edge)."""
-        _, b = fit_quadratic_noise(sigma_by_range(frames))
-        valid = np.concatenate([f[f > 0] for f in frames]) if frames else np.zeros(1)
-        if clean is None:
-            holes = hole_statistics(frames)
-            far, near = holes["hole_rate_away_from_edges"], holes["hole_rate_near_edges"]
-        else:
-            near_n = near_d = far_n = far_d = 0
-            for f, c in zip(frames, clean, strict=True):
-                edge, seen = depth_edges(c, width=EDGE_WIDTH), c > 0
-                hole = f <= 0
-                near_n += int((hole & edge & seen).sum())
-                near_d += int((edge & seen).sum())
-                far_n += int((hole & ~edge & seen).sum())
-                far_d += int((~edge & seen).sum())
-            far, near = far_n / max(far_d, 1), near_n / max(near_d, 1)
-        return cls(b, far, near, float(np.percentile(valid, 0.1)), float(np.percentile(valid, 99.9)))
+    def of(cls, frames: list[np.ndarray], clean: list[np.ndarray], noise: bool = True) -> Statistics:
+        """Hole rates are over the pixels `clean` (the scene's geometry at the same poses) sees, split by its
+        depth edges: so the holes the geometry itself has are not counted as the sensor's. `noise=False`
+        skips the plane fits (sigma_bins empty), for searches that only look at holes."""
+        near_n = near_d = far_n = far_d = 0
+        for f, c in zip(frames, clean, strict=True):
+            edge, seen = depth_edges(c, width=EDGE_WIDTH), c > 0
+            hole = f <= 0
+            near_n += int((hole & edge & seen).sum())
+            near_d += int((edge & seen).sum())
+            far_n += int((hole & ~edge & seen).sum())
+            far_d += int((~edge & seen).sum())
+        sizes = [cv2.connectedComponentsWithStats((f <= 0).astype(np.uint8), connectivity=8)[2][1:, cv2.CC_STAT_AREA]
+                 for f in frames]
+        all_sizes = np.concatenate(sizes) if sizes else np.zeros(0)
+        cdf = [float(np.mean(all_sizes <= s)) if all_sizes.size else 1.0 for s in HOLE_SIZES]
+        valid = np.concatenate([f[f > 0] for f in frames]) if frames else np.zeros(0)
+        valid = valid if valid.size else np.zeros(1)
+        holes = hole_statistics(frames)
+        return cls(sigma_by_range(frames) if noise else [], far_n / max(far_d, 1), near_n / max(near_d, 1), near_d,
+                   holes["hole_rate"], holes["median_size_px"], cdf, float(np.percentile(valid, 0.1)),
+                   float(np.percentile(valid, 99.9)))
+
+    def summary(self) -> dict:
+        """The scalar statistics (the bins and the size distribution are reported apart)."""
+        return {k: v for k, v in dataclasses.asdict(self).items() if k not in ("sigma_bins", "hole_size_cdf")}
 
 
-def _simulate(params: RealSenseParams, clean: list[np.ndarray], k: Intrinsics, seed: int = 0) -> list[np.ndarray]:
+def frame_geometry(depth: np.ndarray) -> np.ndarray:
+    """The scene's geometry as one real frame shows it, for simulating the sensor on: holes smaller than
+    GEOMETRY_HOLE_PX are filled from their farther neighbours (a hole beside an edge is the background's
+    shadow), then the noise is smoothed away by an edge-preserving filter in inverse depth, where structured
+    light and stereo quantise evenly. Larger holes stay: nothing in range was there to scan."""
+    d = np.where(np.isfinite(depth) & (depth > 0), depth, 0).astype(np.float32)
+    invalid = (d <= 0).astype(np.uint8)
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(invalid, connectivity=8)
+    small = np.isin(labels, np.flatnonzero(stats[:, cv2.CC_STAT_AREA] < GEOMETRY_HOLE_PX)) & (invalid > 0)
+    kernel = np.ones((3, 3), np.uint8)
+    for _ in range(GEOMETRY_HOLE_PX):
+        todo = small & (d <= 0)
+        if not todo.any():
+            break
+        grown = cv2.dilate(d, kernel)  # the farthest valid neighbour
+        d[todo] = grown[todo]
+    inverse = np.divide(1.0, d, out=np.zeros_like(d), where=d > 0)
+    for _ in range(2):
+        inverse = cv2.bilateralFilter(inverse, 7, 0.01, 3.0)
+    return np.divide(1.0, inverse, out=np.zeros_like(d), where=(inverse > 0) & (d > 0)).astype(np.float32)
+
+
+def simulate(params: RealSenseParams, clean: list[np.ndarray], k: Intrinsics, seed: int = 0) -> list[np.ndarray]:
+    """The model's frames for clean ones, one generator per call (same seed, same frames)."""
     model, rng = RealSenseModel(params), np.random.default_rng(seed)
     return [model.apply(DepthFrame(c, k), rng) for c in clean]
 
 
-def _search(lo: float, hi: float, error: Callable[[float], float], steps: int = 9, rounds: int = 2) -> float:
+MIN_STEP_PX = 1e-4
+"""The finest disparity quantisation a fit may set (the model divides by it)."""
+SEARCH_STEPS = 7
+"""Grid points of each round of a continuous parameter's search."""
+SEARCH_ROUNDS = 3
+"""Rounds of that search, each refined around the best point of the last."""
+HOLE_SWEEPS = 2
+"""Passes of the coordinate search over the hole parameters."""
+
+
+def hole_mismatch(model: Statistics, target: Statistics, with_edges: bool) -> float:
+    """How far the model's holes are from the target's, each statistic in units of what it may miss by:
+    the round trip's tolerances for the invalid ratio and the median hole size, 20 % for the hole rates away
+    from (and, when identifiable, near) edges, 5 points for the size distribution. The sum of squares."""
+    def miss(name: str, unit: float) -> float:
+        return ((getattr(model, name) - getattr(target, name)) / unit) ** 2
+
+    terms = [miss("hole_far", 0.2 * max(target.hole_far, 0.01)), miss("invalid_ratio", INVALID_TOLERANCE),
+             miss("median_hole_px", HOLE_SIZE_TOLERANCE_PX)]
+    # The median alone jumps between hole sizes; the size distribution tells the search which way to go.
+    terms += [((m - t) / 0.05) ** 2 / len(HOLE_SIZES) for m, t in zip(model.hole_size_cdf, target.hole_size_cdf,
+                                                                       strict=True)]
+    if with_edges:
+        terms.append(miss("hole_near", 0.2 * max(target.hole_near, 0.01)))
+    return float(sum(terms))
+
+
+def _search(lo: float, hi: float, error: Callable[[float], float], steps: int = SEARCH_STEPS,
+            rounds: int = SEARCH_ROUNDS) -> float:
     """Grid search, refined around the best value."""
     best = lo
     for _ in range(rounds):
@@ -83,83 +172,200 @@ def _search(lo: float, hi: float, error: Callable[[float], float], steps: int = 
     return best
 
 
+def _matched_bins(a: list[dict], b: list[dict], min_patches: int = MIN_BIN_PATCHES) -> list[tuple[dict, dict]]:
+    """The range bins both sigma(z) lists have, with enough patches in each."""
+    by_range = {(x["from_m"], x["to_m"]): x for x in b}
+    return [(x, by_range[(x["from_m"], x["to_m"])]) for x in a
+            if (x["from_m"], x["to_m"]) in by_range and min(x["patches"], by_range[(x["from_m"], x["to_m"])]
+                                                             ["patches"]) >= min_patches]
+
+
+def noise_terms(bins: list[dict], p: RealSenseParams) -> dict[str, float]:
+    """Disparity noise, flat and proportional depth noise whose sigma(z) = sqrt(a + r z^2 + c z^4) fits the
+    bins (those with MIN_BIN_PATCHES patches, all if none has): the smallest worst relative error in any
+    bin, since the round trip judges each bin alone; non-negative least squares on the variance starts it."""
+    from scipy.optimize import minimize, nnls
+
+    bins = [b for b in bins if b["patches"] >= MIN_BIN_PATCHES] or bins
+    z = np.array([b["z_m"] for b in bins])
+    s = np.maximum(np.array([b["sigma_m"] for b in bins]), 1e-6)
+    basis = np.stack([np.ones_like(z), z ** 2, z ** 4], axis=1)
+    start, _ = nnls(basis / s[:, None] ** 2, np.ones_like(s))
+
+    def worst(x: np.ndarray) -> float:
+        rel = np.abs(np.sqrt(basis @ (x ** 2) + 1e-18) / s - 1)
+        return float(rel.max() + 0.1 * rel.mean())
+
+    x = minimize(worst, np.sqrt(start) + 1e-9, method="Nelder-Mead",
+                 options={"xatol": 1e-9, "fatol": 1e-6, "maxiter": 2000}).x
+    a, r, c = (float(v) ** 2 for v in x)
+    # The z^4 term is the stereo noise in disparity: per-pixel noise, correlated noise and quantisation, as
+    # RealSenseParams.depth_sigma adds them. Plane fits cannot tell them apart, so the correlated noise keeps
+    # its default share of the per-pixel noise, and the quantisation takes at most half the variance (for a
+    # sensor with little stereo noise, e.g. time of flight, it shrinks with it).
+    stereo_var = c * (p.reference_focal_px * p.baseline_m) ** 2
+    step = min(p.subpixel_step_px, math.sqrt(6 * stereo_var))
+    share = p.correlated_sigma_px / max(p.disparity_sigma_px, 1e-9)
+    disparity = math.sqrt(max(stereo_var - step ** 2 / 12, 0.0) / (1 + share ** 2))
+    return {"disparity_sigma_px": disparity, "correlated_sigma_px": share * disparity,
+            "subpixel_step_px": max(step, MIN_STEP_PX), "depth_sigma_floor_m": math.sqrt(a),
+            "depth_sigma_relative": math.sqrt(r)}
+
+
+def _fit_noise(target: list[dict], start: RealSenseParams, model_bins: Callable[[RealSenseParams], list[dict]],
+               rounds: int = 3) -> RealSenseParams:
+    """noise_terms, corrected by what the simulation shows. What a plane fit sees of the model differs from
+    the model's sigma(z) by a factor per range bin (only part of the correlated noise, the quantisation's
+    real spread, the clean frames' own roughness) that hardly depends on the parameters: each round measures
+    it and fits the real bins divided by it. The candidate whose simulation is off by least in its worst
+    bin wins."""
+    aim = [dict(b) for b in target]
+    best, best_error = start, math.inf
+    for _ in range(rounds + 1):
+        fitted = dataclasses.replace(start, **noise_terms(aim, start))
+        simulated = {(m["from_m"], m["to_m"]): m for m in model_bins(fitted)}
+        errors = [abs(m["sigma_m"] / t["sigma_m"] - 1) for t, m in _matched_bins(target, list(simulated.values()))
+                  if t["sigma_m"] > 0]
+        error = max(errors) if errors else math.inf
+        if error < best_error:
+            best, best_error = fitted, error
+        for a, t in zip(aim, target, strict=True):
+            m = simulated.get((t["from_m"], t["to_m"]))
+            if m is not None and m["sigma_m"] > 0:
+                a["sigma_m"] = t["sigma_m"] * float(fitted.depth_sigma(t["z_m"])) / m["sigma_m"]
+    return best
+
+
 def fit_realsense(real: list[np.ndarray], k: Intrinsics, clean: list[np.ndarray] | None = None,
                   start: RealSenseParams | None = None, max_frames: int = 20,
                   progress: bool = False) -> tuple[RealSenseParams, dict]:
-    """The fitted parameters and a report of the fit (target, default and fitted statistics, warnings).
+    """The fitted parameters and a report of the fit (target, default and fitted statistics, the round trip,
+    warnings). Without `clean` the frames' own geometry stands in (frame_geometry).
 
-    The simulation fit runs the model on at most `max_frames` of the pairs (spread evenly; its time is
-    linear in them, 108 model runs each); the target statistics use every frame. The valid range is the
-    sensor model's own, widened only where the data shows valid depth beyond it: a room's nearest and
-    farthest surfaces are not the sensor's limits."""
+    The fit runs the model on at most `max_frames` frames (spread evenly; time linear in them); the
+    target statistics use the same frames, so that both sides see the same scene."""
     if not real:
         raise ValueError("calibration needs at least one real depth frame")
     if max_frames < 1:
         raise ValueError(f"max_frames must be >= 1, got {max_frames}")
     p0 = start or RealSenseParams()
-    target = Statistics.of(real, clean)
     warnings: list[str] = []
-    if clean is not None:
-        keep = spread_indices(len(clean), max_frames)
-        clean = [clean[i] for i in keep]
-    f_ref_b = p0.reference_focal_px * p0.baseline_m
-    total = target.noise_b * f_ref_b if math.isfinite(target.noise_b) else p0.disparity_sigma_px
-    # 8x8 plane fits absorb the spatially correlated part (12 px correlation length): what they see is
-    # the per-pixel noise and the quantisation.
-    closed_sigma = math.sqrt(max(total ** 2 - p0.subpixel_step_px ** 2 / 12, 1e-6))
-    scale = k.fx / p0.reference_focal_px
-    hole_area = math.pi * max(1.0, p0.hole_size_px * scale) ** 2 / 4
-    edge_prob = float(np.clip((target.hole_near - target.hole_far) / max(1e-9, 1 - target.hole_far), 0, 1))
+    method = "simulation on the twin's clean frames"
     if clean is None:
-        # Without the true geometry a hole at an edge hides the edge it sits on: dropout is not identifiable.
-        warnings.append("edge dropout is not identifiable from real frames alone (a hole at a depth edge hides "
-                        f"the edge); kept at the model's {p0.edge_hole_prob:g}. Calibrate on `twin follow` "
-                        "pairs to fit it")
-        edge_prob = p0.edge_hole_prob
-    closed = dataclasses.replace(
-        p0, disparity_sigma_px=closed_sigma, min_depth=min(p0.min_depth, max(0.05, target.min_valid_m * 0.98)),
-        max_depth=max(p0.max_depth, target.max_valid_m * 1.02),
-        hole_rate=float(-math.log(max(1e-9, 1 - target.hole_far)) / hole_area), edge_hole_prob=edge_prob)
-    fitted = closed
+        clean = [frame_geometry(d) for d in real]
+        method = "simulation on the frames' own geometry (small holes filled, noise smoothed)"
+    keep = spread_indices(len(real), max_frames)
+    real, clean = [real[i] for i in keep], [clean[i] for i in keep]
+    target = Statistics.of(real, clean)
+    if len(target.sigma_bins) < 1:
+        warnings.append("no flat 8x8 patches were found: the depth noise is not identifiable; kept the model's")
 
-    def stat(params: RealSenseParams) -> Statistics:
-        return Statistics.of(_simulate(params, clean, k), clean)
+    def stat(params: RealSenseParams, noise: bool = True) -> Statistics:
+        return Statistics.of(simulate(params, clean, k), clean, noise)
 
-    if clean is not None:
-        from tqdm import tqdm
+    from tqdm import tqdm
 
-        # Coordinate search: each parameter against the statistic it drives, twice round.
-        searches = [("disparity_sigma_px", "noise_b", max(0.4, 3 * closed_sigma)),
-                    ("hole_rate", "hole_far", max(0.02, 3 * closed.hole_rate)),
-                    ("edge_hole_prob", "hole_near", 1.0)]
-        with tqdm(total=2 * len(searches) * 2 * 9, desc=f"calibrate ({len(clean)} frames)", unit="run",
-                  disable=not progress) as bar:
-            for _ in range(2):
-                for name, statistic, high in searches:
-                    def error(x: float, base=fitted, name=name, statistic=statistic) -> float:
-                        bar.update(1)
-                        model = getattr(stat(dataclasses.replace(base, **{name: x})), statistic)
-                        return abs(model - getattr(target, statistic))
+    edges_identifiable = target.edge_pixels >= MIN_EDGE_PIXELS
+    if not edges_identifiable:
+        warnings.append(f"edge dropout is not identifiable: the scene shows {target.edge_pixels} pixels at depth "
+                        f"edges (at least {MIN_EDGE_PIXELS} needed); kept at the model's {p0.edge_hole_prob:g}")
+    # Every hole source starts off, so that each is switched on only as far as the real holes ask for it.
+    # Discrete parameters are searched over their values, continuous ones on a square-root scale (small
+    # rates and probabilities need the finer steps).
+    sources = ["occlusion_dropout", "projector_shadow_dropout", "grazing_dropout", "hole_rate"]
+    if edges_identifiable:
+        sources.append("edge_hole_prob")
+    hole_params: list[tuple[str, list | tuple[float, float]]] = [
+        (name, (0.0, max(0.02, 6 * target.hole_far) if name == "hole_rate" else 1.0)) for name in sources]
+    hole_params += [("projector_offset_m", [round(float(x), 3) for x in np.linspace(-0.1, 0.1, 9)]),
+                    ("hole_size_px", list(range(1, 9))), ("hole_size_min_px", list(range(0, 8))),
+                    ("edge_hole_size_px", list(range(1, 7)))]
+    runs = 10 + HOLE_SWEEPS * sum(len(g) if isinstance(g, list) else SEARCH_ROUNDS * SEARCH_STEPS
+                                 for _, g in hole_params)
+    fitted = dataclasses.replace(
+        p0, min_depth=min(p0.min_depth, max(0.05, target.min_valid_m * 0.98)),
+        max_depth=max(p0.max_depth, target.max_valid_m * 1.02), **dict.fromkeys(sources, 0.0))
+    with tqdm(total=runs, desc=f"calibrate ({len(clean)} frames)", unit="run", disable=not progress) as bar:
+        def counted(params: RealSenseParams, noise: bool = True) -> Statistics:
+            bar.update(1)
+            return stat(params, noise)
 
-                    fitted = dataclasses.replace(fitted, **{name: _search(0.0, high, error)})
-    if fitted.disparity_sigma_px < 0.01:
-        warnings.append(f"degenerate fit: disparity noise {fitted.disparity_sigma_px:.3g} px is below any real "
-                        "sensor's (0.05-0.2 px); the frames may be smoothed, synthetic, or too few planes were "
-                        "found. Check the sigma(z) plot before using this profile")
-    if fitted.hole_rate <= 0 and target.hole_far > 0:
+        if target.sigma_bins:
+            fitted = _fit_noise(target.sigma_bins, fitted, lambda p: counted(p).sigma_bins)
+        # Coordinate search over every source of holes against all hole statistics at once: shadows,
+        # occlusion and grazing dropout make holes of their own, so the speckle is fitted net of them.
+        for _ in range(HOLE_SWEEPS):
+            for name, grid in hole_params:
+                def error(x: float, base=fitted, name=name) -> float:
+                    model = counted(dataclasses.replace(base, **{name: x}), noise=False)
+                    return hole_mismatch(model, target, edges_identifiable)
+
+                if isinstance(grid, list):
+                    value = grid[int(np.argmin([error(x) for x in grid]))]
+                else:
+                    lo, hi = grid
+                    value = _search(math.sqrt(lo), math.sqrt(hi), lambda u, error=error: error(u * u)) ** 2
+                fitted = dataclasses.replace(fitted, **{name: value})
+        if target.sigma_bins:  # again: the holes decide which patches are whole, and so what they see
+            fitted = _fit_noise(target.sigma_bins, fitted, lambda p: counted(p).sigma_bins)
+        bar.n = bar.total
+    if float(fitted.depth_sigma(2.0)) < 2e-4:
+        warnings.append(f"degenerate fit: depth noise {1000 * float(fitted.depth_sigma(2.0)):.3g} mm at 2 m is "
+                        "below any real sensor's (a D435 about 4 mm, a Kinect v1 about 5 mm); the frames may be "
+                        "smoothed, synthetic, or too few planes were found. Check the sigma(z) plot")
+    if fitted.hole_rate <= 0 and target.hole_far > 0.01:
         warnings.append("degenerate fit: hole rate 0 while the frames have holes away from edges")
-    report = {"method": "simulation on the twin's clean frames" if clean is not None else "closed form",
-              "target": dataclasses.asdict(target)}
-    if clean is not None:
-        report["default_model"] = dataclasses.asdict(stat(p0))
-        report["fitted_model"] = dataclasses.asdict(stat(fitted))
-        report["fit_error"] = {name: abs(report["fitted_model"][name] - report["target"][name])
-                               for name in ("noise_b", "hole_far", "hole_near")}
-    report["params"] = {name: getattr(fitted, name) for name in FITTED}
-    report["default_params"] = {name: getattr(p0, name) for name in FITTED}
-    report["frames_used"] = {"statistics": len(real), "simulation": len(clean) if clean is not None else 0}
+    fitted_stats, default_stats = stat(fitted), stat(p0)
+    report = {"method": method, "target": target.summary(), "default_model": default_stats.summary(),
+              "fitted_model": fitted_stats.summary(),
+              "fit_error": {name: abs(getattr(fitted_stats, name) - getattr(target, name))
+                            for name in ("hole_far", "hole_near", "median_hole_px")},
+              "params": {name: getattr(fitted, name) for name in FITTED},
+              "default_params": {name: getattr(p0, name) for name in FITTED},
+              "frames_used": len(real), "edge_dropout_identifiable": edges_identifiable}
+    report["sigma_by_range"] = {"real": target.sigma_bins, "default model": default_stats.sigma_bins,
+                                "calibrated model": fitted_stats.sigma_bins}
+    report["round_trip"] = round_trip(real, clean, k, fitted)
+    if not report["round_trip"]["passed"]:
+        warnings.append("round trip failed: the fitted model does not reproduce the real statistics ("
+                        + "; ".join(report["round_trip"]["failures"]) + ")")
     report["warnings"] = warnings
     return fitted, report
+
+
+def round_trip(real: list[np.ndarray], clean: list[np.ndarray], k: Intrinsics, params: RealSenseParams,
+               seed: int = 1) -> dict:
+    """The fitted model rendered on the clean frames (a seed the fit did not use) against the real frames,
+    on the same unpaired statistics: sigma(z) per range bin, the invalid ratio and the median hole size."""
+    twin = Statistics.of(simulate(params, clean, k, seed), clean)
+    ref = Statistics.of(real, clean)
+    twin_bins = {(b["from_m"], b["to_m"]): b for b in twin.sigma_bins}
+    bins, failures = [], []
+    for r in ref.sigma_bins:
+        t = twin_bins.get((r["from_m"], r["to_m"]))
+        row = {"from_m": r["from_m"], "to_m": r["to_m"], "real_patches": r["patches"], "real_sigma_m": r["sigma_m"],
+               "twin_patches": t["patches"] if t else 0, "twin_sigma_m": t["sigma_m"] if t else None}
+        compared = t is not None and min(r["patches"], t["patches"]) >= MIN_BIN_PATCHES
+        row["ratio"] = t["sigma_m"] / r["sigma_m"] if t and r["sigma_m"] > 0 else None
+        row["passed"] = (abs(row["ratio"] - 1) <= SIGMA_TOLERANCE) if compared and row["ratio"] else None
+        if row["passed"] is False:
+            failures.append(f"sigma at {r['from_m']:g}-{r['to_m']:g} m is {row['ratio']:.2f}x the real")
+        bins.append(row)
+    invalid = {"real": ref.invalid_ratio, "twin": twin.invalid_ratio,
+               "passed": abs(twin.invalid_ratio - ref.invalid_ratio) <= INVALID_TOLERANCE}
+    holes = {"real": ref.median_hole_px, "twin": twin.median_hole_px,
+             "passed": abs(twin.median_hole_px - ref.median_hole_px) <= HOLE_SIZE_TOLERANCE_PX}
+    if not invalid["passed"]:
+        failures.append(f"invalid ratio {twin.invalid_ratio:.3f} against {ref.invalid_ratio:.3f}")
+    if not holes["passed"]:
+        failures.append(f"median hole {twin.median_hole_px:g} px against {ref.median_hole_px:g} px")
+    compared = [b for b in bins if b["passed"] is not None]
+    if not compared:
+        failures.append(f"no range bin has {MIN_BIN_PATCHES} flat patches in both")
+    return {"sigma_bins": bins, "invalid_ratio": invalid, "median_hole_px": holes, "failures": failures,
+            "tolerances": {"sigma_relative": SIGMA_TOLERANCE, "invalid_points": 100 * INVALID_TOLERANCE,
+                           "median_hole_px": HOLE_SIZE_TOLERANCE_PX, "min_bin_patches": MIN_BIN_PATCHES},
+            "passed": not failures}
 
 
 def load_input(path: Path, reading=None) -> tuple[list[np.ndarray], list[np.ndarray] | None, Intrinsics, str]:
@@ -179,9 +385,9 @@ def load_input(path: Path, reading=None) -> tuple[list[np.ndarray], list[np.ndar
     return content, None, intrinsics, note
 
 
-def write_report(out: Path, real: list[np.ndarray], clean: list[np.ndarray] | None, k: Intrinsics,
-                 fitted: RealSenseParams, report: dict) -> Path:
-    """calibration.html (before / after against the real statistics) and calibration.json."""
+def write_report(out: Path, k: Intrinsics, report: dict) -> Path:
+    """calibration.html (the real statistics against the default and the calibrated model, and the round
+    trip) and calibration.json."""
     import json
 
     import matplotlib
@@ -191,46 +397,55 @@ def write_report(out: Path, real: list[np.ndarray], clean: list[np.ndarray] | No
 
     from policy.report import embedded_png, figure_png, html_table, write_page
 
-    default = RealSenseParams()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4))
-    real_bins = sigma_by_range(real)
-    axes[0].plot([b["z_m"] for b in real_bins], [b["sigma_m"] for b in real_bins], "ko-", label="real")
-    if clean is not None:
-        for params, name, style in ((default, "default model", "s--"), (fitted, "calibrated model", "o-")):
-            bins = sigma_by_range(_simulate(params, clean, k))
-            axes[0].plot([b["z_m"] for b in bins], [b["sigma_m"] for b in bins], style, label=name)
-    else:
-        z = np.linspace(0.3, 8, 50)
-        axes[0].plot(z, default.depth_sigma(z), "--", label="default model")
-        axes[0].plot(z, fitted.depth_sigma(z), "-", label="calibrated model")
-    axes[0].set(title="noise sigma(z)", xlabel="z (m)", ylabel="sigma (m)")
-    axes[0].legend()
-    names = ["hole_far", "hole_near"]
+    for name, style in (("real", "ko-"), ("default model", "s--"), ("calibrated model", "o-")):
+        bins = report["sigma_by_range"][name]
+        axes[0].plot([b["z_m"] for b in bins], [1000 * b["sigma_m"] for b in bins], style, label=name)
+    axes[0].set(title="noise sigma(z) (plane fits)", xlabel="z (m)", ylabel="sigma (mm)", yscale="log")
+    names = ["hole_far", "hole_near", "invalid_ratio"]
     x = np.arange(len(names))
-    axes[1].bar(x - 0.25, [report["target"][n] for n in names], 0.25, label="real")
-    if "default_model" in report:
-        axes[1].bar(x, [report["default_model"][n] for n in names], 0.25, label="default model")
-        axes[1].bar(x + 0.25, [report["fitted_model"][n] for n in names], 0.25, label="calibrated model")
-    axes[1].set_xticks(x, ["holes away from edges", "holes near edges"])
-    axes[1].set(title="hole rates")
-    axes[1].legend()
+    for offset, (key, label) in zip((-0.25, 0, 0.25), (("target", "real"), ("default_model", "default model"),
+                                                      ("fitted_model", "calibrated model")), strict=True):
+        axes[1].bar(x + offset, [report[key][n] for n in names], 0.25, label=label)
+    axes[1].set_xticks(x, ["holes away from edges", "holes near edges", "all invalid"])
+    axes[1].set(title="hole rates", ylabel="fraction of pixels")
     for ax in axes:
         ax.grid(alpha=0.3)
+        ax.legend()
     fig.tight_layout()
     out.mkdir(parents=True, exist_ok=True)
     png = figure_png(fig, out / "calibration.png")
     plt.close(fig)
     rows = [{"parameter": n, "default": f"{report['default_params'][n]:.5g}",
              "calibrated": f"{report['params'][n]:.5g}"} for n in FITTED]
-    stats = []
-    for n in ("noise_b", "hole_far", "hole_near", "min_valid_m", "max_valid_m"):
-        row = {"statistic": n, "real": f"{report['target'][n]:.5g}"}
-        if "default_model" in report:
-            row |= {"default model": f"{report['default_model'][n]:.5g}",
-                    "calibrated model": f"{report['fitted_model'][n]:.5g}"}
-        stats.append(row)
-    body = (f"<p>Method: {report['method']}. {len(real)} real frames at {k.width}x{k.height}.</p>"
+    stats = [{"statistic": n, "real": f"{report['target'][n]:.5g}",
+              "default model": f"{report['default_model'][n]:.5g}",
+              "calibrated model": f"{report['fitted_model'][n]:.5g}"}
+             for n in ("hole_far", "hole_near", "invalid_ratio", "median_hole_px", "min_valid_m", "max_valid_m")]
+    trip = report["round_trip"]
+    verdict = "passed" if trip["passed"] else "FAILED: " + "; ".join(trip["failures"])
+    body = (f"<p>Method: {report['method']}. {report['frames_used']} real frames at {k.width}x{k.height}.</p>"
             f"<h2>Parameters</h2>{html_table(rows)}<h2>Statistics: real against the models</h2>{html_table(stats)}"
-            f"{embedded_png(png, 'calibration')}")
+            f"{embedded_png(png, 'calibration')}<h2>Round trip: {verdict}</h2>"
+            f"<p>The calibrated model rendered on the clean frames with a new seed, against the real frames. "
+            f"Tolerances: sigma within {100 * SIGMA_TOLERANCE:g} % in bins with {MIN_BIN_PATCHES} patches in both, "
+            f"invalid ratio within {100 * INVALID_TOLERANCE:g} points, median hole within "
+            f"{HOLE_SIZE_TOLERANCE_PX:g} px.</p>{html_table(round_trip_rows(trip))}")
     write_text_atomic(out / "calibration.json", json.dumps(report, indent=2, default=float) + "\n")
     return write_page(out / "calibration.html", "Sensor calibration (RealSense model)", body)
+
+
+def round_trip_rows(trip: dict) -> list[dict]:
+    """The round trip as table rows: one per range bin, then the invalid ratio and the median hole size."""
+    def verdict(passed: bool | None) -> str:
+        return {True: "pass", False: "FAIL", None: "not compared"}[passed]
+
+    rows = [{"statistic": f"sigma {b['from_m']:g}-{b['to_m']:g} m (mm)", "real": f"{1000 * b['real_sigma_m']:.3g}",
+             "twin": f"{1000 * b['twin_sigma_m']:.3g}" if b["twin_sigma_m"] is not None else "-",
+             "patches real / twin": f"{b['real_patches']} / {b['twin_patches']}",
+             "result": verdict(b["passed"])} for b in trip["sigma_bins"]]
+    for key, label, fmt in (("invalid_ratio", "invalid ratio", ".3f"), ("median_hole_px", "median hole (px)", "g")):
+        rows.append({"statistic": label, "real": format(trip[key]["real"], fmt),
+                     "twin": format(trip[key]["twin"], fmt), "patches real / twin": "",
+                     "result": verdict(trip[key]["passed"])})
+    return rows

@@ -100,9 +100,8 @@ def validate(out: Path, checkpoint: Path | None = None, seed: int = 0) -> Path:
     page = write_report(results, DEFAULT_THRESHOLDS, out / "gap", extra_sections=note)
     calibration_frames = static_pairs[:20]
     k = calibration_frames[0].intrinsics
-    fitted, report = fit_realsense([p.real for p in calibration_frames], k, [p.twin for p in calibration_frames])
-    write_calibration(out / "calibration", [p.real for p in calibration_frames],
-                      [p.twin for p in calibration_frames], k, fitted, report)
+    _, report = fit_realsense([p.real for p in calibration_frames], k, [p.twin for p in calibration_frames])
+    write_calibration(out / "calibration", k, report)
     write_profile(out / "calibration" / "sensor_profile.yaml", "realsense", report["params"],
                   {k_: v for k_, v in report.items() if k_ != "params"}, str(static_bag) + " (synthetic)")
     return page

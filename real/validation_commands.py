@@ -118,9 +118,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
     cal = sub.add_parser(
         "calibrate", help="fit the twin's sensor model to a real recording; write a sensor profile",
-        description="Fits the RealSense model's disparity noise, random hole rate, edge dropout and valid range "
-                    "to a recording's unpaired statistics: by simulation on the twin's frames for `twin follow` "
-                    "pairs, in closed form for real-only recordings (a bag with camera_info, or a TUM folder). "
+        description="Fits the RealSense model's depth noise against range, speckle hole rate and size, edge "
+                    "dropout and valid range to a recording's unpaired statistics, by simulation: on the twin's "
+                    "frames for `twin follow` pairs, on the frames' own geometry (small holes filled, noise "
+                    "smoothed) for real-only recordings (a bag with camera_info, or a folder of depth images). "
+                    "Then renders the fitted model on those frames and checks that it reproduces the real "
+                    "statistics (the round trip: sigma(z) per range bin, invalid ratio, median hole size). "
                     "Writes OUT/sensor_profile.yaml (for --sensor-profile), OUT/calibration.html and .json.")
     cal.add_argument("recording", type=Path, help="pairs (twin follow), a real bag, or a TUM folder")
     cal.add_argument("--model", choices=("realsense",), default="realsense",
@@ -128,8 +131,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     cal.add_argument("--out", type=Path, default=Path("out/calibration"),
                      help="output folder (default out/calibration)")
     cal.add_argument("--max-frames", type=COUNT, default=20,
-                     help="pairs the simulation fit runs the model on, spread over the recording; its time is "
-                          "linear in them (default 20); the target statistics use every frame")
+                     help="frames the fit uses, spread over the recording; its time is linear in them "
+                          "(default 20)")
     add_depth_reading_options(cal)
     cal.set_defaults(func=cmd_calibrate)
 
@@ -178,18 +181,22 @@ def cmd_gap(args: argparse.Namespace) -> int:
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
     from randomization.sensor_profile import write_profile
-    from real.calibrate import FITTED, fit_realsense, load_input, write_report
+    from real.calibrate import FITTED, fit_realsense, load_input, round_trip_rows, write_report
 
     real, clean, k, note = load_input(args.recording, depth_reading(args))
     print(f"{args.recording}: {note}")
-    fitted, report = fit_realsense(real, k, clean, max_frames=args.max_frames, progress=True)
-    page = write_report(args.out, real, clean, k, fitted, report)
+    _, report = fit_realsense(real, k, clean, max_frames=args.max_frames, progress=True)
+    page = write_report(args.out, k, report)
     profile = write_profile(args.out / "sensor_profile.yaml", "realsense", report["params"],
                             {k_: v for k_, v in report.items() if k_ != "params"}, str(args.recording))
+    print(f"method: {report['method']}, {report['frames_used']} frames")
     for name in FITTED:
-        print(f"{name:20s} default {report['default_params'][name]:9.5g}  calibrated {report['params'][name]:9.5g}")
-    if "fit_error" in report:
-        print("fit error: " + ", ".join(f"{k_} {v:.3g}" for k_, v in report["fit_error"].items()))
+        print(f"{name:21s} default {report['default_params'][name]:9.5g}  calibrated {report['params'][name]:9.5g}")
+    print("fit error: " + ", ".join(f"{k_} {v:.3g}" for k_, v in report["fit_error"].items()))
+    trip = report["round_trip"]
+    print(f"round trip ({'passed' if trip['passed'] else 'FAILED'}): real against the calibrated model")
+    for row in round_trip_rows(trip):
+        print(f"  {row['statistic']:22s} real {row['real']:>8s}  twin {row['twin']:>8s}  {row['result']}")
     for warning in report["warnings"]:
         print(f"warning: {warning}", file=sys.stderr)
     print(f"profile: {profile}\nreport: {page}")

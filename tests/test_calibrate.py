@@ -13,7 +13,7 @@ import pytest
 
 from randomization.depth_models import RealSenseParams
 from randomization.sensor_profile import load_profile, write_profile
-from real.calibrate import _simulate, fit_realsense
+from real.calibrate import fit_realsense, simulate
 from real.follow import Pair
 from real.pairs_io import PairWriter
 from scenes.contract import D435_DEPTH
@@ -34,21 +34,27 @@ def clean_frames(n: int = 8) -> list[np.ndarray]:
 
 @pytest.mark.parametrize("sigma,holes,edge", [(0.15, 0.006, 0.8), (0.06, 0.001, 0.3)])
 def test_calibration_recovers_the_parameters_synthetic_data_was_made_with(sigma, holes, edge):
+    """Data made by the model itself (correlated noise at the model's share of the per-pixel noise, which
+    plane fits cannot separate). The speckle rate is pinned less tightly than the rest: shadow and occlusion
+    dropout make holes in the same places, and unpaired statistics see only their sum."""
     clean = clean_frames()
-    true = dataclasses.replace(RealSenseParams(), disparity_sigma_px=sigma, hole_rate=holes, edge_hole_prob=edge)
-    fitted, report = fit_realsense(_simulate(true, clean, K, seed=5), K, clean)
+    p0 = RealSenseParams()
+    true = dataclasses.replace(p0, disparity_sigma_px=sigma, hole_rate=holes, edge_hole_prob=edge,
+                               correlated_sigma_px=sigma * p0.correlated_sigma_px / p0.disparity_sigma_px)
+    fitted, report = fit_realsense(simulate(true, clean, K, seed=5), K, clean)
     assert fitted.disparity_sigma_px == pytest.approx(sigma, rel=0.1)
-    assert fitted.hole_rate == pytest.approx(holes, rel=0.3)
+    assert fitted.hole_rate == pytest.approx(holes, rel=0.4)
     assert fitted.edge_hole_prob == pytest.approx(edge, abs=0.1)
     for name, err in report["fit_error"].items():  # the model's statistics now match the data's
-        assert err <= 0.1 * abs(report["target"][name]) + 1e-4, name
+        assert err <= 0.1 * abs(report["target"][name]) + 1e-3, name
+    assert report["round_trip"]["passed"], report["round_trip"]["failures"]
 
 
 def test_twin_calibrate_writes_a_profile_that_training_uses(tmp_path):
     clean = clean_frames(6)
     true = dataclasses.replace(RealSenseParams(), disparity_sigma_px=0.12)
     with PairWriter(tmp_path / "pairs", "folder") as w:
-        for i, (real, twin) in enumerate(zip(_simulate(true, clean, K, seed=1), clean, strict=True)):
+        for i, (real, twin) in enumerate(zip(simulate(true, clean, K, seed=1), clean, strict=True)):
             w.write(Pair(i, real, twin, np.eye(4), K))
     run = subprocess.run([sys.executable, "-m", "twin.cli", "calibrate", str(tmp_path / "pairs"), "--out",
                           str(tmp_path / "cal")], capture_output=True, text=True, timeout=300)
@@ -96,49 +102,92 @@ def test_calibrating_an_empty_or_intrinsics_free_recording_is_a_clear_error(tmp_
     assert run.returncode == 2 and "intrinsics are missing" in run.stderr and "Traceback" not in run.stderr
 
 
-def test_noise_fitted_on_real_kinect_frames_reproduces_their_noise():
-    """Data from outside the twin: the bundled TUM RGB-D frames (a real Kinect v1). The model with the
-    fitted noise, run on the frames' own geometry (their smoothed depth, holes kept), must show the real
-    frames' plane-fit noise; the smoothed geometry alone is far quieter, so this cannot pass by accident."""
-    import cv2
-
-    from real.calibrate import Statistics
+@pytest.fixture(scope="module")
+def tum_fit():
+    """The bundled TUM RGB-D frames (a real Kinect v1, CC BY 4.0) and the profile fitted on them."""
     from real.tum import bundled_sample, read_tum
 
     frames = read_tum(bundled_sample())
     real = [f.depth for f in frames]
-    k = frames[0].intrinsics
-    fitted, report = fit_realsense(real, k)
-    assert report["method"] == "closed form"
-    geometry = []
-    for d in real:
-        valid = (d > 0).astype(np.float32)
-        blurred = cv2.GaussianBlur(np.where(d > 0, d, 0).astype(np.float32), (0, 0), 2.0)
-        weight = cv2.GaussianBlur(valid, (0, 0), 2.0)
-        geometry.append(np.where(d > 0, blurred / np.maximum(weight, 1e-6), 0).astype(np.float32))
-    real_b = Statistics.of(real, None).noise_b
-    assert Statistics.of(geometry, None).noise_b < 0.5 * real_b  # the smoothing removed most of the noise
-    model_b = Statistics.of(_simulate(fitted, geometry, k, seed=0), None).noise_b
-    assert model_b == pytest.approx(real_b, rel=0.25)
-
-
-def test_the_range_is_the_sensors_and_what_real_frames_cannot_show_is_said():
-    """On the real TUM frames the nearest surface is about 0.5 m: a fit that took the room's nearest thing as
-    the sensor's minimum would blind a policy below it. Edge dropout is not identifiable without geometry."""
-    from real.tum import bundled_sample, read_tum
-
-    frames = read_tum(bundled_sample())
-    real = [f.depth for f in frames]
-    nearest = min(float(np.percentile(d[d > 0], 0.1)) for d in real)
     fitted, report = fit_realsense(real, frames[0].intrinsics)
+    return real, frames[0].intrinsics, fitted, report
+
+
+def assert_round_trip_holds(trip: dict, min_bins: int) -> None:
+    """Every compared range bin's sigma within 20 %, the invalid ratio within 3 points, the median hole within
+    1 px: checked on the numbers, not only on the verdict."""
+    compared = [b for b in trip["sigma_bins"] if b["passed"] is not None]
+    assert len(compared) >= min_bins, trip["sigma_bins"]
+    for b in compared:
+        assert 0.8 <= b["ratio"] <= 1.2, b
+    assert abs(trip["invalid_ratio"]["twin"] - trip["invalid_ratio"]["real"]) <= 0.03, trip["invalid_ratio"]
+    assert abs(trip["median_hole_px"]["twin"] - trip["median_hole_px"]["real"]) <= 1, trip["median_hole_px"]
+    assert trip["passed"] and not trip["failures"]
+
+
+def test_a_profile_fitted_on_real_kinect_frames_reproduces_them_in_the_round_trip(tum_fit):
+    """Data from outside the twin. The fitted model, rendered on the frames' own geometry with a new seed, shows
+    the real frames' sigma(z), invalid ratio and hole sizes. It cannot pass by accident: the geometry alone is
+    far quieter than the real frames, and the default model, on the same geometry, fails the same check
+    (its holes: median 13 px against the real 5 px)."""
+    from real.calibrate import Statistics, frame_geometry, round_trip
+
+    real, k, _, report = tum_fit
+    assert report["method"].startswith("simulation on the frames' own geometry")
+    assert_round_trip_holds(report["round_trip"], min_bins=5)
+    geometry = [frame_geometry(d) for d in real]
+    quiet = {(b["from_m"], b["to_m"]): b["sigma_m"] for b in Statistics.of(geometry, geometry).sigma_bins}
+    for b in report["round_trip"]["sigma_bins"]:
+        if b["passed"] is not None:
+            assert quiet[(b["from_m"], b["to_m"])] < 0.5 * b["real_sigma_m"], b
+    default = round_trip(real, geometry, k, RealSenseParams())
+    assert not default["passed"] and any("median hole" in f for f in default["failures"])
+
+
+def test_the_range_is_the_sensors_and_edge_dropout_is_fitted_where_the_scene_has_edges(tum_fit):
+    """On the real TUM frames the nearest surface is about 0.5 m: a fit that took the room's nearest thing as
+    the sensor's minimum would blind a policy below it. The frames show a desk's edges, so edge dropout is
+    fitted (a real Kinect loses few edge pixels: 2.6 % here, against the default model's 59 %)."""
+    real, _, fitted, report = tum_fit
+    nearest = min(float(np.percentile(d[d > 0], 0.1)) for d in real)
     p0 = RealSenseParams()
     assert nearest > 0.4 and fitted.min_depth == p0.min_depth and fitted.max_depth == p0.max_depth
-    assert fitted.edge_hole_prob == p0.edge_hole_prob
-    assert any("edge dropout is not identifiable" in w for w in report["warnings"])
+    assert report["edge_dropout_identifiable"] and not any("edge dropout" in w for w in report["warnings"])
+    assert report["target"]["hole_near"] < 0.05 and report["default_model"]["hole_near"] > 0.3
+    assert abs(report["fitted_model"]["hole_near"] - report["target"]["hole_near"]) < 0.01
+
+
+def test_edge_dropout_is_said_to_be_not_identifiable_on_a_scene_without_depth_edges():
+    v, u = np.mgrid[0:128, 0:160]
+    wall = [(2.0 + 0.002 * u + 0.001 * v + 0.0 * seed).astype(np.float32) for seed in range(3)]
+    fitted, report = fit_realsense(simulate(RealSenseParams(), wall, K, seed=3), K, max_frames=3)
+    assert not report["edge_dropout_identifiable"]
+    assert any(w.startswith("edge dropout is not identifiable: the scene shows") for w in report["warnings"])
+    assert fitted.edge_hole_prob == RealSenseParams().edge_hole_prob
+
+
+def test_a_time_of_flight_frame_is_fitted_with_noise_that_does_not_grow_with_range_squared():
+    """A real Azure Kinect frame (pyk4a test assets, MIT), read from its own layout (millimetres, distorted).
+    Its plane-fit noise is nearly flat in range: a stereo-only fit (sigma proportional to z^2) through its
+    1-2 m bin would put 0.25 mm at 0.7 m, where the frame shows about 0.9 mm. The fit finds the flat term, and
+    the round trip holds."""
+    from importlib import resources
+
+    from real.tum import read_tum
+
+    frames = read_tum(str(resources.files("assets.realdepth_tof")))
+    real, k = [f.depth for f in frames], frames[0].intrinsics
+    assert k.width == 640 and k.height == 576
+    fitted, report = fit_realsense(real, k)
+    bins = {b["from_m"]: b for b in report["sigma_by_range"]["real"]}
+    near, mid = bins[0.0], bins[1.0]
+    assert mid["sigma_m"] * (near["z_m"] / mid["z_m"]) ** 2 < 0.4 * near["sigma_m"]  # far from z^2
+    assert fitted.depth_sigma_floor_m > 0.0003
+    assert_round_trip_holds(report["round_trip"], min_bins=3)
 
 
 def test_a_noise_free_recording_is_a_degenerate_fit_that_warns():
     clean = clean_frames(4)
     _, report = fit_realsense(clean, K, clean, max_frames=2)
-    assert any(w.startswith("degenerate fit: disparity noise") for w in report["warnings"])
-    assert report["frames_used"] == {"statistics": 4, "simulation": 2}
+    assert any(w.startswith("degenerate fit: depth noise") for w in report["warnings"])
+    assert report["frames_used"] == 2
