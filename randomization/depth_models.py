@@ -179,13 +179,16 @@ def _speckle_holes(shape: tuple[int, int], rate: float, size_px: int, rng: np.ra
 
 
 def _edge_holes(edges: np.ndarray, prob: float, size_px: int, rng: np.random.Generator) -> np.ndarray:
-    """Edge pixels lost, each with probability about `prob`: alone (size 1) or in clumps of about `size_px`
-    pixels along the edge, grown from seeds drawn `size_px` times more rarely."""
-    if size_px <= 1:
+    """Edge pixels lost, each with probability `prob`: alone (size 1) or in clumps, discs of `size_px` grown
+    from seeds on the edge. A pixel is lost when a seed falls on any of the A edge pixels of its disc, so
+    seeds are drawn at 1 - (1 - prob)^(1/A), with A the mean count over the edge pixels."""
+    if size_px <= 1 or prob <= 0 or not edges.any():
         return _bernoulli(edges, prob, rng)
-    seeds = _bernoulli(edges, prob / size_px, rng).astype(np.uint8)
-    grown = cv2.dilate(seeds, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size_px, size_px))) > 0
-    return grown & edges
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size_px, size_px))
+    reach = cv2.filter2D(edges.astype(np.float32), -1, disc.astype(np.float32), borderType=cv2.BORDER_CONSTANT)
+    area = max(float(reach[edges].mean()), 1.0)
+    seeds = _bernoulli(edges, 1.0 - (1.0 - min(prob, 1.0 - 1e-9)) ** (1.0 / area), rng).astype(np.uint8)
+    return (cv2.dilate(seeds, disc) > 0) & edges
 
 
 def _flying_pixels(z: np.ndarray, edges: np.ndarray, prob: float, rng: np.random.Generator) -> np.ndarray:

@@ -193,3 +193,54 @@ def test_occlusion_matches_a_brute_force_visibility_check(offset):
                 expected[r, u] = z[r, u] > 0 and any(disp[r, v] - disp[r, u] >= v - u for v in range(u + 1, z.shape[1]))
         expected = expected if offset > 0 else expected[:, ::-1]
         np.testing.assert_array_equal(occluded_from(d, fx, offset), expected)
+
+
+# --- the terms a calibration on other sensors needs (off by default: the stereo model is unchanged) ------
+
+def test_a_flat_noise_floor_is_the_same_at_every_range_as_time_of_flight_needs():
+    model = make_model("realsense", {**QUIET, "disparity_sigma_px": 0.0, "correlated_sigma_px": 0.0,
+                                      "subpixel_step_px": 1e-4, "depth_sigma_floor_m": 0.002})
+    for z in (1.0, 4.0):
+        out = model.apply(flat(z), np.random.default_rng(1))
+        assert np.std(out[out > 0] - z) == pytest.approx(0.002, rel=0.05)
+        assert float(model.params.depth_sigma(z)) == pytest.approx(0.002, rel=0.01)
+
+
+def test_speckle_diameters_spread_from_the_minimum_to_the_size():
+    import cv2
+
+    def areas(params: dict) -> np.ndarray:
+        out = make_model("realsense", {**QUIET, "hole_rate": 0.0005, **params}).apply(flat(2.0),
+                                                                                     np.random.default_rng(2))
+        stats = cv2.connectedComponentsWithStats((out == 0).astype(np.uint8))[2]
+        return stats[1:, cv2.CC_STAT_AREA]
+
+    fixed, spread = areas({"hole_size_px": 7}), areas({"hole_size_px": 7, "hole_size_min_px": 1})
+    assert np.median(fixed) >= 30 and (fixed >= 30).mean() > 0.9  # one 7 px disc each (37 px)
+    assert spread.min() == 1 and np.median(spread) < 20 and np.unique(spread).size >= 5
+    # Each seed gets one disc, so the count of holes is about the same.
+    assert spread.size == pytest.approx(fixed.size, rel=0.15)
+
+
+def test_clumped_edge_dropout_loses_stretches_of_an_edge_at_about_the_same_rate():
+    import cv2
+
+    frame = box_frame()
+    lost = {}
+    for size in (1, 4):
+        model = make_model("realsense", {**QUIET, "edge_hole_prob": 0.3, "edge_hole_size_px": size,
+                                          "projector_offset_m": 0.0})
+        out = model.apply(frame, np.random.default_rng(0))
+        right_edge = (out[160:320, 499:501] == 0).astype(np.uint8)
+        runs = cv2.connectedComponentsWithStats(right_edge)[2][1:, cv2.CC_STAT_AREA]
+        lost[size] = (right_edge.mean(), np.median(runs))
+    assert lost[1][1] <= 2 and lost[4][1] >= 4  # single pixels against stretches
+    assert lost[4][0] == pytest.approx(lost[1][0], abs=0.12)
+
+
+def test_occlusion_dropout_below_one_keeps_some_of_what_the_right_imager_cannot_see():
+    frame = box_frame()
+    band = np.s_[160:320, 337:349]  # hidden from the right imager (see the occlusion test above)
+    for p, low, high in ((1.0, 1.0, 1.0), (0.5, 0.4, 0.6), (0.0, 0.0, 0.0)):
+        out = make_model("realsense", {**QUIET, "occlusion_dropout": p}).apply(frame, np.random.default_rng(0))
+        assert low <= (out[band] == 0).mean() <= high
