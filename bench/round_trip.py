@@ -8,7 +8,9 @@ points) and the median hole size (within 1 px). Results go to bench/results/roun
 the command that reruns them; `--table` prints the markdown tables from it.
 
 Default sets: the bundled TUM RGB-D frames (Kinect v1) and Azure Kinect frame (ToF), and, where the workplace's
-shared folder has them, its NYU-family Kinect v1 frames and the original Azure Kinect folder.
+shared folder has them, its NYU-family Kinect v1 frames (posed). The posed set runs twice: on the frames' own
+geometry, and on the twin's SAPIEN renders at the real poses (`twin scenes from-scan --world-up -y`, then
+`twin follow`, into out/round_trip/), which is the full real-to-twin path.
 
 Usage: python bench/round_trip.py [NAME=FOLDER ...] [--max-frames 20]
        python bench/round_trip.py --table
@@ -36,7 +38,18 @@ def default_sets() -> dict[str, Path]:
     nyu = SHARED / "realdepth-more" / "kinect_v1_nyu"
     if nyu.is_dir():
         sets["nyu_kinect_v1"] = nyu
+        sets["nyu_kinect_v1_twin_pairs"] = twin_pairs(nyu, ROOT / "out" / "round_trip" / "nyu", "-y")
     return sets
+
+
+def twin_pairs(folder: Path, out: Path, world_up: str) -> Path:
+    """The twin's pairs for a posed real folder: its scan as a scene, then the twin rendered at its poses."""
+    twin = [sys.executable, "-m", "twin.cli"]
+    subprocess.run([*twin, "scenes", "from-scan", str(folder), f"--world-up={world_up}", "--out",
+                    str(out / "scene")], check=True, cwd=ROOT)
+    subprocess.run([*twin, "follow", str(folder), "--scene", str(out / "scene"), "--out", str(out / "pairs"),
+                    "--format", "folder"], check=True, cwd=ROOT)
+    return out / "pairs"
 
 
 def run_set(name: str, folder: Path, max_frames: int) -> dict:

@@ -39,6 +39,8 @@ MIN_EDGE_PIXELS = 500
 """Fewer edge pixels than this in the clean frames and edge dropout is not identifiable."""
 GEOMETRY_HOLE_PX = 64
 """Holes of at least this many pixels are the scene's (no surface in range), not the sensor's speckle."""
+GEOMETRY_MISSING_WARN = 0.05
+"""Warn when the clean frames lack geometry at more than this fraction of the pixels the real frames see."""
 MIN_BIN_PATCHES = 20
 """A range bin needs this many flat patches in both streams for its sigma to be compared."""
 SIGMA_TOLERANCE = 0.20
@@ -65,6 +67,10 @@ class Statistics:
     """Pixels near depth edges of the clean geometry (what hole_near is measured on)."""
     invalid_ratio: float
     """Fraction of all pixels invalid."""
+    invalid_seen: float
+    """Fraction invalid of the pixels the clean geometry sees: the sensor's holes, net of the geometry's."""
+    geometry_missing: float
+    """Fraction of all pixels valid here where the clean geometry has nothing (a scan's gaps)."""
     median_hole_px: float
     """Median area of the connected invalid regions (px)."""
     hole_size_cdf: list[float]
@@ -79,8 +85,9 @@ class Statistics:
         """Hole rates are over the pixels `clean` (the scene's geometry at the same poses) sees, split by its
         depth edges: so the holes the geometry itself has are not counted as the sensor's. `noise=False`
         skips the plane fits (sigma_bins empty), for searches that only look at holes."""
-        near_n = near_d = far_n = far_d = 0
+        near_n = near_d = far_n = far_d = missing = 0
         for f, c in zip(frames, clean, strict=True):
+            missing += int(((f > 0) & (c <= 0)).sum())
             edge, seen = depth_edges(c, width=EDGE_WIDTH), c > 0
             hole = f <= 0
             near_n += int((hole & edge & seen).sum())
@@ -94,8 +101,10 @@ class Statistics:
         valid = np.concatenate([f[f > 0] for f in frames]) if frames else np.zeros(0)
         valid = valid if valid.size else np.zeros(1)
         holes = hole_statistics(frames)
+        pixels = max(sum(f.size for f in frames), 1)
         return cls(sigma_by_range(frames) if noise else [], far_n / max(far_d, 1), near_n / max(near_d, 1), near_d,
-                   holes["hole_rate"], holes["median_size_px"], cdf, float(np.percentile(valid, 0.1)),
+                   holes["hole_rate"], (far_n + near_n) / max(far_d + near_d, 1), missing / pixels,
+                   holes["median_size_px"], cdf, float(np.percentile(valid, 0.1)),
                    float(np.percentile(valid, 99.9)))
 
     def summary(self) -> dict:
@@ -148,7 +157,7 @@ def hole_mismatch(model: Statistics, target: Statistics, with_edges: bool) -> fl
     def miss(name: str, unit: float) -> float:
         return ((getattr(model, name) - getattr(target, name)) / unit) ** 2
 
-    terms = [miss("hole_far", 0.2 * max(target.hole_far, 0.01)), miss("invalid_ratio", INVALID_TOLERANCE),
+    terms = [miss("hole_far", 0.2 * max(target.hole_far, 0.01)), miss("invalid_seen", INVALID_TOLERANCE),
              miss("median_hole_px", HOLE_SIZE_TOLERANCE_PX)]
     # The median alone jumps between hole sizes; the size distribution tells the search which way to go.
     terms += [((m - t) / 0.05) ** 2 / len(HOLE_SIZES) for m, t in zip(model.hole_size_cdf, target.hole_size_cdf,
@@ -326,6 +335,11 @@ def fit_realsense(real: list[np.ndarray], k: Intrinsics, clean: list[np.ndarray]
     report["sigma_by_range"] = {"real": target.sigma_bins, "default model": default_stats.sigma_bins,
                                 "calibrated model": fitted_stats.sigma_bins}
     report["round_trip"] = round_trip(real, clean, k, fitted)
+    missing = report["round_trip"]["invalid_ratio"]["geometry_missing"]
+    if missing > GEOMETRY_MISSING_WARN:
+        warnings.append(f"the twin's frames have no geometry at {100 * missing:.1f} % of the pixels where the real "
+                        "frames have depth (the scan's gaps, or a different scene): hole statistics are taken "
+                        "where the twin sees, and the all-pixel invalid ratios differ by about that much")
     if not report["round_trip"]["passed"]:
         warnings.append("round trip failed: the fitted model does not reproduce the real statistics ("
                         + "; ".join(report["round_trip"]["failures"]) + ")")
@@ -351,12 +365,15 @@ def round_trip(real: list[np.ndarray], clean: list[np.ndarray], k: Intrinsics, p
         if row["passed"] is False:
             failures.append(f"sigma at {r['from_m']:g}-{r['to_m']:g} m is {row['ratio']:.2f}x the real")
         bins.append(row)
-    invalid = {"real": ref.invalid_ratio, "twin": twin.invalid_ratio,
-               "passed": abs(twin.invalid_ratio - ref.invalid_ratio) <= INVALID_TOLERANCE}
+    # Judged where the twin has geometry: a scan's gaps are not the sensor's holes (shown apart).
+    invalid = {"real": ref.invalid_seen, "twin": twin.invalid_seen,
+               "passed": abs(twin.invalid_seen - ref.invalid_seen) <= INVALID_TOLERANCE,
+               "real_all_pixels": ref.invalid_ratio, "twin_all_pixels": twin.invalid_ratio,
+               "geometry_missing": ref.geometry_missing}
     holes = {"real": ref.median_hole_px, "twin": twin.median_hole_px,
              "passed": abs(twin.median_hole_px - ref.median_hole_px) <= HOLE_SIZE_TOLERANCE_PX}
     if not invalid["passed"]:
-        failures.append(f"invalid ratio {twin.invalid_ratio:.3f} against {ref.invalid_ratio:.3f}")
+        failures.append(f"invalid ratio {twin.invalid_seen:.3f} against {ref.invalid_seen:.3f}")
     if not holes["passed"]:
         failures.append(f"median hole {twin.median_hole_px:g} px against {ref.median_hole_px:g} px")
     compared = [b for b in bins if b["passed"] is not None]
@@ -369,20 +386,12 @@ def round_trip(real: list[np.ndarray], clean: list[np.ndarray], k: Intrinsics, p
 
 
 def load_input(path: Path, reading=None) -> tuple[list[np.ndarray], list[np.ndarray] | None, Intrinsics, str]:
-    """(real frames, the twin's clean frames or None, intrinsics, what the reading assumed) of a recording:
-    `twin follow` pairs, a bag with depth and camera_info, or a folder of depth images (read with `reading`,
-    a real.tum.DepthReading)."""
-    from real.config import BridgeConfig
-    from real.gap_report import GapInputError, load_recording
+    """(real frames, the twin's clean frames or None, intrinsics, what the reading assumed) of a recording
+    (real.recordings: pairs, a bag with camera_info, or a folder of depth images read with `reading`)."""
+    from real.recordings import read_recording
 
-    kind, content, intrinsics, note = load_recording(path, reading)
-    if not content:
-        raise GapInputError(f"{path}: an empty recording (no {'pairs' if kind == 'pairs' else 'depth frames'})")
-    if kind == "pairs":
-        return [p.real for p in content], [p.twin for p in content], intrinsics, note
-    if intrinsics is None:
-        raise GapInputError(f"{path}: no {BridgeConfig().camera_info.name} in the bag: the intrinsics are missing")
-    return content, None, intrinsics, note
+    recording = read_recording(path, reading).require_frames()
+    return recording.real, recording.twin, recording.require_intrinsics(), recording.note
 
 
 def write_report(out: Path, k: Intrinsics, report: dict) -> Path:
@@ -444,8 +453,13 @@ def round_trip_rows(trip: dict) -> list[dict]:
              "twin": f"{1000 * b['twin_sigma_m']:.3g}" if b["twin_sigma_m"] is not None else "-",
              "patches real / twin": f"{b['real_patches']} / {b['twin_patches']}",
              "result": verdict(b["passed"])} for b in trip["sigma_bins"]]
-    for key, label, fmt in (("invalid_ratio", "invalid ratio", ".3f"), ("median_hole_px", "median hole (px)", "g")):
+    for key, label, fmt in (("invalid_ratio", "invalid ratio where the twin has geometry", ".3f"),
+                            ("median_hole_px", "median hole (px)", "g")):
         rows.append({"statistic": label, "real": format(trip[key]["real"], fmt),
                      "twin": format(trip[key]["twin"], fmt), "patches real / twin": "",
                      "result": verdict(trip[key]["passed"])})
+    inv = trip["invalid_ratio"]
+    rows.append({"statistic": "invalid ratio, all pixels", "real": f"{inv['real_all_pixels']:.3f}",
+                 "twin": f"{inv['twin_all_pixels']:.3f}", "patches real / twin": "",
+                 "result": f"shown ({100 * inv['geometry_missing']:.1f} % of pixels: depth the twin lacks)"})
     return rows

@@ -388,8 +388,8 @@ def cmd_follow(args: argparse.Namespace) -> int:
 
     from real.bag import BagReader
     from real.follow import FollowConfig, Follower
-    from real.gap_report import recording_kind
     from real.pairs_io import PairWriter
+    from real.recordings import recording_kind
     from scenes.catalog import resolve_scene
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(message)s")
@@ -403,9 +403,10 @@ def cmd_follow(args: argparse.Namespace) -> int:
     b = config.bridge
     follower = Follower(scene, config)
     try:
+        posed = not args.live and recording_kind(args.bag) == "tum"
         if args.live:
             _follow_live(args, follower)
-        elif recording_kind(args.bag) == "tum":
+        elif posed:
             _follow_posed_frames(args, follower)
         else:
             with BagReader(args.bag) as bag:
@@ -426,7 +427,8 @@ def cmd_follow(args: argparse.Namespace) -> int:
         follower.close()
     st = follower.stats
     print(f"follow: {st.pairs} pairs from {st.depth_frames} depth frames into {args.out}; dropped "
-          f"{st.dropped_no_odometry} without odometry, {st.dropped_no_camera_info} before camera_info, "
+          f"{st.dropped_no_odometry} without {'a pose' if posed else 'odometry'}, {st.dropped_no_camera_info} "
+          f"before camera_info, "
           f"{st.bad_messages} undecodable messages")
     if st.depth_frames and not st.pairs:
         print(f"twin follow: no pair was made from {st.depth_frames} depth frames (see the drops above)",

@@ -13,7 +13,6 @@ Thresholds give pass / fail per metric; `--fail-above` makes a failing one a non
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Literal
 
 import cv2
@@ -21,7 +20,7 @@ import numpy as np
 
 from real.follow import Pair
 from real.gap_metrics import GapAccumulator, fit_quadratic_noise, unpaired_statistics, wasserstein
-from scenes.contract import Intrinsics
+from real.recordings import RecordingError
 
 Scenario = Literal["static", "dynamic"]
 
@@ -36,7 +35,7 @@ PERSON_MIN_AREA = 0.004
 """A discrepancy blob smaller than this fraction of the frame is noise, not a person."""
 
 
-class GapInputError(ValueError):
+class GapInputError(RecordingError):
     """A recording that cannot be assessed; names it and what is wrong."""
 
 
@@ -218,53 +217,3 @@ def parse_thresholds(fail_above: list[str], fail_below: list[str] = ()) -> dict[
                 raise GapInputError(f"{flag} {item!r}: unknown metric {name!r}{hint} (known: {', '.join(known)})")
             out[name] = (direction, limit)
     return out
-
-
-def recording_kind(path: Path) -> str:
-    """'pairs' (a `twin follow` output, folder or bag), 'bag' (a real recording) or 'tum' (a TUM folder)."""
-    from real.bag import BagReader
-    from real.bag_salvage import data_files
-    from real.pairs_io import TWIN_DEPTH
-    from real.ros1_bag import is_ros1_bag
-
-    path = Path(path)
-    if not path.exists():
-        raise GapInputError(f"{path}: no such recording")
-    if (path / "pairs.csv").exists():
-        return "pairs"
-    if (path / "metadata.yaml").exists() or data_files(path) or (path.is_file() and is_ros1_bag(path)):
-        with BagReader(path) as bag:
-            return "pairs" if TWIN_DEPTH.name in bag.topics() else "bag"
-    return "tum"
-
-
-def load_recording(path: Path, reading=None) -> tuple[str, list, Intrinsics | None, str]:
-    """('pairs', [Pair], intrinsics, note) for a `twin follow` output; ('frames', [depth], intrinsics, note) for
-    a real bag (intrinsics from its camera_info, None without one) or a folder of depth images read with
-    `reading` (a real.tum.DepthReading). The note says what the reading assumed and where it came from. Each
-    file is read once."""
-    from real.bag import BagReader
-    from real.config import BridgeConfig
-    from real.messages import CameraInfo
-    from real.pairs_io import read_pairs
-    from real.tum import describe_reading, read_tum
-
-    kind = recording_kind(path)
-    if kind == "pairs":
-        pairs = list(read_pairs(path))
-        return "pairs", pairs, pairs[0].intrinsics if pairs else None, "twin follow pairs (metres as written)"
-    if kind == "tum":
-        tum = read_tum(path, reading)
-        return "frames", [f.depth for f in tum], tum[0].intrinsics, describe_reading(tum[0])
-    depth, info = BridgeConfig().depth.name, BridgeConfig().camera_info.name
-    frames, intrinsics = [], None
-    with BagReader(path) as bag:
-        if depth not in bag.topics():
-            raise GapInputError(f"{path}: neither (real, twin) pairs nor {depth} to assess")
-        for _, msg in bag.messages([depth, info]):
-            if isinstance(msg, CameraInfo):
-                intrinsics = intrinsics or msg.intrinsics()
-            else:
-                frames.append(msg.metres())
-    return "frames", frames, intrinsics, "ROS bag depth (16UC1 mm or 32FC1 m by its encoding); intrinsics " + (
-        "from camera_info" if intrinsics else "none (no camera_info)")

@@ -57,32 +57,13 @@ def action_label(action: Action) -> str:
 
 def recorded_depth(path: str | Path, depth_topic: str | None = None,
                    reading=None) -> Iterator[tuple[float, np.ndarray]]:
-    """(stamp s, metres) of every depth frame of a recording, in order (a folder read with `reading`, a
-    real.tum.DepthReading)."""
-    from real.bag import BagReader
-    from real.config import BridgeConfig
-    from real.gap_report import GapInputError, recording_kind
-    from real.messages import DepthImage
-    from real.pairs_io import read_pairs
-    from real.tum import bundled_sample, read_tum
+    """(stamp s, metres) of every depth frame of a recording (real.recordings; a folder read with `reading`,
+    a real.tum.DepthReading), in order; `bundled` is the TUM sample."""
+    from real.recordings import read_recording
+    from real.tum import bundled_sample
 
-    path = bundled_sample() if str(path) == BUNDLED else Path(path)
-    kind = recording_kind(path)
-    if kind == "tum":
-        for f in read_tum(path, reading):
-            yield f.stamp_s, f.depth
-    elif kind == "pairs":
-        for p in read_pairs(path):
-            yield p.stamp_ns / 1e9, p.real
-    else:
-        topic = depth_topic or BridgeConfig().depth.name
-        with BagReader(path) as bag:
-            if topic not in bag.topics():
-                raise GapInputError(f"{path}: no depth on {topic} (topics: {', '.join(sorted(bag.topics()))}); "
-                                    f"name it with --depth-topic")
-            for _, msg in bag.messages([topic]):
-                if isinstance(msg, DepthImage):
-                    yield msg.stamp_ns / 1e9, msg.metres()
+    recording = read_recording(bundled_sample() if str(path) == BUNDLED else path, reading, depth_topic)
+    yield from zip(recording.stamps_s, recording.real, strict=True)
 
 
 def replay(policy, frames: Iterator[tuple[float, np.ndarray]], every_frame: bool = False,

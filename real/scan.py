@@ -250,17 +250,14 @@ def scene_from_frames(frames: list[tuple[np.ndarray, Intrinsics, np.ndarray]], o
 def posed_frames(src: Path, reading=None) -> list[tuple[np.ndarray, Intrinsics, np.ndarray]]:
     """(depth, intrinsics, camera pose) of a TUM folder with groundtruth.txt (read with `reading`, a
     real.tum.DepthReading) or of twin-follow pairs."""
-    from real.gap_report import GapInputError, recording_kind
-    from real.pairs_io import read_pairs
-    from real.tum import read_tum
+    from real.recordings import RecordingError, read_recording
 
-    kind = recording_kind(src)
-    if kind == "pairs":
-        return [(p.real, p.intrinsics, p.camera_pose) for p in read_pairs(src)]
-    if kind == "bag":
-        raise GapInputError(f"{src}: no posed frames: a bag has no camera poses; run `twin follow` on it first")
-    frames = [f for f in read_tum(src, reading) if f.pose is not None]
+    recording = read_recording(src, reading)
+    if recording.kind == "bag":
+        raise RecordingError(f"{src}: no posed frames: a bag has no camera poses; run `twin follow` on it first")
+    frames = [(d, k, pose) for d, k, pose in zip(recording.real, recording.frame_intrinsics, recording.poses,
+                                                  strict=True) if pose is not None]
     if not frames:
-        raise GapInputError(f"{src}: no posed frames (a TUM folder needs groundtruth.txt; a bag needs `twin follow` "
-                            f"first)")
-    return [(f.depth, f.intrinsics, f.pose) for f in frames]
+        raise RecordingError(f"{src}: no posed frames (a TUM folder needs groundtruth.txt; a bag needs `twin follow` "
+                             f"first)")
+    return frames

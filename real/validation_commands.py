@@ -145,9 +145,9 @@ def cmd_gap(args: argparse.Namespace) -> int:
         assess_pairs,
         assess_unpaired,
         check_thresholds,
-        load_recording,
         parse_thresholds,
     )
+    from real.recordings import read_recording
 
     failing = parse_thresholds(args.fail_above, args.fail_below)
     reading = depth_reading(args)
@@ -158,12 +158,13 @@ def cmd_gap(args: argparse.Namespace) -> int:
         path = Path(path)
         label = label or path.name
         dynamic = label in args.dynamic or any(w in label.lower() for w in ("dynamic", "person"))
-        kind, content, _, note = load_recording(path, reading)
-        print(f"{label}: {note}")
-        if kind == "pairs":
-            results.append(assess_pairs(label, content, "dynamic" if dynamic else "static", str(path), policy))
+        recording = read_recording(path, reading)
+        print(f"{label}: {recording.note}")
+        if recording.paired:
+            results.append(assess_pairs(label, recording.pairs, "dynamic" if dynamic else "static", str(path),
+                                        policy))
         else:
-            results.append(assess_unpaired(label, content, str(path)))
+            results.append(assess_unpaired(label, recording.real, str(path)))
     page = write_report(results, {**DEFAULT_THRESHOLDS, **failing}, args.out)
     failed = []
     for rec in report_json(results, failing)["recordings"]:

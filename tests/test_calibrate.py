@@ -191,3 +191,26 @@ def test_a_noise_free_recording_is_a_degenerate_fit_that_warns():
     _, report = fit_realsense(clean, K, clean, max_frames=2)
     assert any(w.startswith("degenerate fit: depth noise") for w in report["warnings"])
     assert report["frames_used"] == 2
+
+
+def test_holes_of_the_twins_own_geometry_are_not_fitted_as_the_sensors():
+    """Twin frames with a gap (a scan that missed a patch the real sensor saw). Counted as sensor holes, the
+    gap alone would be a hole rate of 5.9 % against the true 0.6 %; net of it, the hole rate is the one the
+    complete geometry gives, the fit reproduces it, the round trip holds where the twin has geometry, and the
+    gap is reported."""
+    clean = clean_frames()
+    true = dataclasses.replace(RealSenseParams(), hole_rate=0.006)
+    real = simulate(true, clean, K, seed=5)
+    with_gap = [c.copy() for c in clean]
+    for c in with_gap:
+        c[90:125, 100:135] = 0.0  # 35 x 35 of 160 x 128 = 6 %
+    _, report = fit_realsense(real, K, with_gap)
+    from real.calibrate import Statistics
+
+    without_gap = Statistics.of(real, clean)
+    assert report["target"]["hole_far"] == pytest.approx(without_gap.hole_far, rel=0.1)
+    assert report["target"]["hole_far"] < 0.02
+    assert abs(report["fitted_model"]["hole_far"] - report["target"]["hole_far"]) < 0.003  # the gap: 0.059
+    assert report["round_trip"]["passed"], report["round_trip"]["failures"]
+    assert report["round_trip"]["invalid_ratio"]["geometry_missing"] == pytest.approx(0.057, abs=0.01)
+    assert any("have no geometry at 5." in w for w in report["warnings"])
