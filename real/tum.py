@@ -84,23 +84,50 @@ class TumFrame:
     """What the reading assumed and where it came from: scale, invalid values, intrinsics."""
 
 
+DEPTH_SUFFIXES = (".png", ".npy", ".tif", ".tiff", ".exr")
+"""Depth image files a folder may hold: 16-bit PNG (or TIFF) in units of a scale, float metres in .npy,
+32-bit float TIFF or OpenEXR."""
+EXR_DEPTH_CHANNELS = ("Z", "Y", "R", "depth", "D")
+"""OpenEXR channels that may hold depth, in the order they are tried."""
+
+
+def _read_exr(path: Path) -> np.ndarray:
+    import OpenEXR
+
+    try:
+        with OpenEXR.File(str(path)) as f:
+            channels = f.channels()
+            name = next((c for c in EXR_DEPTH_CHANNELS if c in channels), None)
+            if name is None and len(channels) == 1:
+                name = next(iter(channels))
+            if name is None:
+                raise TumError(f"{path}: no depth channel in this OpenEXR (channels {', '.join(channels)}; "
+                               f"expected one of {', '.join(EXR_DEPTH_CHANNELS)})")
+            return np.asarray(channels[name].pixels)
+    except (OSError, RuntimeError) as e:
+        raise TumError(f"{path}: not a readable OpenEXR ({e})") from None
+
+
 def _read_raw(path: Path) -> np.ndarray:
-    """The image as stored: uint16 units (PNG) or float32 metres (.npy)."""
-    if path.suffix.lower() == ".npy":
+    """The image as stored: uint16 units (PNG, TIFF) or float32 metres (.npy, float TIFF, OpenEXR)."""
+    suffix = path.suffix.lower()
+    if suffix == ".npy":
         try:
             raw = np.load(path)
         except (OSError, ValueError) as e:
             raise TumError(f"{path}: not a readable .npy ({e})") from None
-        if raw.ndim != 2 or raw.dtype.kind != "f":
-            raise TumError(f"{path}: a .npy depth frame must be a 2-D float array in metres, got {raw.dtype} "
-                           f"with shape {raw.shape}")
+    elif suffix == ".exr":
+        raw = _read_exr(path)
+    else:
+        raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if raw is None:
+            raise TumError(f"{path}: not a readable image")
+    if raw.ndim == 2 and raw.dtype.kind == "f":
         return raw.astype(np.float32)
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise TumError(f"{path}: not a readable image")
-    if img.dtype != np.uint16 or img.ndim != 2:
-        raise TumError(f"{path}: depth must be a single-channel 16-bit PNG, got {img.dtype} with shape {img.shape}")
-    return img
+    if raw.ndim == 2 and raw.dtype == np.uint16 and suffix in (".png", ".tif", ".tiff"):
+        return raw
+    raise TumError(f"{path}: depth must be one channel of 16-bit units (PNG, TIFF) or float metres (.npy, TIFF, "
+                   f"OpenEXR), got {raw.dtype} with shape {raw.shape}")
 
 
 def _meta(folder: Path) -> dict:
@@ -238,11 +265,18 @@ def _listing(folder: Path) -> tuple[list[tuple[float, Path]], bool]:
                 except ValueError:
                     raise TumError(f"{listing}:{n}: expected 'timestamp path', got {line!r}") from None
         return entries, True
-    files = sorted(folder.glob("*depth*.png")) or sorted(folder.glob("*depth*.npy"))
-    if not files:  # a plain numbered folder: every PNG (or .npy), in natural order (2 before 10)
-        files = sorted([*folder.glob("*.png"), *folder.glob("*.npy")],
-                       key=lambda p: [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", p.name)])
-    return [(float(i), p) for i, p in enumerate(files)], False
+    def natural(p: Path) -> list:  # 2 before 10
+        return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", p.name)]
+
+    def depth_files(pattern: str) -> list[Path]:
+        for suffix in DEPTH_SUFFIXES:  # one kind of file: a folder with depth PNGs and .npy previews reads PNGs
+            files = [p for p in folder.glob(pattern + suffix) if p.suffix == suffix]
+            if files:
+                return sorted(files, key=natural)
+        return []
+
+    # Files named as depth, else a plain numbered folder of one kind of depth file.
+    return [(float(i), p) for i, p in enumerate(depth_files("*depth*") or depth_files("*"))], False
 
 
 def read_tum(folder: Path | str, reading: DepthReading | None = None, max_pose_gap_s: float = 0.05) -> list[TumFrame]:
@@ -253,7 +287,7 @@ def read_tum(folder: Path | str, reading: DepthReading | None = None, max_pose_g
         raise TumError(f"{folder}: not a folder")
     entries, tum_layout = _listing(folder)
     if not entries:
-        raise TumError(f"{folder}: no depth frames (no depth.txt, and no .png or .npy depth images)")
+        raise TumError(f"{folder}: no depth frames (no depth.txt, and no {', '.join(DEPTH_SUFFIXES)} depth images)")
     meta = _meta(folder)
     gt_stamps, gt_poses = _groundtruth(folder)
     frames = []
@@ -263,7 +297,7 @@ def read_tum(folder: Path | str, reading: DepthReading | None = None, max_pose_g
         assumed: dict = {}
         if raw.dtype == np.float32:
             depth = np.nan_to_num(raw, nan=0.0, posinf=0.0, neginf=0.0)
-            assumed["scale"] = (1.0, "float metres (.npy)")
+            assumed["scale"] = (1.0, f"float metres ({path.suffix})")
         else:
             if reading.scale is not None:
                 scale, source = reading.scale, "--depth-scale"

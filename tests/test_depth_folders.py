@@ -88,6 +88,43 @@ def test_float_metre_npy_frames_read_with_nan_as_no_return(tmp_path, real_metres
     assert np.array_equal(frame.depth, real_metres[0]) and frame.assumed["scale"][1] == "float metres (.npy)"
 
 
+def test_float_tiff_and_openexr_frames_read_as_metres_and_16_bit_tiff_with_its_scale(tmp_path, real_metres):
+    """A reader that took float TIFF or EXR for 16-bit units would scale 2 m to 0.002 m (and refuse it)."""
+    import OpenEXR
+
+    folder = tmp_path / "float"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "0001.tiff"), real_metres[0])
+    with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
+                      {"Z": real_metres[1]}) as exr:
+        exr.write(str(folder / "0002.exr"))
+    (folder / "meta.json").write_text(json.dumps({"depth": {"intrinsics": K}}))
+    frames = read_tum(folder)  # one kind of file per folder: the TIFF
+    assert len(frames) == 1 and np.array_equal(frames[0].depth, real_metres[0])
+    assert frames[0].assumed["scale"][1] == "float metres (.tiff)"
+    (folder / "0001.tiff").unlink()
+    frame = read_tum(folder)[0]
+    assert np.array_equal(frame.depth, real_metres[1]) and frame.assumed["scale"][1] == "float metres (.exr)"
+
+    units = tmp_path / "units"
+    units.mkdir()
+    cv2.imwrite(str(units / "0001.tif"), np.round(real_metres[0] * 1000).astype(np.uint16))
+    (units / "meta.json").write_text(json.dumps({"depth": {"intrinsics": K, "scale_m_per_unit": 0.001}}))
+    assert np.allclose(read_tum(units)[0].depth, real_metres[0], atol=6e-4)
+
+
+def test_an_openexr_without_a_depth_channel_is_refused_naming_its_channels(tmp_path, real_metres):
+    import OpenEXR
+
+    folder = tmp_path / "rgb"
+    folder.mkdir()
+    rgb = {c: real_metres[0] for c in ("G", "B", "A")}
+    with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}, rgb) as exr:
+        exr.write(str(folder / "0001.exr"))
+    with pytest.raises(TumError, match=r"0001.exr: no depth channel in this OpenEXR \(channels .*A.*B.*G"):
+        read_tum(folder)
+
+
 def test_twin_gap_says_what_it_assumed_refuses_unknown_metrics_and_fails_below_a_floor(tmp_path, real_metres):
     folder = write_mm_folder(tmp_path / "mm", real_metres[:2])
     base = [sys.executable, "-m", "twin.cli", "gap", str(folder), "--out", str(tmp_path / "report")]
