@@ -397,6 +397,7 @@ def load_input(path: Path, reading=None) -> tuple[list[np.ndarray], list[np.ndar
 def write_report(out: Path, k: Intrinsics, report: dict) -> Path:
     """calibration.html (the real statistics against the default and the calibrated model, and the round
     trip) and calibration.json."""
+    import html
     import json
 
     import matplotlib
@@ -433,7 +434,9 @@ def write_report(out: Path, k: Intrinsics, report: dict) -> Path:
              for n in ("hole_far", "hole_near", "invalid_ratio", "median_hole_px", "min_valid_m", "max_valid_m")]
     trip = report["round_trip"]
     verdict = "passed" if trip["passed"] else "FAILED: " + "; ".join(trip["failures"])
-    body = (f"<p>Method: {report['method']}. {report['frames_used']} real frames at {k.width}x{k.height}.</p>"
+    reading = f"<p>{html.escape(report['reading'])}</p>" if "reading" in report else ""
+    body = (f"{reading}<p>Method: {report['method']}. {report['frames_used']} real frames at "
+            f"{k.width}x{k.height}.</p>"
             f"<h2>Parameters</h2>{html_table(rows)}<h2>Statistics: real against the models</h2>{html_table(stats)}"
             f"{embedded_png(png, 'calibration')}<h2>Round trip: {verdict}</h2>"
             f"<p>The calibrated model rendered on the clean frames with a new seed, against the real frames. "

@@ -160,11 +160,11 @@ def cmd_gap(args: argparse.Namespace) -> int:
         dynamic = label in args.dynamic or any(w in label.lower() for w in ("dynamic", "person"))
         recording = read_recording(path, reading)
         print(f"{label}: {recording.note}")
+        source = f"{path}; read as: {recording.note}"  # the report says what was assumed
         if recording.paired:
-            results.append(assess_pairs(label, recording.pairs, "dynamic" if dynamic else "static", str(path),
-                                        policy))
+            results.append(assess_pairs(label, recording.pairs, "dynamic" if dynamic else "static", source, policy))
         else:
-            results.append(assess_unpaired(label, recording.real, str(path)))
+            results.append(assess_unpaired(label, recording.real, source))
     page = write_report(results, {**DEFAULT_THRESHOLDS, **failing}, args.out)
     failed = []
     for rec in report_json(results, failing)["recordings"]:
@@ -187,6 +187,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     real, clean, k, note = load_input(args.recording, depth_reading(args))
     print(f"{args.recording}: {note}")
     _, report = fit_realsense(real, k, clean, max_frames=args.max_frames, progress=True)
+    report["reading"] = f"{args.recording}; read as: {note}"
     page = write_report(args.out, k, report)
     profile = write_profile(args.out / "sensor_profile.yaml", "realsense", report["params"],
                             {k_: v for k_, v in report.items() if k_ != "params"}, str(args.recording))
