@@ -259,12 +259,14 @@ def fit_realsense(real: list[np.ndarray], k: Intrinsics, clean: list[np.ndarray]
         raise ValueError(f"max_frames must be >= 1, got {max_frames}")
     p0 = start or RealSenseParams()
     warnings: list[str] = []
+    keep = spread_indices(len(real), max_frames)
     method = "simulation on the twin's clean frames"
     if clean is None:
-        clean = [frame_geometry(d) for d in real]
+        clean = [frame_geometry(real[i]) for i in keep]
         method = "simulation on the frames' own geometry (small holes filled, noise smoothed)"
-    keep = spread_indices(len(real), max_frames)
-    real, clean = [real[i] for i in keep], [clean[i] for i in keep]
+    else:
+        clean = [clean[i] for i in keep]
+    real = [real[i] for i in keep]
     target = Statistics.of(real, clean)
     if len(target.sigma_bins) < 1:
         warnings.append("no flat 8x8 patches were found: the depth noise is not identifiable; kept the model's")
