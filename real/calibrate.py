@@ -246,7 +246,7 @@ def _fit_noise(target: list[dict], start: RealSenseParams, model_bins: Callable[
 
 
 def fit_realsense(real: list[np.ndarray], k: Intrinsics, clean: list[np.ndarray] | None = None,
-                  start: RealSenseParams | None = None, max_frames: int = 20,
+                  start: RealSenseParams | None = None, max_frames: int = 10,
                   progress: bool = False) -> tuple[RealSenseParams, dict]:
     """The fitted parameters and a report of the fit (target, default and fitted statistics, the round trip,
     warnings). Without `clean` the frames' own geometry stands in (frame_geometry).

@@ -130,9 +130,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                      help="sensor model to fit (default realsense)")
     cal.add_argument("--out", type=Path, default=Path("out/calibration"),
                      help="output folder (default out/calibration)")
-    cal.add_argument("--max-frames", type=COUNT, default=20,
-                     help="frames the fit uses, spread over the recording; its time is linear in them "
-                          "(default 20)")
+    cal.add_argument("--max-frames", type=COUNT, default=10,
+                     help="frames the fit uses, spread over the recording; its time is linear in them, about "
+                          "20 s per 640x480 frame on 2 busy cores (default 10)")
     add_depth_reading_options(cal)
     cal.set_defaults(func=cmd_calibrate)
 
