@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,6 +39,8 @@ MIN_EDGE_PIXELS = 500
 """Fewer edge pixels than this in the clean frames and edge dropout is not identifiable."""
 GEOMETRY_HOLE_PX = 64
 """Holes of at least this many pixels are the scene's (no surface in range), not the sensor's speckle."""
+MIN_SHADOW_DROPOUT = 0.05
+"""Below this shadow dropout the projector offset is not identifiable (and keeps the model's)."""
 GEOMETRY_MISSING_WARN = 0.05
 """Warn when the clean frames lack geometry at more than this fraction of the pixels the real frames see."""
 MIN_BIN_PATCHES = 20
@@ -134,10 +136,24 @@ def frame_geometry(depth: np.ndarray) -> np.ndarray:
     return np.divide(1.0, inverse, out=np.zeros_like(d), where=(inverse > 0) & (d > 0)).astype(np.float32)
 
 
-def simulate(params: RealSenseParams, clean: list[np.ndarray], k: Intrinsics, seed: int = 0) -> list[np.ndarray]:
-    """The model's frames for clean ones, one generator per call (same seed, same frames)."""
+Cameras = Intrinsics | Sequence[Intrinsics]
+"""One camera for every frame, or each frame's own."""
+
+
+def per_frame(k: Cameras, n: int) -> list[Intrinsics]:
+    """Each of n frames' camera."""
+    if isinstance(k, Intrinsics):
+        return [k] * n
+    if len(k) != n:
+        raise ValueError(f"{len(k)} cameras for {n} frames")
+    return list(k)
+
+
+def simulate(params: RealSenseParams, clean: list[np.ndarray], k: Cameras, seed: int = 0) -> list[np.ndarray]:
+    """The model's frames for clean ones (with one camera, or each frame's), one generator per call (same
+    seed, same frames)."""
     model, rng = RealSenseModel(params), np.random.default_rng(seed)
-    return [model.apply(DepthFrame(c, k), rng) for c in clean]
+    return [model.apply(DepthFrame(c, cam), rng) for c, cam in zip(clean, per_frame(k, len(clean)), strict=True)]
 
 
 MIN_STEP_PX = 1e-4
@@ -230,11 +246,13 @@ def _fit_noise(target: list[dict], start: RealSenseParams, model_bins: Callable[
     bin wins."""
     aim = [dict(b) for b in target]
     best, best_error = start, math.inf
+    # Scored on the bins noise_terms fits: those with MIN_BIN_PATCHES patches, or all when none has.
+    min_patches = MIN_BIN_PATCHES if any(b["patches"] >= MIN_BIN_PATCHES for b in target) else 1
     for _ in range(rounds + 1):
         fitted = dataclasses.replace(start, **noise_terms(aim, start))
         simulated = {(m["from_m"], m["to_m"]): m for m in model_bins(fitted)}
-        errors = [abs(m["sigma_m"] / t["sigma_m"] - 1) for t, m in _matched_bins(target, list(simulated.values()))
-                  if t["sigma_m"] > 0]
+        errors = [abs(m["sigma_m"] / t["sigma_m"] - 1) for t, m in _matched_bins(target, list(simulated.values()),
+                                                                                 min_patches) if t["sigma_m"] > 0]
         error = max(errors) if errors else math.inf
         if error < best_error:
             best, best_error = fitted, error
@@ -245,11 +263,12 @@ def _fit_noise(target: list[dict], start: RealSenseParams, model_bins: Callable[
     return best
 
 
-def fit_realsense(real: list[np.ndarray], k: Intrinsics, clean: list[np.ndarray] | None = None,
+def fit_realsense(real: list[np.ndarray], k: Cameras, clean: list[np.ndarray] | None = None,
                   start: RealSenseParams | None = None, max_frames: int = 10,
                   progress: bool = False) -> tuple[RealSenseParams, dict]:
     """The fitted parameters and a report of the fit (target, default and fitted statistics, the round trip,
-    warnings). Without `clean` the frames' own geometry stands in (frame_geometry).
+    warnings). `k` is one camera or each frame's. Without `clean` the frames' own geometry stands in
+    (frame_geometry).
 
     The fit runs the model on at most `max_frames` frames (spread evenly; time linear in them); the
     target statistics use the same frames, so that both sides see the same scene."""
@@ -260,6 +279,8 @@ def fit_realsense(real: list[np.ndarray], k: Intrinsics, clean: list[np.ndarray]
     p0 = start or RealSenseParams()
     warnings: list[str] = []
     keep = spread_indices(len(real), max_frames)
+    cameras = per_frame(k, len(real))
+    k = [cameras[i] for i in keep]
     method = "simulation on the twin's clean frames"
     if clean is None:
         clean = [frame_geometry(real[i]) for i in keep]
@@ -320,6 +341,14 @@ def fit_realsense(real: list[np.ndarray], k: Intrinsics, clean: list[np.ndarray]
         if target.sigma_bins:  # again: the holes decide which patches are whole, and so what they see
             fitted = _fit_noise(target.sigma_bins, fitted, lambda p: counted(p).sigma_bins)
         bar.n = bar.total
+    if fitted.projector_shadow_dropout < MIN_SHADOW_DROPOUT:  # the offset's search then saw only noise
+        fitted = dataclasses.replace(fitted, projector_offset_m=p0.projector_offset_m)
+        warnings.append(f"projector offset is not identifiable: the fitted shadow dropout "
+                        f"{fitted.projector_shadow_dropout:.2g} leaves no shadow; kept at the model's "
+                        f"{p0.projector_offset_m:g} m")
+    if target.sigma_bins and not any(b["patches"] >= MIN_BIN_PATCHES for b in target.sigma_bins):
+        warnings.append(f"the depth noise is uncertain: no range bin has {MIN_BIN_PATCHES} flat 8x8 patches "
+                        f"(most: {max(b['patches'] for b in target.sigma_bins)}); use more or larger frames")
     if float(fitted.depth_sigma(2.0)) < 2e-4:
         warnings.append(f"degenerate fit: depth noise {1000 * float(fitted.depth_sigma(2.0)):.3g} mm at 2 m is "
                         "below any real sensor's (a D435 about 4 mm, a Kinect v1 about 5 mm); the frames may be "
@@ -349,7 +378,7 @@ def fit_realsense(real: list[np.ndarray], k: Intrinsics, clean: list[np.ndarray]
     return fitted, report
 
 
-def round_trip(real: list[np.ndarray], clean: list[np.ndarray], k: Intrinsics, params: RealSenseParams,
+def round_trip(real: list[np.ndarray], clean: list[np.ndarray], k: Cameras, params: RealSenseParams,
                seed: int = 1) -> dict:
     """The fitted model rendered on the clean frames (a seed the fit did not use) against the real frames,
     on the same unpaired statistics: sigma(z) per range bin, the invalid ratio and the median hole size."""
@@ -387,16 +416,19 @@ def round_trip(real: list[np.ndarray], clean: list[np.ndarray], k: Intrinsics, p
             "passed": not failures}
 
 
-def load_input(path: Path, reading=None) -> tuple[list[np.ndarray], list[np.ndarray] | None, Intrinsics, str]:
-    """(real frames, the twin's clean frames or None, intrinsics, what the reading assumed) of a recording
-    (real.recordings: pairs, a bag with camera_info, or a folder of depth images read with `reading`)."""
+def load_input(path: Path, reading=None, depth_topic: str | None = None
+               ) -> tuple[list[np.ndarray], list[np.ndarray] | None, list[Intrinsics], str]:
+    """(real frames, the twin's clean frames or None, each frame's camera, what the reading assumed) of a
+    recording (real.recordings: pairs, a bag with camera_info, or a folder of depth images read with
+    `reading`)."""
     from real.recordings import read_recording
 
-    recording = read_recording(path, reading).require_frames()
-    return recording.real, recording.twin, recording.require_intrinsics(), recording.note
+    recording = read_recording(path, reading, depth_topic).require_frames()
+    first = recording.require_intrinsics()
+    return recording.real, recording.twin, [c or first for c in recording.frame_intrinsics], recording.note
 
 
-def write_report(out: Path, k: Intrinsics, report: dict) -> Path:
+def write_report(out: Path, k: Cameras, report: dict) -> Path:
     """calibration.html (the real statistics against the default and the calibrated model, and the round
     trip) and calibration.json."""
     import html
@@ -437,6 +469,7 @@ def write_report(out: Path, k: Intrinsics, report: dict) -> Path:
     trip = report["round_trip"]
     verdict = "passed" if trip["passed"] else "FAILED: " + "; ".join(trip["failures"])
     reading = f"<p>{html.escape(report['reading'])}</p>" if "reading" in report else ""
+    k = k if isinstance(k, Intrinsics) else k[0]
     body = (f"{reading}<p>Method: {report['method']}. {report['frames_used']} real frames at "
             f"{k.width}x{k.height}.</p>"
             f"<h2>Parameters</h2>{html_table(rows)}<h2>Statistics: real against the models</h2>{html_table(stats)}"

@@ -87,7 +87,7 @@ class TumFrame:
 DEPTH_SUFFIXES = (".png", ".npy", ".tif", ".tiff", ".exr")
 """Depth image files a folder may hold: 16-bit PNG (or TIFF) in units of a scale, float metres in .npy,
 32-bit float TIFF or OpenEXR."""
-EXR_DEPTH_CHANNELS = ("Z", "Y", "R", "depth", "D")
+EXR_DEPTH_CHANNELS = ("Z", "Y", "depth", "D", "R", "RGB", "RGBA")
 """OpenEXR channels that may hold depth, in the order they are tried."""
 
 
@@ -103,7 +103,8 @@ def _read_exr(path: Path) -> np.ndarray:
             if name is None:
                 raise TumError(f"{path}: no depth channel in this OpenEXR (channels {', '.join(channels)}; "
                                f"expected one of {', '.join(EXR_DEPTH_CHANNELS)})")
-            return np.asarray(channels[name].pixels)
+            pixels = np.asarray(channels[name].pixels)
+            return pixels[..., 0] if name in ("RGB", "RGBA") else pixels  # depth written as grey: R
     except (OSError, RuntimeError) as e:
         raise TumError(f"{path}: not a readable OpenEXR ({e})") from None
 

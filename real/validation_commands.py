@@ -35,6 +35,14 @@ def add_scene_commands(scenes_sub: argparse._SubParsersAction) -> None:
     scan.set_defaults(func=cmd_from_scan)
 
 
+def add_depth_topic_option(p: argparse.ArgumentParser, context: str = "") -> None:
+    """--depth-topic: where a bag's depth is."""
+    from real.config import BridgeConfig
+
+    p.add_argument("--depth-topic", default=None,
+                   help=f"{context}a bag's depth topic (default {BridgeConfig().depth.name})")
+
+
 def add_depth_reading_options(p: argparse.ArgumentParser) -> None:
     """--depth-scale, --invalid-value, --intrinsics: what a reader of a folder of depth images would otherwise
     take from meta.json or infer (and refuse when it cannot tell)."""
@@ -69,8 +77,7 @@ def add_recording_options(eval_parser: argparse.ArgumentParser) -> None:
              "pairs, a TUM-style folder of depth PNGs, or 'tum-sample' (the bundled real Kinect frames); "
              "writes OUT/decisions.jsonl, OUT/summary.json and OUT/strip.png (each frame with its action and "
              "Q-values)")
-    eval_parser.add_argument("--depth-topic", default=None,
-                             help="--recording: the bag's depth topic (default /camera/depth/image_rect_raw)")
+    add_depth_topic_option(eval_parser, "--recording: ")
     eval_parser.add_argument("--strip-frames", type=number(int, 2), default=12,
                              help="--recording: frames drawn in strip.png, spread over the recording (default 12)")
     add_depth_reading_options(eval_parser)
@@ -114,6 +121,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     gap.add_argument("--fail-below", action="append", default=[], metavar="METRIC=VALUE",
                      help="exit 1 if METRIC is under VALUE in any recording (e.g. delta1=0.9); repeatable")
     add_depth_reading_options(gap)
+    add_depth_topic_option(gap)
     gap.set_defaults(func=cmd_gap)
 
     cal = sub.add_parser(
@@ -134,6 +142,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                      help="frames the fit uses, spread over the recording; its time is linear in them, about "
                           "20 s per 640x480 frame on 2 busy cores (default 10)")
     add_depth_reading_options(cal)
+    add_depth_topic_option(cal)
     cal.set_defaults(func=cmd_calibrate)
 
 
@@ -158,7 +167,7 @@ def cmd_gap(args: argparse.Namespace) -> int:
         path = Path(path)
         label = label or path.name
         dynamic = label in args.dynamic or any(w in label.lower() for w in ("dynamic", "person"))
-        recording = read_recording(path, reading)
+        recording = read_recording(path, reading, args.depth_topic)
         print(f"{label}: {recording.note}")
         source = f"{path}; read as: {recording.note}"  # the report says what was assumed
         if recording.paired:
@@ -184,7 +193,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from randomization.sensor_profile import write_profile
     from real.calibrate import FITTED, fit_realsense, load_input, round_trip_rows, write_report
 
-    real, clean, k, note = load_input(args.recording, depth_reading(args))
+    real, clean, k, note = load_input(args.recording, depth_reading(args), args.depth_topic)
     print(f"{args.recording}: {note}")
     _, report = fit_realsense(real, k, clean, max_frames=args.max_frames, progress=True)
     report["reading"] = f"{args.recording}; read as: {note}"

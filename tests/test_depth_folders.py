@@ -208,3 +208,27 @@ def test_a_distorted_depth_image_is_undistorted_to_the_pinhole_the_twin_renders(
     assert "undistorted with 5 OpenCV coefficients (meta.json)" in describe_reading(frame)
     flag = read_tum(folder, DepthReading(intrinsics=(250, 250, 160, 120), distortion=tuple(coeffs)))[0]
     assert np.array_equal(flag.depth, frame.depth) and "(--distortion)" in describe_reading(flag)
+
+
+def test_twin_gap_reads_a_bags_depth_from_the_topic_it_is_on(tmp_path, real_metres):
+    """A RealSense bag puts depth on its own topic. Without --depth-topic the error names the topics and the
+    flag (exit 2); with it, the frames are read."""
+    from real.bag import BagWriter
+    from real.messages import CameraInfo, DepthImage
+    from scenes.contract import D435_DEPTH
+
+    topic, t0 = "/camera/aligned_depth_to_color/image_raw", 1_700_000_000_000_000_000
+    h, w = real_metres[0].shape
+    with BagWriter(tmp_path / "bag") as bag:
+        bag.write("/camera/depth/camera_info", CameraInfo.from_intrinsics(D435_DEPTH.scaled(w, h), t0, "cam"),
+                  log_ns=t0)
+        for i, d in enumerate(real_metres):
+            bag.write(topic, DepthImage.from_metres(d, t0 + i, "cam"), log_ns=t0 + i)
+    base = [sys.executable, "-m", "twin.cli", "gap", str(tmp_path / "bag"), "--out", str(tmp_path / "report")]
+    refused = subprocess.run(base, capture_output=True, text=True)
+    assert refused.returncode == 2 and topic in refused.stderr and "--depth-topic" in refused.stderr
+    assert "Traceback" not in refused.stderr
+    read = subprocess.run([*base, "--depth-topic", topic], capture_output=True, text=True)
+    assert read.returncode == 0, read.stderr
+    report = json.loads((tmp_path / "report" / "report.json").read_text())
+    assert report["recordings"][0]["summary"]["frames"] == len(real_metres)

@@ -244,3 +244,18 @@ def test_occlusion_dropout_below_one_keeps_some_of_what_the_right_imager_cannot_
     for p, low, high in ((1.0, 1.0, 1.0), (0.5, 0.4, 0.6), (0.0, 0.0, 0.0)):
         out = make_model("realsense", {**QUIET, "occlusion_dropout": p}).apply(frame, np.random.default_rng(0))
         assert low <= (out[band] == 0).mean() <= high
+
+
+def test_the_default_edge_dropout_stays_per_pixel_at_high_resolution():
+    """Clumps are asked for, never implied by a large focal length: the default model at 1280x720 (fx 649)
+    draws each edge pixel alone, as at 848x480."""
+    import cv2
+
+    k = NATIVE.scaled(1280, 720)
+    d = np.full((720, 1280), 3.0, np.float32)
+    d[200:520, 500:760] = 1.0
+    out = make_model("realsense", {**QUIET, "edge_hole_prob": 0.3, "projector_offset_m": 0.0}).apply(
+        DepthFrame(d, k), np.random.default_rng(0))
+    right_edge = (out[220:500, 758:762] == 0).astype(np.uint8)
+    runs = cv2.connectedComponentsWithStats(right_edge, connectivity=4)[2][1:, cv2.CC_STAT_AREA]
+    assert 0.15 < right_edge.mean() < 0.45 and np.median(runs) <= 2
