@@ -56,8 +56,9 @@ def run_set(name: str, folder: Path, max_frames: int) -> dict:
     from real.calibrate import fit_realsense, load_input
 
     t = time.perf_counter()
-    real, clean, k, note = load_input(folder)
-    _, report = fit_realsense(real, k, clean, max_frames=max_frames, progress=True)
+    real, clean, cameras, note = load_input(folder)
+    _, report = fit_realsense(real, cameras, clean, max_frames=max_frames, progress=True)
+    k = cameras[0]
     return {"set": name, "folder": str(folder), "reading": note, "frames": report["frames_used"],
             "size": f"{k.width}x{k.height}", "method": report["method"], "seconds": round(time.perf_counter() - t, 1),
             "params": report["params"], "round_trip": report["round_trip"], "warnings": report["warnings"],

@@ -360,7 +360,9 @@ class RealSenseModel:
         drop |= _bernoulli(grazing, p.grazing_dropout, rng)
         drop |= _speckle_holes(z.shape, p.hole_rate, max(1, round(p.hole_size_px * scale)), rng,
                                round(p.hole_size_min_px * scale) if p.hole_size_min_px > 0 else 0)
-        drop |= _edge_holes(edges, p.edge_hole_prob, max(1, round(p.edge_hole_size_px * scale)), rng)
+        # Clumps only when asked for: at size 1 the per-pixel draw stays, at any resolution.
+        clump = max(1, round(p.edge_hole_size_px * scale)) if p.edge_hole_size_px > 1 else 1
+        drop |= _edge_holes(edges, p.edge_hole_prob, clump, rng)
         out = _flying_pixels(out, edges & ~drop, p.flying_pixel_prob, rng)
         out[drop] = 0.0
         return _limit_range(out, p.min_depth, p.max_depth)
