@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from randomization.depth_models import DepthFrame, RealSenseModel, RealSenseParams
-from real.gap_metrics import depth_edges, hole_statistics, sigma_by_range, spread_indices
+from real.gap_metrics import depth_edges, sigma_by_range, spread_indices
 from scenes.atomic import write_text_atomic
 from scenes.contract import Intrinsics
 
@@ -102,11 +102,14 @@ class Statistics:
         cdf = [float(np.mean(all_sizes <= s)) if all_sizes.size else 1.0 for s in HOLE_SIZES]
         valid = np.concatenate([f[f > 0] for f in frames]) if frames else np.zeros(0)
         valid = valid if valid.size else np.zeros(1)
-        holes = hole_statistics(frames)
+        # The same invalid ratio and median hole size as gap_metrics.hole_statistics, from the components
+        # labelled once above (this runs on every simulation of the fit).
         pixels = max(sum(f.size for f in frames), 1)
+        invalid = sum(int((f <= 0).sum()) for f in frames) / pixels
+        median = float(np.median(all_sizes)) if all_sizes.size else 0.0
         return cls(sigma_by_range(frames) if noise else [], far_n / max(far_d, 1), near_n / max(near_d, 1), near_d,
-                   holes["hole_rate"], (far_n + near_n) / max(far_d + near_d, 1), missing / pixels,
-                   holes["median_size_px"], cdf, float(np.percentile(valid, 0.1)),
+                   invalid, (far_n + near_n) / max(far_d + near_d, 1), missing / pixels,
+                   median, cdf, float(np.percentile(valid, 0.1)),
                    float(np.percentile(valid, 99.9)))
 
     def summary(self) -> dict:
