@@ -5,9 +5,14 @@ is evaluated deterministically on 20 scenes of that family generated with a scen
 (1000). Results go to a JSON file one trial at a time (atomic), so the grid can be stopped and run again:
 finished trials are skipped, an interrupted one resumes from its checkpoint. The queue runs seed by seed,
 so a partial grid already holds a one-seed row for every variant. `--table` prints the markdown table
-(means and SD over the seeds found).
+(means and SD over the seeds found, one row per variant and budget).
 
-Usage: python bench/ablations.py [--steps 15000] [--seeds 0,1,2] [--variants a,b] [--threads 1]
+`--extend` measures a larger budget without paying again for the steps already trained: a trial with more
+steps starts from a copy of the same variant and seed's longest finished shorter trial and goes on from its
+checkpoint (the replay memory is not in checkpoints, so it refills: learning pauses for `learning_starts`
+steps at the join). Its row names the trial it continued and counts both trainings' minutes.
+
+Usage: python bench/ablations.py [--steps 15000] [--seeds 0,1,2] [--variants a,b] [--threads 1] [--extend]
        python bench/ablations.py --table
 """
 
@@ -16,10 +21,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import time
 from pathlib import Path
 
 RESULTS = Path(__file__).parent / "results" / "ablations.json"
+DEFAULT_STEPS = 15_000
 
 # name -> (algorithm, agent overrides, training overrides): what each row changes from the paper.
 VARIANTS: dict[str, tuple[str, dict, dict]] = {
@@ -47,50 +54,99 @@ def agent_overrides(algo: str, overrides: dict) -> dict:
     return out
 
 
-def load_results() -> dict:
-    return json.loads(RESULTS.read_text()) if RESULTS.exists() else {"trials": {}}
+def load_results(path: Path = RESULTS) -> dict:
+    return json.loads(path.read_text()) if path.exists() else {"trials": {}}
+
+
+def trial_key(name: str, seed: int, steps: int, family: str) -> str:
+    return f"{name}/s{seed}/{steps}/{family}"
+
+
+def trial_dir(out: Path, name: str, seed: int, steps: int) -> Path:
+    """The run folder; the default budget keeps the plain name older grids used."""
+    return out / (f"{name}_s{seed}" if steps == DEFAULT_STEPS else f"{name}_s{seed}_{steps}")
+
+
+def shorter_trial(results: dict, name: str, seed: int, steps: int, family: str) -> dict | None:
+    """The same variant and seed's finished trial with the most steps below `steps`, if any."""
+    rows = [t for t in results["trials"].values()
+            if t["variant"] == name and t["seed"] == seed and t["family"] == family and t["steps"] < steps]
+    return max(rows, key=lambda t: t["steps"], default=None)
+
+
+def start_from_shorter(name: str, seed: int, a: argparse.Namespace, run_dir: Path) -> dict | None:
+    """With --extend: copies the longest finished shorter trial's folder to `run_dir` so training goes on
+    from it. Returns the row of the trial `run_dir` continues (None when it is a fresh trial)."""
+    from policy.run import DONE
+
+    marker = run_dir / "continued_from.json"
+    if run_dir.exists():  # an interrupted trial: whatever it started from still holds
+        return json.loads(marker.read_text()) if marker.exists() else None
+    base = shorter_trial(load_results(a.results), name, seed, a.steps, a.family)
+    if base is None:
+        return None
+    source = trial_dir(a.out, name, seed, base["steps"])
+    if not (source / DONE).exists():
+        raise SystemExit(f"--extend: {source} does not hold the finished {base['steps']}-step trial "
+                         f"{trial_key(name, seed, base['steps'], a.family)} (its row is in {a.results}); "
+                         f"rerun it or drop --extend")
+    tmp = run_dir.with_name(run_dir.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    shutil.copytree(source, tmp, ignore=shutil.ignore_patterns("eval.json"))
+    (tmp / marker.name).write_text(json.dumps(base))
+    tmp.rename(run_dir)  # all or nothing: a half copy is never resumed
+    return base
 
 
 def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
-    """Trains (or resumes) one variant at one seed, evaluates it on the held-out scenes."""
+    """Trains (or resumes, or with --extend continues a shorter trial) one variant at one seed, evaluates
+    it on the held-out scenes."""
     from policy.config import make_config
     from policy.evaluate import EvalConfig, evaluate, headline, write_summary
     from policy.run import finish_run
 
     algo, agent, training = VARIANTS[name]
+    run_dir = trial_dir(a.out, name, seed, a.steps)
+    base = start_from_shorter(name, seed, a, run_dir) if a.extend else None
     t = time.perf_counter()
     config = make_config(algo=algo, preset="paper", scenes=a.family, steps=a.steps, seed=seed,
                          learning_starts=2000, replay_capacity=30_000, checkpoint_every=25,
                          agent_overrides=agent_overrides(algo, agent), **training)
-    ckpt = finish_run(config, a.out / f"{name}_s{seed}", progress=a.progress)
-    run_dir = ckpt.parent
+    ckpt = finish_run(config, run_dir, progress=a.progress)
     minutes = (time.perf_counter() - t) / 60
     summary = evaluate(ckpt, EvalConfig(scenes=a.family, scene_seed=1000, episodes=a.eval_episodes),
                        progress=a.progress)
     write_summary(summary, run_dir / "eval.json")
     command = (f"python bench/ablations.py --variants {name} --seeds {seed} --steps {a.steps} --family {a.family} "
-               f"--eval-episodes {a.eval_episodes}")
-    return {"variant": name, "seed": seed, "command": command, "algo": algo, "agent": agent, "train": training,
-            "steps": a.steps, "family": a.family, "train_minutes": round(minutes, 1), **headline(summary)}
+               f"--eval-episodes {a.eval_episodes}" + (" --extend" if base else ""))
+    row = {"variant": name, "seed": seed, "command": command, "algo": algo, "agent": agent, "train": training,
+           "steps": a.steps, "family": a.family, "train_minutes": round(minutes, 1), **headline(summary)}
+    if base:
+        row["continued_from"] = trial_key(name, seed, base["steps"], a.family)
+        row["train_minutes"] = round(minutes + base["train_minutes"], 1)
+    return row
 
 
 def table(results: dict) -> str:
     """Markdown: one row per variant, mean and SD over its seeds."""
     import numpy as np
 
-    rows = ["| variant | seeds | success | collisions / 100 m | m per episode | reward | train min |",
-            "|---|---|---|---|---|---|---|"]
-    by_variant: dict[str, list[dict]] = {}
+    rows = ["| variant | steps | seeds | success | collisions / 100 m | m per episode | reward | train min |",
+            "|---|---|---|---|---|---|---|---|"]
+    groups: dict[tuple[str, int], list[dict]] = {}
     for trial in results["trials"].values():
-        by_variant.setdefault(trial["variant"], []).append(trial)
-    for name in [v for v in VARIANTS if v in by_variant] + [v for v in by_variant if v not in VARIANTS]:
-        trials = by_variant[name]
+        groups.setdefault((trial["variant"], trial["steps"]), []).append(trial)
+    order = {name: i for i, name in enumerate(VARIANTS)}
+    for name, steps in sorted(groups, key=lambda g: (order.get(g[0], len(order)), g[0], g[1])):
+        trials = groups[(name, steps)]
+        extended = " (continued)" if any("continued_from" in t for t in trials) else ""
 
         def cell(key: str, fmt: str = ".2f", trials=trials) -> str:
             x = np.array([t[key] for t in trials], float)
             return f"{x.mean():{fmt}} ± {x.std():{fmt}}" if len(x) > 1 else f"{x.mean():{fmt}}"
 
-        rows.append(f"| {name} | {len(trials)} | {cell('success_rate')} | {cell('collisions_per_100m', '.1f')} | "
+        rows.append(f"| {name} | {steps}{extended} | {len(trials)} | {cell('success_rate')} | "
+                    f"{cell('collisions_per_100m', '.1f')} | "
                     f"{cell('mean_distance_before_end_m', '.1f')} | {cell('reward_mean', '.0f')} | "
                     f"{cell('train_minutes', '.1f')} |")
     return "\n".join(rows)
@@ -105,11 +161,14 @@ def main() -> None:
     p.add_argument("--eval-episodes", type=int, default=20, help="held-out evaluation episodes (default 20)")
     p.add_argument("--threads", type=int, default=0, help="torch threads (default: torch's; 1 beside other work)")
     p.add_argument("--out", type=Path, default=Path("out/ablations"), help="run folders (default out/ablations)")
+    p.add_argument("--extend", action="store_true",
+                   help="continue each trial from the same variant and seed's longest finished shorter one")
+    p.add_argument("--results", type=Path, default=RESULTS, help=f"results file (default {RESULTS})")
     p.add_argument("--table", action="store_true", help="print the results table and stop")
     p.add_argument("--quiet", dest="progress", action="store_false", help="no progress bars")
     a = p.parse_args()
     if a.table:
-        print(table(load_results()))
+        print(table(load_results(a.results)))
         return
     if a.threads:
         import torch
@@ -122,21 +181,21 @@ def main() -> None:
     unknown = [n for n in names if n not in VARIANTS]
     if unknown:
         raise SystemExit(f"unknown variant {unknown[0]!r}; choose from {', '.join(VARIANTS)}")
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    a.results.parent.mkdir(parents=True, exist_ok=True)
     for seed in seeds:
         for name in names:
-            key = f"{name}/s{seed}/{a.steps}/{a.family}"
-            results = load_results()
+            key = trial_key(name, seed, a.steps, a.family)
+            results = load_results(a.results)
             if key in results["trials"]:
                 continue
             trial = run_trial(name, seed, a)
-            results = load_results()  # another process may have added trials meanwhile
+            results = load_results(a.results)  # another process may have added trials meanwhile
             results["trials"][key] = trial
             results["note"] = ("bench/ablations.py: each trial trains on the family at scene seed 0 and is "
                                "evaluated on held-out scenes (scene seed 1000).")
-            write_json_atomic(RESULTS, results)
+            write_json_atomic(a.results, results)
             print(json.dumps(trial), flush=True)
-    print(table(load_results()))
+    print(table(load_results(a.results)))
 
 
 if __name__ == "__main__":

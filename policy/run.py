@@ -4,6 +4,7 @@ know each other."""
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 from policy.checkpoint import read_checkpoint
@@ -50,16 +51,43 @@ def resume(run_dir: Path, progress: bool = True, **budget) -> Path:
     return trainer.train()
 
 
+class BudgetError(ValueError):
+    """A finished run folder was asked for a smaller budget than it was trained with."""
+
+
+def budget_of(config: TrainConfig) -> tuple[str, int]:
+    """What ends the run: ("episodes", n) when an episode count is set, else ("steps", n)."""
+    return ("episodes", config.episodes) if config.episodes > 0 else ("steps", config.steps)
+
+
+def _finished_budget(run_dir: Path) -> tuple[str, int]:
+    """The budget a finished folder was trained to: from its done marker, or (older markers) its config."""
+    marker = json.loads((run_dir / DONE).read_text())
+    if "budget" in marker:
+        kind, n = marker["budget"]
+        return str(kind), int(n)
+    return budget_of(config_from_dict(json.loads((run_dir / "config.json").read_text())))
+
+
 def finish_run(config: TrainConfig, run_dir: Path, progress: bool = True) -> Path:
     """Brings a run folder to the end of its budget: skipped when done, resumed from its checkpoint when
-    interrupted, else started; marks it done. Returns the checkpoint path. Grids and curricula use it so that
-    running them again continues where they stopped."""
+    interrupted or when the budget asked for is larger than the one it finished, else started; marks it done.
+    Returns the checkpoint path. Grids and curricula use it so that running them again continues where they
+    stopped. A finished folder asked for less than it was trained with is refused (BudgetError): its
+    checkpoint is not the run asked for."""
     run_dir = Path(run_dir)
+    wanted = budget_of(config)
     if (run_dir / DONE).exists():
-        return run_dir / "checkpoint.pt"
+        done = _finished_budget(run_dir)
+        if done == wanted:
+            return run_dir / "checkpoint.pt"
+        if done[0] != wanted[0] or done[1] > wanted[1]:
+            raise BudgetError(f"{run_dir}: finished with a budget of {done[1]} {done[0]}; asked for "
+                              f"{wanted[1]} {wanted[0]}. Use another folder.")
+        (run_dir / DONE).unlink()  # a larger budget: the run goes on from its checkpoint
     if (run_dir / "checkpoint.pt").exists():
         ckpt = resume(run_dir, progress=progress, episodes=config.episodes, steps=config.steps)
     else:
         ckpt = train(config, run_dir, progress=progress)
-    write_json_atomic(run_dir / DONE, {"checkpoint": str(ckpt)})
+    write_json_atomic(run_dir / DONE, {"checkpoint": str(ckpt), "budget": list(wanted)})
     return ckpt

@@ -14,7 +14,7 @@ import pytest
 import torch
 
 from policy.config import make_config
-from policy.run import resume, train
+from policy.run import BudgetError, finish_run, resume, train
 from policy.train import Trainer
 
 SMALL = dict(scenes="real_a_two_boxes_wall", learning_starts=40, replay_capacity=1000, checkpoint_every=2,
@@ -59,6 +59,21 @@ def test_resume_continues_the_log_without_gaps_or_duplicates(tmp_path):
     assert [int(r["episode"]) for r in log] == list(range(1, 9))
     steps = [int(r["env_steps"]) for r in log]
     assert steps == sorted(steps) and len(set(steps)) == len(steps)
+
+
+def test_a_finished_folder_asked_for_more_steps_goes_on_and_asked_for_fewer_is_refused(tmp_path):
+    finish_run(make_config(algo="d3qn", steps=80, **SMALL), tmp_path, progress=False)
+    first = torch.load(tmp_path / "checkpoint.pt", weights_only=False)["env_steps"]
+    assert first >= 80
+    finish_run(make_config(algo="d3qn", steps=80, **SMALL), tmp_path, progress=False)  # done: nothing runs
+    assert torch.load(tmp_path / "checkpoint.pt", weights_only=False)["env_steps"] == first
+    finish_run(make_config(algo="d3qn", steps=160, **SMALL), tmp_path, progress=False)
+    assert torch.load(tmp_path / "checkpoint.pt", weights_only=False)["env_steps"] >= 160
+    assert json.loads((tmp_path / "config.json").read_text())["steps"] == 160
+    steps = [int(r["env_steps"]) for r in rows(tmp_path)]
+    assert steps == sorted(steps) and len(set(steps)) == len(steps)
+    with pytest.raises(BudgetError, match="budget of 160 steps; asked for 80 steps"):
+        finish_run(make_config(algo="d3qn", steps=80, **SMALL), tmp_path, progress=False)
 
 
 def test_the_autoreset_step_is_never_stored_as_a_transition(tmp_path):
