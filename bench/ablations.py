@@ -86,7 +86,8 @@ def start_from_shorter(name: str, seed: int, a: argparse.Namespace, run_dir: Pat
     if base is None:
         return None
     source = trial_dir(a.out, name, seed, base["steps"])
-    if not (source / DONE).exists():
+    # eval.json is written only after training ended: trials older than the done marker have just that.
+    if not ((source / DONE).exists() or (source / "eval.json").exists()):
         raise SystemExit(f"--extend: {source} does not hold the finished {base['steps']}-step trial "
                          f"{trial_key(name, seed, base['steps'], a.family)} (its row is in {a.results}); "
                          f"rerun it or drop --extend")
