@@ -8,6 +8,7 @@ validation is redrawn from the same generator, never written.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -33,7 +34,7 @@ from scenes.spec import (
     Wall,
 )
 
-GENERATOR_VERSION = "1.0"
+GENERATOR_VERSION = "1.1"  # 1.1: start headings face free floor (min_start_free_ahead)
 ROBOT_SIZE = (0.43, 0.37)  # footprint used for validity checks (the URDF's)
 ROBOT_RADIUS = math.hypot(*ROBOT_SIZE) / 2
 
@@ -54,6 +55,10 @@ class GeneratorConfig:
     """Redraws allowed before giving up on one scene."""
     min_start_clearance: float = 0.3
     """The robot's start footprint keeps at least this distance to everything (m)."""
+    min_start_free_ahead: float = 1.5
+    """The start heading faces at least this much free floor, robot-wide (m). The robot never stops (its
+    slowest command is 0.4 m/s) and turns at most 30 deg/s, so turning away takes about 1 m: a start closer
+    to a wall ends in a collision whatever the policy does."""
     min_free_area: float = 6.0
     """Area the robot can reach from its start, its footprint inflated (m^2); families may lower it."""
 
@@ -344,8 +349,12 @@ def validate(spec: SceneSpec, config: GeneratorConfig, min_free_area: float) -> 
         if obstacle_envelope(spec, o).intersects(walls):
             return f"obstacles[{i}] overlaps a wall"
     start = robot_footprint(spec.robot_start, *ROBOT_SIZE)
-    if ClearanceMap(spec).distance(start) < config.min_start_clearance:
+    clearance = ClearanceMap(spec)
+    if clearance.distance(start) < config.min_start_clearance:
         return "the robot's start is too close to an obstacle"
+    ahead = clearance.free_ahead(spec.robot_start, *ROBOT_SIZE, reach=config.min_start_free_ahead)
+    if ahead < config.min_start_free_ahead:
+        return f"the robot's start faces an obstacle {ahead:.2f} m ahead (need {config.min_start_free_ahead})"
     for i, p in enumerate(spec.persons):
         if start.distance(sg.Point(p.start)) < 1.0:
             return f"persons[{i}] starts within 1 m of the robot"
@@ -375,17 +384,36 @@ def generate_one(family: str, seed: int, index: int, config: GeneratorConfig | N
         if start is None:
             reason = "no collision-free start pose"
             continue
-        spec = SceneSpec(
+        spec = _facing_free_floor(SceneSpec(
             name=f"{family}_s{seed}_{index:04d}",
             description=f"Generated {family} scene {index} (seed {seed})",
             floor=Floor(size=(r3(d.size[0] + 0.4), r3(d.size[1] + 0.4))),
             walls=tuple(d.walls), obstacles=tuple(d.obstacles), persons=tuple(d.persons), robot_start=start,
-            generator=f"tracktwin.scenes.generate/{GENERATOR_VERSION} family={family} index={index}", seed=seed)
+            generator=f"tracktwin.scenes.generate/{GENERATOR_VERSION} family={family} index={index}", seed=seed),
+            config)
         reason = validate(spec, config, min_area)
         if not reason:
             return spec
     raise GeneratorError(f"{family} scene {index} (seed {seed}): no valid scene in {config.max_attempts} draws; "
                          f"last problem: {reason}")
+
+
+START_TURNS = (0, 1, -1, 2, -2, 3, -3, 4)
+"""Eighth turns tried, nearest first, when the drawn start heading faces an obstacle."""
+
+
+def _facing_free_floor(spec: SceneSpec, config: GeneratorConfig) -> SceneSpec:
+    """The spec with its start turned (in 45 degree steps, nearest first) to the first heading that faces
+    min_start_free_ahead of free floor and keeps min_start_clearance; unchanged when the drawn heading
+    does or when none does (validate then rejects it). Turning draws no random numbers, so the scene keeps
+    everything else it was drawn with."""
+    clearance, start, need = ClearanceMap(spec), spec.robot_start, config.min_start_free_ahead
+    for turn in START_TURNS:
+        pose = Pose2D(start.x, start.y, r3(math.remainder(start.yaw + turn * math.pi / 4, 2 * math.pi)))
+        if (clearance.free_ahead(pose, *ROBOT_SIZE, reach=need) >= need
+                and clearance.distance(robot_footprint(pose, *ROBOT_SIZE)) >= config.min_start_clearance):
+            return spec if turn == 0 else dataclasses.replace(spec, robot_start=pose)
+    return spec
 
 
 def _corridor_start(d: Draw) -> Pose2D | None:

@@ -140,3 +140,17 @@ class ClearanceMap:
         if self._all.is_empty:
             return math.inf
         return float(self._all.distance(footprint))
+
+    def free_ahead(self, pose: Pose2D, length: float, width: float, reach: float) -> float:
+        """How far (m, at most `reach`) a robot of this footprint can drive straight ahead from `pose` before
+        its footprint touches a wall or an obstacle."""
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        mid = length / 2 + reach / 2
+        lane = rectangle(pose.x + c * mid, pose.y + s * mid, reach, width, pose.yaw)
+        hit = self._all.intersection(lane) if not self._all.is_empty else sg.GeometryCollection()
+        if hit.is_empty:
+            return reach
+        # Into the robot's frame: x along the heading, from the front.
+        local = shapely.affinity.rotate(shapely.affinity.translate(hit, -pose.x, -pose.y), -pose.yaw,
+                                        origin=(0, 0), use_radians=True)
+        return max(0.0, float(local.bounds[0]) - length / 2)

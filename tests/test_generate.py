@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 
@@ -32,7 +33,41 @@ def test_same_family_seed_and_index_give_identical_bytes_and_record_provenance(f
     a, b = dump_spec(generate_one(family, 5, 2)), dump_spec(generate_one(family, 5, 2))
     assert a == b
     spec = generate_one(family, 5, 2)
-    assert spec.seed == 5 and f"family={family}" in spec.generator and "/1.0" in spec.generator
+    assert spec.seed == 5 and f"family={family}" in spec.generator and "/1.1" in spec.generator
+
+
+def straight_run_before_contact(spec, reach: float = 3.0, step: float = 0.02) -> float:
+    """Independent of ClearanceMap: slide the robot's footprint forward until shapely sees it touch."""
+    import math
+
+    from scenes.geometry import footprints
+    from scenes.spec import Pose2D
+
+    solid = shapely.union_all(footprints(spec))
+    p, d = spec.robot_start, 0.0
+    while d < reach:
+        ahead = Pose2D(p.x + math.cos(p.yaw) * (d + step), p.y + math.sin(p.yaw) * (d + step), p.yaw)
+        if robot_footprint(ahead, 0.43, 0.37).intersects(solid):
+            return d
+        d += step
+    return reach
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_every_start_faces_room_to_turn_away(family):
+    # The robot never stops and turns at 30 deg/s at most: a start facing a wall under 1.5 m away is lost.
+    for i in SEEDS:
+        assert straight_run_before_contact(generate_one(family, 1000, i)) >= 1.5 - 0.02, (family, i)
+
+
+def test_a_start_drawn_facing_a_wall_is_turned_in_place_and_the_scene_is_otherwise_kept():
+    spec = generate_one("open_few", 1000, 14)  # drawn at yaw 1.662, 0.45 m from the north wall
+    assert (spec.robot_start.x, spec.robot_start.y) == (-3.881, 3.515)
+    assert spec.robot_start.yaw != 1.662 and straight_run_before_contact(spec) >= 1.48
+    assert validate(spec, GeneratorConfig(), 2.0) == ""
+    facing_wall = dataclasses.replace(spec, robot_start=dataclasses.replace(spec.robot_start, yaw=1.662))
+    assert straight_run_before_contact(facing_wall) < 0.5
+    assert "faces an obstacle 0.4" in validate(facing_wall, GeneratorConfig(), 2.0)
 
 
 def test_different_indices_give_different_scenes():
