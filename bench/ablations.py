@@ -25,6 +25,9 @@ import shutil
 import time
 from pathlib import Path
 
+from scenes.atomic import write_json_atomic
+from scenes.generate import GENERATOR_VERSION
+
 RESULTS = Path(__file__).parent / "results" / "ablations.json"
 DEFAULT_STEPS = 15_000
 
@@ -121,11 +124,49 @@ def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
     command = (f"python bench/ablations.py --variants {name} --seeds {seed} --steps {a.steps} --family {a.family} "
                f"--eval-episodes {a.eval_episodes}" + (" --extend" if base else ""))
     row = {"variant": name, "seed": seed, "command": command, "algo": algo, "agent": agent, "train": training,
-           "steps": a.steps, "family": a.family, "train_minutes": round(minutes, 1), **headline(summary)}
+           "steps": a.steps, "family": a.family, "eval_episodes": a.eval_episodes,
+           "train_minutes": round(minutes, 1), **headline(summary),
+           "scene_generator": GENERATOR_VERSION, "train_scene_generator": GENERATOR_VERSION}
     if base:
         row["continued_from"] = trial_key(name, seed, base["steps"], a.family)
         row["train_minutes"] = round(minutes + base["train_minutes"], 1)
     return row
+
+
+def generator_of(trial: dict, key: str = "scene_generator") -> str:
+    """The scene generator version a row's held-out (or training) scenes came from; rows written before
+    the field existed are generator 1.0's."""
+    return str(trial.get(key, "1.0"))
+
+
+def reevaluate(results: dict, a: argparse.Namespace) -> int:
+    """Evaluates again (as many episodes as before), on today's held-out scenes, every finished trial
+    whose held-out scenes came from an older scene generator; its earlier figures move to
+    `evaluated_before`. Returns how many were redone."""
+    from policy.evaluate import EvalConfig, evaluate, headline, write_summary
+
+    redone = 0
+    for key, trial in results["trials"].items():
+        if generator_of(trial) == GENERATOR_VERSION:
+            continue
+        run_dir = trial_dir(a.out, trial["variant"], trial["seed"], trial["steps"])
+        if not (run_dir / "checkpoint.pt").exists():
+            print(f"{key}: no checkpoint in {run_dir}; left at generator {generator_of(trial)}", flush=True)
+            continue
+        episodes = int(trial.get("eval_episodes", 20))  # rows without the field were all evaluated on 20
+        summary = evaluate(run_dir / "checkpoint.pt", EvalConfig(scenes=trial["family"], scene_seed=1000,
+                                                                 episodes=episodes), progress=a.progress)
+        write_summary(summary, run_dir / "eval.json")
+        before = {"scene_generator": generator_of(trial), **{k: trial[k] for k in headline(trial)}}
+        fresh = load_results(a.results)  # another process may have added trials meanwhile
+        row = fresh["trials"][key]
+        row.setdefault("train_scene_generator", generator_of(trial))
+        row["evaluated_before"] = [*row.get("evaluated_before", []), before]
+        row.update(headline(summary), scene_generator=GENERATOR_VERSION)
+        write_json_atomic(a.results, fresh)
+        print(json.dumps({"reevaluated": key, **row}), flush=True)
+        redone += 1
+    return redone
 
 
 def table(results: dict) -> str:
@@ -136,7 +177,9 @@ def table(results: dict) -> str:
             "|---|---|---|---|---|---|---|---|"]
     groups: dict[tuple[str, int], list[dict]] = {}
     for trial in results["trials"].values():
-        groups.setdefault((trial["variant"], trial["steps"]), []).append(trial)
+        if generator_of(trial) == GENERATOR_VERSION:  # held-out figures compare only on the same scenes
+            groups.setdefault((trial["variant"], trial["steps"]), []).append(trial)
+    stale = len(results["trials"]) - sum(len(g) for g in groups.values())
     order = {name: i for i, name in enumerate(VARIANTS)}
     for name, steps in sorted(groups, key=lambda g: (order.get(g[0], len(order)), g[0], g[1])):
         trials = groups[(name, steps)]
@@ -150,6 +193,9 @@ def table(results: dict) -> str:
                     f"{cell('collisions_per_100m', '.1f')} | "
                     f"{cell('mean_distance_before_end_m', '.1f')} | {cell('reward_mean', '.0f')} | "
                     f"{cell('train_minutes', '.1f')} |")
+    if stale:
+        rows.append(f"\n{stale} trial(s) evaluated on scenes of an older generator are left out: "
+                    f"run with --reevaluate.")
     return "\n".join(rows)
 
 
@@ -165,6 +211,9 @@ def main() -> None:
     p.add_argument("--extend", action="store_true",
                    help="continue each trial from the same variant and seed's longest finished shorter one")
     p.add_argument("--results", type=Path, default=RESULTS, help=f"results file (default {RESULTS})")
+    p.add_argument("--reevaluate", action="store_true",
+                   help="evaluate again every finished trial whose held-out scenes came from an older scene "
+                        "generator, then stop")
     p.add_argument("--table", action="store_true", help="print the results table and stop")
     p.add_argument("--quiet", dest="progress", action="store_false", help="no progress bars")
     a = p.parse_args()
@@ -175,8 +224,10 @@ def main() -> None:
         import torch
 
         torch.set_num_threads(a.threads)
-    from scenes.atomic import write_json_atomic
-
+    if a.reevaluate:
+        print(f"{reevaluate(load_results(a.results), a)} trial(s) evaluated again")
+        print(table(load_results(a.results)))
+        return
     seeds = [int(s) for s in a.seeds.split(",")]
     names = a.variants.split(",")
     unknown = [n for n in names if n not in VARIANTS]

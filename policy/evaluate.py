@@ -80,6 +80,8 @@ def evaluate(checkpoint: str | Path | None, config: EvalConfig, progress: bool =
         "checkpoint": str(checkpoint) if checkpoint else "random",
         "config": dataclasses.asdict(config),
         "contract": policy.contract.to_dict() if policy else None,
+        # Which generator (and version) drew the scenes: held-out figures compare only on the same one.
+        "scene_generators": sorted({spec.generator.split(" ")[0] or "hand-written" for spec in scenes}),
         "episodes": len(episodes),
         "success_rate": float(np.mean([e["success"] for e in episodes])),
         "reward_mean": float(rewards.mean()),
