@@ -12,7 +12,13 @@ steps starts from a copy of the same variant and seed's longest finished shorter
 checkpoint (the replay memory is not in checkpoints, so it refills: learning pauses for `learning_starts`
 steps at the join). Its row names the trial it continued and counts both trainings' minutes.
 
+Held-out figures compare only on the same scenes, so each row records the scene generator version its
+held-out scenes came from, and the table shows only rows of today's generator. `--reevaluate` evaluates the
+older rows' checkpoints again on today's held-out scenes (their first figures stay, under
+`evaluated_before`; their training scenes stay what they were, `train_scene_generator`).
+
 Usage: python bench/ablations.py [--steps 15000] [--seeds 0,1,2] [--variants a,b] [--threads 1] [--extend]
+       python bench/ablations.py --reevaluate
        python bench/ablations.py --table
 """
 
