@@ -136,6 +136,8 @@ def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
     if base:
         row["continued_from"] = trial_key(name, seed, base["steps"], a.family)
         row["train_minutes"] = round(minutes + base["train_minutes"], 1)
+        if generator_of(base, "train_scene_generator") != GENERATOR_VERSION:
+            row["train_scene_generator"] = f"{generator_of(base, 'train_scene_generator')} then {GENERATOR_VERSION}"
     return row
 
 
