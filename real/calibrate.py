@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from randomization.depth_models import DepthFrame, RealSenseModel, RealSenseParams
-from real.gap_metrics import depth_edges, sigma_by_range, spread_indices
+from real.gap_metrics import depth_edges, hole_sizes, invalid_ratio, sigma_by_range, spread_indices
 from scenes.atomic import write_text_atomic
 from scenes.contract import Intrinsics
 
@@ -96,19 +96,14 @@ class Statistics:
             near_d += int((edge & seen).sum())
             far_n += int((hole & ~edge & seen).sum())
             far_d += int((~edge & seen).sum())
-        sizes = [cv2.connectedComponentsWithStats((f <= 0).astype(np.uint8), connectivity=8)[2][1:, cv2.CC_STAT_AREA]
-                 for f in frames]
-        all_sizes = np.concatenate(sizes) if sizes else np.zeros(0)
+        all_sizes = hole_sizes(frames)  # labelled once: the size CDF and the median come from the same holes
         cdf = [float(np.mean(all_sizes <= s)) if all_sizes.size else 1.0 for s in HOLE_SIZES]
         valid = np.concatenate([f[f > 0] for f in frames]) if frames else np.zeros(0)
         valid = valid if valid.size else np.zeros(1)
-        # The same invalid ratio and median hole size as gap_metrics.hole_statistics, from the components
-        # labelled once above (this runs on every simulation of the fit).
         pixels = max(sum(f.size for f in frames), 1)
-        invalid = sum(int((f <= 0).sum()) for f in frames) / pixels
         median = float(np.median(all_sizes)) if all_sizes.size else 0.0
         return cls(sigma_by_range(frames) if noise else [], far_n / max(far_d, 1), near_n / max(near_d, 1), near_d,
-                   invalid, (far_n + near_n) / max(far_d + near_d, 1), missing / pixels,
+                   invalid_ratio(frames), (far_n + near_n) / max(far_d + near_d, 1), missing / pixels,
                    median, cdf, float(np.percentile(valid, 0.1)),
                    float(np.percentile(valid, 99.9)))
 

@@ -241,22 +241,31 @@ def fit_quadratic_noise(bins: list[dict]) -> tuple[float, float]:
     return float(a), float(b)
 
 
+def hole_sizes(frames: list[np.ndarray]) -> np.ndarray:
+    """The pixel count of every hole (8-connected region of invalid depth) in the frames."""
+    sizes = [cv2.connectedComponentsWithStats((d <= 0).astype(np.uint8), connectivity=8)[2][1:, cv2.CC_STAT_AREA]
+             for d in frames]
+    return np.concatenate(sizes) if sizes else np.zeros(0)
+
+
+def invalid_ratio(frames: list[np.ndarray]) -> float:
+    """The share of the frames' pixels without depth."""
+    return float(sum(int((d <= 0).sum()) for d in frames) / max(sum(d.size for d in frames), 1))
+
+
 def hole_statistics(frames: list[np.ndarray], edge_width: int = 2) -> dict:
     """Hole (connected invalid region) sizes, and the hole rate near depth edges against away from them."""
-    sizes, near_holes, near_total, far_holes, far_total = [], 0, 0, 0, 0
+    near_holes, near_total, far_holes, far_total = 0, 0, 0, 0
     for d in frames:
-        invalid = (d <= 0).astype(np.uint8)
-        _n, _, stats, _ = cv2.connectedComponentsWithStats(invalid, connectivity=8)
-        sizes.extend(stats[1:, cv2.CC_STAT_AREA].tolist())
+        invalid = d <= 0
         near = depth_edges(d, width=edge_width)
-        near_holes += int((invalid.astype(bool) & near).sum())
+        near_holes += int((invalid & near).sum())
         near_total += int(near.sum())
-        far_holes += int((invalid.astype(bool) & ~near).sum())
+        far_holes += int((invalid & ~near).sum())
         far_total += int((~near).sum())
-    sizes_arr = np.array(sizes) if sizes else np.zeros(0)
+    sizes_arr = hole_sizes(frames)
     bins = [1, 4, 16, 64, 256, 1024, 4096, 1 << 30]
-    return {"holes": int(sizes_arr.size), "hole_rate": float(sum(int((d <= 0).sum()) for d in frames)
-                                                            / max(sum(d.size for d in frames), 1)),
+    return {"holes": int(sizes_arr.size), "hole_rate": invalid_ratio(frames),
             "size_histogram": {(f"{lo}-{hi - 1}" if hi < bins[-1] else f"{lo}+"):
                                int(((sizes_arr >= lo) & (sizes_arr < hi)).sum())
                                for lo, hi in itertools.pairwise(bins)},
