@@ -348,13 +348,10 @@ def validate(spec: SceneSpec, config: GeneratorConfig, min_free_area: float) -> 
     for i, o in enumerate(spec.obstacles):
         if obstacle_envelope(spec, o).intersects(walls):
             return f"obstacles[{i}] overlaps a wall"
+    problem = _start_problem(ClearanceMap(spec), spec.robot_start, config)
+    if problem:
+        return problem
     start = robot_footprint(spec.robot_start, *ROBOT_SIZE)
-    clearance = ClearanceMap(spec)
-    if clearance.distance(start) < config.min_start_clearance:
-        return "the robot's start is too close to an obstacle"
-    ahead = clearance.free_ahead(spec.robot_start, *ROBOT_SIZE, reach=config.min_start_free_ahead)
-    if ahead < config.min_start_free_ahead:
-        return f"the robot's start faces an obstacle {ahead:.2f} m ahead (need {config.min_start_free_ahead})"
     for i, p in enumerate(spec.persons):
         if start.distance(sg.Point(p.start)) < 1.0:
             return f"persons[{i}] starts within 1 m of the robot"
@@ -402,16 +399,24 @@ START_TURNS = (0, 1, -1, 2, -2, 3, -3, 4)
 """Eighth turns tried, nearest first, when the drawn start heading faces an obstacle."""
 
 
+def _start_problem(clearance: ClearanceMap, pose: Pose2D, config: GeneratorConfig) -> str:
+    """'' if the robot may start at `pose` (min_start_clearance, min_start_free_ahead), else why not."""
+    if clearance.distance(robot_footprint(pose, *ROBOT_SIZE)) < config.min_start_clearance:
+        return "the robot's start is too close to an obstacle"
+    ahead = clearance.free_ahead(pose, *ROBOT_SIZE, reach=config.min_start_free_ahead)
+    if ahead < config.min_start_free_ahead:
+        return f"the robot's start faces an obstacle {ahead:.2f} m ahead (need {config.min_start_free_ahead})"
+    return ""
+
+
 def _facing_free_floor(spec: SceneSpec, config: GeneratorConfig) -> SceneSpec:
-    """The spec with its start turned (in 45 degree steps, nearest first) to the first heading that faces
-    min_start_free_ahead of free floor and keeps min_start_clearance; unchanged when the drawn heading
-    does or when none does (validate then rejects it). Turning draws no random numbers, so the scene keeps
-    everything else it was drawn with."""
-    clearance, start, need = ClearanceMap(spec), spec.robot_start, config.min_start_free_ahead
+    """The spec with its start turned (in 45 degree steps, nearest first) to the first heading validate
+    accepts (_start_problem); unchanged when the drawn heading passes or when none does (validate then
+    rejects it). Turning draws no random numbers, so the scene keeps everything else it was drawn with."""
+    clearance, start = ClearanceMap(spec), spec.robot_start
     for turn in START_TURNS:
         pose = Pose2D(start.x, start.y, r3(math.remainder(start.yaw + turn * math.pi / 4, 2 * math.pi)))
-        if (clearance.free_ahead(pose, *ROBOT_SIZE, reach=need) >= need
-                and clearance.distance(robot_footprint(pose, *ROBOT_SIZE)) >= config.min_start_clearance):
+        if not _start_problem(clearance, pose, config):
             return spec if turn == 0 else dataclasses.replace(spec, robot_start=pose)
     return spec
 
