@@ -83,6 +83,25 @@ def shorter_trial(results: dict, name: str, seed: int, steps: int, family: str) 
     return max(rows, key=lambda t: t["steps"], default=None)
 
 
+def evaluate_held_out(run_dir: Path, family: str, episodes: int, progress: bool) -> dict:
+    """The run's checkpoint on the family's held-out scenes (scene seed 1000); writes run_dir/eval.json."""
+    from policy.evaluate import EvalConfig, evaluate, write_summary
+
+    summary = evaluate(run_dir / "checkpoint.pt", EvalConfig(scenes=family, scene_seed=1000, episodes=episodes),
+                       progress=progress)
+    write_summary(summary, run_dir / "eval.json")
+    return summary
+
+
+def store_trial(path: Path, key: str, row: dict) -> None:
+    """Puts one row in the results file, read afresh (another process may have added trials meanwhile)."""
+    results = load_results(path)
+    results["trials"][key] = row
+    results["note"] = ("bench/ablations.py: each trial trains on the family at scene seed 0 and is "
+                       "evaluated on held-out scenes (scene seed 1000).")
+    write_json_atomic(path, results)
+
+
 def start_from_shorter(name: str, seed: int, a: argparse.Namespace, run_dir: Path) -> dict | None:
     """With --extend: copies the longest finished shorter trial's folder to `run_dir` so training goes on
     from it. Returns the row of the trial `run_dir` continues (None when it is a fresh trial)."""
@@ -112,7 +131,7 @@ def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
     """Trains (or resumes, or with --extend continues a shorter trial) one variant at one seed, evaluates
     it on the held-out scenes."""
     from policy.config import make_config
-    from policy.evaluate import EvalConfig, evaluate, headline, write_summary
+    from policy.evaluate import headline
     from policy.run import finish_run
 
     algo, agent, training = VARIANTS[name]
@@ -122,11 +141,9 @@ def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
     config = make_config(algo=algo, preset="paper", scenes=a.family, steps=a.steps, seed=seed,
                          learning_starts=2000, replay_capacity=30_000, checkpoint_every=25,
                          agent_overrides=agent_overrides(algo, agent), **training)
-    ckpt = finish_run(config, run_dir, progress=a.progress)
+    finish_run(config, run_dir, progress=a.progress)
     minutes = (time.perf_counter() - t) / 60
-    summary = evaluate(ckpt, EvalConfig(scenes=a.family, scene_seed=1000, episodes=a.eval_episodes),
-                       progress=a.progress)
-    write_summary(summary, run_dir / "eval.json")
+    summary = evaluate_held_out(run_dir, a.family, a.eval_episodes, a.progress)
     command = (f"python bench/ablations.py --variants {name} --seeds {seed} --steps {a.steps} --family {a.family} "
                f"--eval-episodes {a.eval_episodes}" + (" --extend" if base else ""))
     row = {"variant": name, "seed": seed, "command": command, "algo": algo, "agent": agent, "train": training,
@@ -136,8 +153,9 @@ def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
     if base:
         row["continued_from"] = trial_key(name, seed, base["steps"], a.family)
         row["train_minutes"] = round(minutes + base["train_minutes"], 1)
-        if generator_of(base, "train_scene_generator") != GENERATOR_VERSION:
-            row["train_scene_generator"] = f"{generator_of(base, 'train_scene_generator')} then {GENERATOR_VERSION}"
+        trained_on = generator_of(base, "train_scene_generator")
+        if trained_on != GENERATOR_VERSION:
+            row["train_scene_generator"] = f"{trained_on} then {GENERATOR_VERSION}"
     return row
 
 
@@ -151,7 +169,7 @@ def reevaluate(results: dict, a: argparse.Namespace) -> int:
     """Evaluates again (as many episodes as before), on today's held-out scenes, every finished trial
     whose held-out scenes came from an older scene generator; its earlier figures move to
     `evaluated_before`. Returns how many were redone."""
-    from policy.evaluate import EvalConfig, evaluate, headline, write_summary
+    from policy.evaluate import headline
 
     redone = 0
     for key, trial in results["trials"].items():
@@ -162,16 +180,12 @@ def reevaluate(results: dict, a: argparse.Namespace) -> int:
             print(f"{key}: no checkpoint in {run_dir}; left at generator {generator_of(trial)}", flush=True)
             continue
         episodes = int(trial.get("eval_episodes", 20))  # rows without the field were all evaluated on 20
-        summary = evaluate(run_dir / "checkpoint.pt", EvalConfig(scenes=trial["family"], scene_seed=1000,
-                                                                 episodes=episodes), progress=a.progress)
-        write_summary(summary, run_dir / "eval.json")
-        before = {"scene_generator": generator_of(trial), **{k: trial[k] for k in headline(trial)}}
-        fresh = load_results(a.results)  # another process may have added trials meanwhile
-        row = fresh["trials"][key]
-        row.setdefault("train_scene_generator", generator_of(trial))
-        row["evaluated_before"] = [*row.get("evaluated_before", []), before]
-        row.update(headline(summary), scene_generator=GENERATOR_VERSION)
-        write_json_atomic(a.results, fresh)
+        summary = evaluate_held_out(run_dir, trial["family"], episodes, a.progress)
+        before = {"scene_generator": generator_of(trial), **headline(trial)}
+        row = {**trial, "train_scene_generator": generator_of(trial, "train_scene_generator"),
+               "evaluated_before": [*trial.get("evaluated_before", []), before],
+               **headline(summary), "scene_generator": GENERATOR_VERSION}
+        store_trial(a.results, key, row)
         print(json.dumps({"reevaluated": key, **row}), flush=True)
         redone += 1
     return redone
@@ -249,11 +263,7 @@ def main() -> None:
             if key in results["trials"]:
                 continue
             trial = run_trial(name, seed, a)
-            results = load_results(a.results)  # another process may have added trials meanwhile
-            results["trials"][key] = trial
-            results["note"] = ("bench/ablations.py: each trial trains on the family at scene seed 0 and is "
-                               "evaluated on held-out scenes (scene seed 1000).")
-            write_json_atomic(a.results, results)
+            store_trial(a.results, key, trial)
             print(json.dumps(trial), flush=True)
     print(table(load_results(a.results)))
 
