@@ -51,6 +51,9 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
     "plain_hard1000": ("lnd3qn", {"aggregation": "plain", "target_update_every": 1000}, {}),
     "tau0.01_plain_rscale0.1": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "reward_scale": 0.1}, {}),
     "tau0.01_plain_per0.6": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "priority_alpha": 0.6}, {}),
+    # Trains on randomised RealSense depth (and lighting, materials, slip, persons): the sensor-shift runs.
+    "tau0.01_plain_realsense_rand": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"},
+                                     {"sensor": "realsense", "randomize": True}),
 }
 
 
