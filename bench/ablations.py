@@ -7,6 +7,10 @@ finished trials are skipped, an interrupted one resumes from its checkpoint. The
 so a partial grid already holds a one-seed row for every variant. `--table` prints the markdown table
 (means and SD over the seeds found, one row per variant and budget).
 
+A variant that validates during training (`validate_every`) is judged by its best validated checkpoint
+(best.pt, chosen on scene seed 500, never on the held-out scenes); its last checkpoint's figures are in the
+row too, under `last_checkpoint`, and in the table's last column.
+
 `--extend` measures a larger budget without paying again for the steps already trained: a trial with more
 steps starts from a copy of the same variant and seed's longest finished shorter trial and goes on from its
 checkpoint (the replay memory is not in checkpoints, so it refills: learning pauses for `learning_starts`
@@ -51,6 +55,9 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
     "plain_hard1000": ("lnd3qn", {"aggregation": "plain", "target_update_every": 1000}, {}),
     "tau0.01_plain_rscale0.1": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "reward_scale": 0.1}, {}),
     "tau0.01_plain_per0.6": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "priority_alpha": 0.6}, {}),
+    # Validates every 1,000 steps on scene seed 500 and keeps the best (best.pt): the greedy policy swings.
+    "tau0.01_plain_best": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"},
+                           {"validate_every": 1000, "validate_episodes": 10}),
     # Trains on randomised RealSense depth (and lighting, materials, slip, persons): the sensor-shift runs.
     "tau0.01_plain_realsense_rand": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"},
                                      {"sensor": "realsense", "randomize": True}),
@@ -87,11 +94,17 @@ def shorter_trial(results: dict, name: str, seed: int, steps: int, family: str) 
 
 
 def evaluate_held_out(run_dir: Path, family: str, episodes: int, progress: bool) -> dict:
-    """The run's checkpoint on the family's held-out scenes (scene seed 1000); writes run_dir/eval.json."""
-    from policy.evaluate import EvalConfig, evaluate, write_summary
+    """The run's policy on the family's held-out scenes (scene seed 1000); writes run_dir/eval.json. A run
+    that validated is judged by its best validated checkpoint (best.pt); its last one is evaluated too, under
+    `last_checkpoint`, so each such row shows what the choice was worth."""
+    from policy.evaluate import EvalConfig, evaluate, headline, write_summary
+    from policy.validation import BEST
 
-    summary = evaluate(run_dir / "checkpoint.pt", EvalConfig(scenes=family, scene_seed=1000, episodes=episodes),
-                       progress=progress)
+    config = EvalConfig(scenes=family, scene_seed=1000, episodes=episodes)
+    last = evaluate(run_dir / "checkpoint.pt", config, progress=progress)
+    summary = last
+    if (run_dir / BEST).exists():
+        summary = {**evaluate(run_dir / BEST, config, progress=progress), "last_checkpoint": headline(last)}
     write_summary(summary, run_dir / "eval.json")
     return summary
 
@@ -151,7 +164,7 @@ def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
                f"--eval-episodes {a.eval_episodes}" + (" --extend" if base else ""))
     row = {"variant": name, "seed": seed, "command": command, "algo": algo, "agent": agent, "train": training,
            "steps": a.steps, "family": a.family, "eval_episodes": a.eval_episodes,
-           "train_minutes": round(minutes, 1), **headline(summary),
+           "train_minutes": round(minutes, 1), **headline(summary), **selection(summary),
            "scene_generator": GENERATOR_VERSION, "train_scene_generator": GENERATOR_VERSION}
     if base:
         row["continued_from"] = trial_key(name, seed, base["steps"], a.family)
@@ -160,6 +173,11 @@ def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
         if trained_on != GENERATOR_VERSION:
             row["train_scene_generator"] = f"{trained_on} then {GENERATOR_VERSION}"
     return row
+
+
+def selection(summary: dict) -> dict:
+    """A validated run's last-checkpoint figures (its row's main figures are best.pt's)."""
+    return {"last_checkpoint": summary["last_checkpoint"]} if "last_checkpoint" in summary else {}
 
 
 def generator_of(trial: dict, key: str = "scene_generator") -> str:
@@ -187,19 +205,25 @@ def reevaluate(results: dict, a: argparse.Namespace) -> int:
         before = {"scene_generator": generator_of(trial), **headline(trial)}
         row = {**trial, "train_scene_generator": generator_of(trial, "train_scene_generator"),
                "evaluated_before": [*trial.get("evaluated_before", []), before],
-               **headline(summary), "scene_generator": GENERATOR_VERSION}
+               **headline(summary), **selection(summary), "scene_generator": GENERATOR_VERSION}
         store_trial(a.results, key, row)
         print(json.dumps({"reevaluated": key, **row}), flush=True)
         redone += 1
     return redone
 
 
+def last_success(trials: list[dict]) -> str:
+    """The mean success of the validated trials' last checkpoints ("–" when none validated)."""
+    last = [t["last_checkpoint"]["success_rate"] for t in trials if "last_checkpoint" in t]
+    return f"{sum(last) / len(last):.2f} ({len(last)} of {len(trials)})" if last else "–"
+
+
 def table(results: dict) -> str:
     """Markdown: one row per variant, mean and SD over its seeds."""
     import numpy as np
 
-    rows = ["| variant | steps | seeds | success | collisions / 100 m | m per episode | reward | train min |",
-            "|---|---|---|---|---|---|---|---|"]
+    rows = ["| variant | steps | seeds | success | collisions / 100 m | m per episode | reward | train min | "
+            "last checkpoint's success |", "|---|---|---|---|---|---|---|---|---|"]
     groups: dict[tuple[str, int], list[dict]] = {}
     for trial in results["trials"].values():
         if generator_of(trial) == GENERATOR_VERSION:  # held-out figures compare only on the same scenes
@@ -217,7 +241,7 @@ def table(results: dict) -> str:
         rows.append(f"| {name} | {steps}{extended} | {len(trials)} | {cell('success_rate')} | "
                     f"{cell('collisions_per_100m', '.1f')} | "
                     f"{cell('mean_distance_before_end_m', '.1f')} | {cell('reward_mean', '.0f')} | "
-                    f"{cell('train_minutes', '.1f')} |")
+                    f"{cell('train_minutes', '.1f')} | {last_success(trials)} |")
     if stale:
         rows.append(f"\n{stale} trial(s) evaluated on scenes of an older generator are left out: "
                     f"run with --reevaluate.")

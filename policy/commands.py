@@ -61,6 +61,9 @@ def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", rand
     p.add_argument("--priority-alpha", type=number(float, 0, None), default=None,
                    help=field_help(*AGENT, "priority_alpha", "the preset's, 0"))
     p.add_argument("--replay-capacity", type=COUNT, default=50_000, help=field_help(*TRAIN, "replay_capacity"))
+    p.add_argument("--validate-every", type=NONNEGATIVE_INT, default=0, metavar="STEPS",
+                   help=field_help(*TRAIN, "validate_every"))
+    p.add_argument("--validate-episodes", type=COUNT, default=10, help=field_help(*TRAIN, "validate_episodes"))
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -220,7 +223,8 @@ def training_config(args: argparse.Namespace, **where) -> TrainConfig:
                        sensor=args.sensor, randomize=args.randomize, sensor_profile=args.sensor_profile,
                        learning_starts=args.learning_starts, train_every=args.train_every, envs=args.envs,
                        actors=args.actors, ray_address=args.ray_address, replay_capacity=args.replay_capacity,
-                       max_steps=args.max_steps, agent_overrides=overrides, **where)
+                       max_steps=args.max_steps, validate_every=args.validate_every,
+                       validate_episodes=args.validate_episodes, agent_overrides=overrides, **where)
 
 
 def cmd_export_policy(args: argparse.Namespace) -> int:

@@ -54,6 +54,14 @@ class TrainConfig:
     """Learner updates between weight broadcasts to the actors."""
     collect_chunk: int = 50
     """Env steps an actor collects per call; a dead actor loses at most this many."""
+    validate_every: int = 0
+    """Env steps between validations: the greedy policy on validation scenes, the best one kept as best.pt
+    (0 = none). Greedy DQN policies swing from one checkpoint to the next; this keeps the good one."""
+    validate_episodes: int = 10
+    """Episodes of each validation (one per scene, scenes in turn)."""
+    validate_scene_seed: int = 500
+    """Scene seed of a family's validation scenes: neither training's nor the held-out evaluation's (1000).
+    Scenes that are not a family are validated on themselves."""
     init_from: str = ""
     """A checkpoint whose network weights start this run (env 1 -> env 2 -> env 3 transfer)."""
     agent: AgentConfig = field(default_factory=AgentConfig)
@@ -61,10 +69,10 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         for name in ("family_count", "learning_starts", "replay_capacity", "checkpoint_every", "weights_every",
-                     "collect_chunk", "episodes", "steps", "actors"):
+                     "collect_chunk", "episodes", "steps", "actors", "validate_every"):
             if getattr(self, name) < 0:
                 raise ValueError(f"TrainConfig.{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("envs", "train_every"):
+        for name in ("envs", "train_every", "validate_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)}")
         if self.episodes == 0 and self.steps == 0:

@@ -14,9 +14,11 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from policy.agent import Agent
 from policy.checkpoint import load_policy
 from policy.env_setup import EnvSetup, load_scenes
 from scenes.atomic import write_json_atomic
+from scenes.contract import ObservationContract
 from twin.env import TrackedNavEnv
 
 
@@ -46,10 +48,18 @@ class EvalConfig:
 def evaluate(checkpoint: str | Path | None, config: EvalConfig, progress: bool = True,
              video_path: Path | None = None) -> dict:
     """Runs the episodes; `checkpoint=None` evaluates the uniform random policy (a baseline)."""
-    scenes = load_scenes(config.scenes, config.scene_seed, config.family_count)
     policy = load_policy(checkpoint) if checkpoint is not None else None
-    agent = policy.agent if policy else None
-    env_cfg = (config.env.for_contract(policy.contract) if policy else config.env).env_config()
+    summary = evaluate_agent(policy.agent if policy else None, policy.contract if policy else None, config,
+                             progress, video_path)
+    return {"checkpoint": str(checkpoint) if checkpoint else "random", **summary}
+
+
+def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, config: EvalConfig,
+                   progress: bool = True, video_path: Path | None = None) -> dict:
+    """Runs the episodes with an agent in memory (a training's validation uses it) acting deterministically
+    on observations of `contract`; `agent=None` is the uniform random policy."""
+    scenes = load_scenes(config.scenes, config.scene_seed, config.family_count)
+    env_cfg = (config.env.for_contract(contract) if contract else config.env).env_config()
     rng = np.random.default_rng(config.seed)
     episodes = []
     video = None
@@ -77,9 +87,8 @@ def evaluate(checkpoint: str | Path | None, config: EvalConfig, progress: bool =
     distance = sum(e["distance_m"] for e in episodes)
     control_dt = 1.0 / env_cfg.sim.control_hz
     return {
-        "checkpoint": str(checkpoint) if checkpoint else "random",
         "config": dataclasses.asdict(config),
-        "contract": policy.contract.to_dict() if policy else None,
+        "contract": contract.to_dict() if contract else None,
         # Which generator (and version) drew the scenes: held-out figures compare only on the same one.
         "scene_generators": sorted({spec.generator.split(" ")[0] or "hand-written" for spec in scenes}),
         "episodes": len(episodes),

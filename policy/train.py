@@ -36,6 +36,7 @@ from policy.env_setup import load_scenes
 from policy.episode_log import LEARNING_FIELDS, CsvLog
 from policy.provenance import library_versions
 from policy.replay import ParallelReplay
+from policy.validation import Validator
 from scenes.atomic import write_json_atomic
 from twin import interrupts
 from twin.multi_scene import make_vector_env, seeds_for
@@ -192,6 +193,13 @@ class Trainer:
                 updates_done = self.learn(updates_done)
         self.learn(updates_done)  # what is still due when the budget ends
 
+    def _validate(self, validator: Validator, writer) -> None:
+        row = validator.validate(self.agent, self.env_steps, self.episode, self.state)
+        for key in ("success_rate", "reward_mean"):
+            writer.add_scalar(f"validation/{key}", row[key], self.episode)
+        log.info("validation at %d env steps: success %.0f%%, reward %.1f%s", self.env_steps,
+                 100 * row["success_rate"], row["reward_mean"], " (best so far: best.pt)" if row["best"] else "")
+
     def train(self) -> Path:
         """Runs until the budget is spent; returns the final checkpoint path. Ctrl-C stops it cleanly: the
         envs close, a checkpoint of where it stood is written (`--resume` continues from it), and
@@ -206,6 +214,7 @@ class Trainer:
                    disable=not self.progress)
         recent: list[dict] = []
         ckpt = self.run_dir / "checkpoint.pt"
+        validator = Validator(self.config, self.contract, self.run_dir)
         t_start, steps_start, shown = time.perf_counter(), self.env_steps, self.env_steps
         try:
             with CsvLog(self.run_dir / "episodes.csv") as episode_log, \
@@ -233,8 +242,12 @@ class Trainer:
                                     **self.progress_fields())
                     if self.episode % self.config.checkpoint_every == 0:
                         save_checkpoint(ckpt, self.state())
+                    if validator.due(self.env_steps):
+                        self._validate(validator, writer)
             bar.update((self.episode if self.config.episodes else self.env_steps) - bar.n)  # the bar ends at its total
             save_checkpoint(ckpt, self.state())
+            if validator.every and validator.last_step < self.env_steps:  # the last checkpoint is judged too
+                self._validate(validator, writer)
         except KeyboardInterrupt:
             save_checkpoint(ckpt, self.state())
             raise TrainingInterrupted(ckpt, self.episode, self.env_steps) from None

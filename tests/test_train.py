@@ -76,6 +76,40 @@ def test_a_finished_folder_asked_for_more_steps_goes_on_and_asked_for_fewer_is_r
         finish_run(make_config(algo="d3qn", steps=80, **SMALL), tmp_path, progress=False)
 
 
+def test_validation_keeps_the_best_greedy_policy_and_leaves_the_learning_unchanged(tmp_path):
+    from policy.evaluate import EvalConfig, evaluate
+    from policy.validation import score
+
+    plain = Trainer(make_config(algo="lnd3qn", steps=200, seed=2, **SMALL), tmp_path / "plain", progress=False)
+    plain.train()
+    run = tmp_path / "validated"
+    config = make_config(algo="lnd3qn", steps=200, seed=2, validate_every=50, validate_episodes=1, **SMALL)
+    validated = Trainer(config, run, progress=False)
+    validated.train()
+    assert validated.losses == plain.losses  # validating draws nothing from training's generators
+
+    with open(run / "validation.csv", newline="") as f:
+        log = list(csv.DictReader(f))
+    steps = [int(r["env_steps"]) for r in log]
+    # Once per 50 steps after learning starts (40), at the first episode end past each mark, and at the end.
+    assert [s // 50 for s in steps[:-1]] == [1, 2, 3] and steps[-1] == 200
+    best_so_far = None
+    for r in log:
+        assert int(r["best"]) == int(best_so_far is None or score(r) > best_so_far)
+        best_so_far = max(best_so_far or score(r), score(r))
+    # best.pt holds the weights of the best row: evaluated on its own, it drives that row's episode again.
+    best = [r for r in log if int(r["best"])][-1]
+    again = evaluate(run / "best.pt", EvalConfig(scenes=SMALL["scenes"], episodes=1,
+                                                 env=config.env), progress=False)
+    assert (again["success_rate"], round(again["reward_mean"], 4)) == score(best)
+
+    resume(run, progress=False, steps=300)  # the best score comes back from the log: a worse row is not best
+    with open(run / "validation.csv", newline="") as f:
+        more = list(csv.DictReader(f))[len(log):]
+    assert more and int(more[0]["env_steps"]) > 200
+    assert int(more[0]["best"]) == int(score(more[0]) > best_so_far)
+
+
 def test_the_autoreset_step_is_never_stored_as_a_transition(tmp_path):
     config = make_config(algo="lnd3qn", steps=40, **{**SMALL, "max_steps": 6, "learning_starts": 10**6})
     trainer = Trainer(config, tmp_path, progress=False)
