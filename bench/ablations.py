@@ -110,12 +110,17 @@ def evaluate_held_out(run_dir: Path, family: str, episodes: int, progress: bool)
 
 
 def store_trial(path: Path, key: str, row: dict) -> None:
-    """Puts one row in the results file, read afresh (another process may have added trials meanwhile)."""
-    results = load_results(path)
-    results["trials"][key] = row
-    results["note"] = ("bench/ablations.py: each trial trains on the family at scene seed 0 and is "
-                       "evaluated on held-out scenes (scene seed 1000).")
-    write_json_atomic(path, results)
+    """Puts one row in the results file, read afresh under a lock: workers of one grid share the file, and
+    two read-modify-writes at once would lose a row."""
+    import fcntl
+
+    with open(path.with_name(path.name + ".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        results = load_results(path)
+        results["trials"][key] = row
+        results["note"] = ("bench/ablations.py: each trial trains on the family at scene seed 0 and is "
+                           "evaluated on held-out scenes (scene seed 1000).")
+        write_json_atomic(path, results)
 
 
 def start_from_shorter(name: str, seed: int, a: argparse.Namespace, run_dir: Path) -> dict | None:

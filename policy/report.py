@@ -3,9 +3,10 @@ self-contained HTML page.
 
 Figures: the four reward panels (per episode, EMA-smoothed with factor 0.99, 10-episode average,
 10-episode variance), boxplots of episode reward per algorithm (the IQR the paper's Table I reports),
-success rate over training, and the learning curves (loss and mean Q of the taken actions, from each run's
-learning.csv). Tables: mean and SD reward (Table II), IQR, success rate; each run's config; and, with an
-evaluation config, each checkpoint against the uniform random policy on the same held-out episodes.
+success rate over training, the learning curves (loss and mean Q of the taken actions, from each run's
+learning.csv) and, for runs that validated, validation success over training. Tables: mean and SD reward
+(Table II), IQR, success rate; each run's config; and, with an evaluation config, each checkpoint against
+the uniform random policy on the same held-out episodes.
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ class Run:
     """1.0 where the episode succeeded."""
     learning: list[dict] = field(default_factory=list)
     """learning.csv rows (env_steps, loss, q_mean)."""
+    validation: list[dict] = field(default_factory=list)
+    """validation.csv rows (env_steps, success_rate, reward_mean, best), when the run validated."""
     config: dict = field(default_factory=dict)
     """config.json."""
     path: Path = Path(".")
@@ -61,7 +64,8 @@ def load_run(run_dir: Path) -> Run:
     return Run(name=run_dir.name, algo=algo,
                reward=np.array([float(r["reward"]) for r in rows]),
                success=np.array([int(r["success"]) for r in rows], float),
-               learning=read_log(run_dir / "learning.csv"), config=config, path=run_dir)
+               learning=read_log(run_dir / "learning.csv"), validation=read_log(run_dir / "validation.csv"),
+               config=config, path=run_dir)
 
 
 CONFIG_COLUMNS = {"scenes": ("scenes",), "budget": ("steps",), "seed": ("seed",), "sensor": ("env", "sensor"),
@@ -148,9 +152,10 @@ def write_page(path: Path, title: str, body: str) -> Path:
 
 
 def report(run_dirs: list[Path], out: Path, evaluation=None) -> Path:
-    """Writes rewards.png, boxplot.png, success.png, learning.png, summary.csv and report.html into `out`;
-    with `evaluation` (a policy.evaluate.EvalConfig) each run's checkpoint and the random policy are evaluated
-    on the same episodes (evaluation.json, evaluation.png)."""
+    """Writes rewards.png, boxplot.png, success.png, learning.png (validation.png for runs that validated),
+    summary.csv and report.html into `out`; with `evaluation` (a policy.evaluate.EvalConfig) each run's
+    checkpoint (and best.pt) and the random policy are evaluated on the same episodes (evaluation.json,
+    evaluation.png)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -218,6 +223,9 @@ def report(run_dirs: list[Path], out: Path, evaluation=None) -> Path:
     images["learning.png"] = figure_png(fig, out / "learning.png")
     plt.close(fig)
 
+    if any(r.validation for r in runs):
+        images["validation.png"] = validation_figure(runs, out / "validation.png", plt)
+
     rows = summary_rows(runs)
     with atomic_path(out / "summary.csv") as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -236,15 +244,37 @@ def report(run_dirs: list[Path], out: Path, evaluation=None) -> Path:
     return write_page(out / "report.html", "Training report", body + pictures)
 
 
+def validation_figure(runs: list[Run], path: Path, plt) -> bytes:
+    """Validation success over training, the checkpoints kept as best.pt ringed."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for run in runs:
+        if not run.validation:
+            continue
+        steps = np.array([int(r["env_steps"]) for r in run.validation])
+        success = np.array([float(r["success_rate"]) for r in run.validation])
+        best = np.array([int(r["best"]) for r in run.validation], bool)
+        (line,) = ax.plot(steps, success, marker=".", label=f"{run.algo} ({run.name})")
+        ax.scatter(steps[best], success[best], s=80, facecolors="none", edgecolors=line.get_color())
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("validation success rate")
+    ax.set_title("Greedy policy on validation scenes (ringed: a new best.pt)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    data = figure_png(fig, path)
+    plt.close(fig)
+    return data
+
+
 def evaluation_section(runs: list[Run], evaluation, out: Path, images: dict, plt) -> str:
     """Each checkpoint and the random policy on the same episodes: a table, evaluation.json and a chart."""
     from policy.evaluate import evaluate, headline, write_summary
 
     results = {"random": evaluate(None, evaluation, progress=False)}
     for run in runs:
-        ckpt = run.path / "checkpoint.pt"
-        if ckpt.exists():
-            results[f"{run.algo} ({run.name})"] = evaluate(ckpt, evaluation, progress=False)
+        for label, ckpt in (("", run.path / "checkpoint.pt"), (" best.pt", run.path / "best.pt")):
+            if ckpt.exists():
+                results[f"{run.algo} ({run.name}){label}"] = evaluate(ckpt, evaluation, progress=False)
     write_summary({name: {**headline(r), "episodes": r["episodes"]} for name, r in results.items()},
                   out / "evaluation.json")
     rows = [{"policy": name, **{k: round(v, 3) for k, v in headline(r).items()}} for name, r in results.items()]

@@ -102,6 +102,10 @@ def test_validation_keeps_the_best_greedy_policy_and_leaves_the_learning_unchang
     again = evaluate(run / "best.pt", EvalConfig(scenes=SMALL["scenes"], episodes=1,
                                                  env=config.env), progress=False)
     assert (again["success_rate"], round(again["reward_mean"], 4)) == score(best)
+    from policy.report import report
+
+    report([run], tmp_path / "rep")
+    assert cv2.imread(str(tmp_path / "rep" / "validation.png")).std() > 5
 
     resume(run, progress=False, steps=300)  # the best score comes back from the log: a worse row is not best
     with open(run / "validation.csv", newline="") as f:
