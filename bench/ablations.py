@@ -23,6 +23,7 @@ older rows' checkpoints again on today's held-out scenes (their first figures st
 
 Usage: python bench/ablations.py [--steps 15000] [--seeds 0,1,2] [--variants a,b] [--threads 1] [--extend]
        python bench/ablations.py --reevaluate
+       python bench/ablations.py --sensor-shift --variants a,b --seeds 0
        python bench/ablations.py --table
 """
 
@@ -103,7 +104,7 @@ def evaluate_held_out(run_dir: Path, family: str, episodes: int, progress: bool)
     config = EvalConfig(scenes=family, scene_seed=1000, episodes=episodes)
     last = evaluate(run_dir / "checkpoint.pt", config, progress=progress)
     summary = last
-    if (run_dir / BEST).exists():
+    if judged_checkpoint(run_dir).name == BEST:
         summary = {**evaluate(run_dir / BEST, config, progress=progress), "last_checkpoint": headline(last)}
     write_summary(summary, run_dir / "eval.json")
     return summary
@@ -178,6 +179,56 @@ def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
         if trained_on != GENERATOR_VERSION:
             row["train_scene_generator"] = f"{trained_on} then {GENERATOR_VERSION}"
     return row
+
+
+SHIFT_SENSORS = ("clean", "realsense", "stereo", "kinect")
+"""The sensor models of --sensor-shift (the issue's zero-shot sensor shift)."""
+
+
+def judged_checkpoint(run_dir: Path) -> Path:
+    """The checkpoint a trial's figures are of: best.pt when it validated, else its last checkpoint."""
+    from policy.validation import BEST
+
+    return run_dir / BEST if (run_dir / BEST).exists() else run_dir / "checkpoint.pt"
+
+
+def sensor_shift(results: dict, a: argparse.Namespace) -> int:
+    """Evaluates each finished trial of --variants / --seeds / --steps (its judged checkpoint, on the
+    held-out scenes) under every sensor model, unless its row has them already; returns how many it did."""
+    from policy.shipped import evaluation_grid
+
+    done = 0
+    for key, trial in results["trials"].items():
+        if (trial["variant"] not in a.variant_names or trial["seed"] not in a.seed_list or trial["steps"] != a.steps
+                or "sensor_shift" in trial or generator_of(trial) != GENERATOR_VERSION):
+            continue
+        run_dir = trial_dir(a.out, trial["variant"], trial["seed"], trial["steps"])
+        if not (run_dir / "checkpoint.pt").exists():
+            print(f"{key}: no checkpoint in {run_dir}; skipped", flush=True)
+            continue
+        rows = evaluation_grid(judged_checkpoint(run_dir), [trial["family"]], list(SHIFT_SENSORS),
+                               int(trial.get("eval_episodes", 20)), a.progress)
+        store_trial(a.results, key, {**trial, "sensor_shift": rows})
+        print(json.dumps({"sensor_shift": key, "rows": rows}), flush=True)
+        done += 1
+    return done
+
+
+def shift_table(results: dict) -> str:
+    """Markdown: success under each sensor model of the trials evaluated with --sensor-shift, and the share
+    of clean success kept under active stereo and Kinect (the issue asks >= 90 %)."""
+    trials = [t for t in results["trials"].values() if "sensor_shift" in t and generator_of(t) == GENERATOR_VERSION]
+    if not trials:
+        return ""
+    rows = ["| variant | seed | steps | trained on | " + " | ".join(SHIFT_SENSORS) + " | stereo kept | kinect kept |",
+            "|---|---|---|---|" + "---|" * (len(SHIFT_SENSORS) + 2)]
+    for t in sorted(trials, key=lambda t: (t["variant"], t["steps"], t["seed"])):
+        success = {r["sensor"]: r["success_rate"] for r in t["sensor_shift"]}
+        trained = t["train"].get("sensor", "clean") + (" randomised" if t["train"].get("randomize") else "")
+        kept = [f"{success[s] / success['clean']:.0%}" if success["clean"] else "–" for s in ("stereo", "kinect")]
+        rows.append(f"| {t['variant']} | {t['seed']} | {t['steps']} | {trained} | "
+                    + " | ".join(f"{success[s]:.2f}" for s in SHIFT_SENSORS) + f" | {kept[0]} | {kept[1]} |")
+    return "\n".join(rows)
 
 
 def selection(summary: dict) -> dict:
@@ -268,11 +319,18 @@ def main() -> None:
     p.add_argument("--reevaluate", action="store_true",
                    help="evaluate again every finished trial whose held-out scenes came from an older scene "
                         "generator, then stop")
+    p.add_argument("--sensor-shift", action="store_true",
+                   help="evaluate the finished trials of --variants / --seeds / --steps under every sensor model "
+                        "(clean, realsense, stereo, kinect) on the held-out scenes, then stop")
     p.add_argument("--table", action="store_true", help="print the results table and stop")
     p.add_argument("--quiet", dest="progress", action="store_false", help="no progress bars")
     a = p.parse_args()
     if a.table:
-        print(table(load_results(a.results)))
+        results = load_results(a.results)
+        print(table(results))
+        shift = shift_table(results)
+        if shift:
+            print("\n" + shift)
         return
     if a.threads:
         import torch
@@ -282,11 +340,15 @@ def main() -> None:
         print(f"{reevaluate(load_results(a.results), a)} trial(s) evaluated again")
         print(table(load_results(a.results)))
         return
-    seeds = [int(s) for s in a.seeds.split(",")]
-    names = a.variants.split(",")
+    seeds = a.seed_list = [int(s) for s in a.seeds.split(",")]
+    names = a.variant_names = a.variants.split(",")
     unknown = [n for n in names if n not in VARIANTS]
     if unknown:
         raise SystemExit(f"unknown variant {unknown[0]!r}; choose from {', '.join(VARIANTS)}")
+    if a.sensor_shift:
+        print(f"{sensor_shift(load_results(a.results), a)} trial(s) evaluated under every sensor model")
+        print(shift_table(load_results(a.results)))
+        return
     a.results.parent.mkdir(parents=True, exist_ok=True)
     for seed in seeds:
         for name in names:
