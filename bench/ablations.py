@@ -99,12 +99,12 @@ def evaluate_held_out(run_dir: Path, family: str, episodes: int, progress: bool)
     that validated is judged by its best validated checkpoint (best.pt); its last one is evaluated too, under
     `last_checkpoint`, so each such row shows what the choice was worth."""
     from policy.evaluate import EvalConfig, evaluate, headline, write_summary
-    from policy.validation import BEST
+    from policy.validation import BEST, chosen_checkpoint
 
     config = EvalConfig(scenes=family, scene_seed=1000, episodes=episodes)
     last = evaluate(run_dir / "checkpoint.pt", config, progress=progress)
     summary = last
-    if judged_checkpoint(run_dir).name == BEST:
+    if chosen_checkpoint(run_dir).name == BEST:
         summary = {**evaluate(run_dir / BEST, config, progress=progress), "last_checkpoint": headline(last)}
     write_summary(summary, run_dir / "eval.json")
     return summary
@@ -185,17 +185,11 @@ SHIFT_SENSORS = ("clean", "realsense", "stereo", "kinect")
 """The sensor models of --sensor-shift (the issue's zero-shot sensor shift)."""
 
 
-def judged_checkpoint(run_dir: Path) -> Path:
-    """The checkpoint a trial's figures are of: best.pt when it validated, else its last checkpoint."""
-    from policy.validation import BEST
-
-    return run_dir / BEST if (run_dir / BEST).exists() else run_dir / "checkpoint.pt"
-
-
 def sensor_shift(results: dict, a: argparse.Namespace) -> int:
-    """Evaluates each finished trial of --variants / --seeds / --steps (its judged checkpoint, on the
+    """Evaluates each finished trial of --variants / --seeds / --steps (its chosen checkpoint, on the
     held-out scenes) under every sensor model, unless its row has them already; returns how many it did."""
     from policy.shipped import evaluation_grid
+    from policy.validation import chosen_checkpoint
 
     done = 0
     for key, trial in results["trials"].items():
@@ -206,7 +200,7 @@ def sensor_shift(results: dict, a: argparse.Namespace) -> int:
         if not (run_dir / "checkpoint.pt").exists():
             print(f"{key}: no checkpoint in {run_dir}; skipped", flush=True)
             continue
-        rows = evaluation_grid(judged_checkpoint(run_dir), [trial["family"]], list(SHIFT_SENSORS),
+        rows = evaluation_grid(chosen_checkpoint(run_dir), [trial["family"]], list(SHIFT_SENSORS),
                                int(trial.get("eval_episodes", 20)), a.progress)
         store_trial(a.results, key, {**trial, "sensor_shift": rows})
         print(json.dumps({"sensor_shift": key, "rows": rows}), flush=True)

@@ -104,6 +104,7 @@ def run_curriculum(config: CurriculumConfig, out: Path, progress: bool = True) -
     from policy.evaluate import EvalConfig, evaluate, headline, write_summary
     from policy.report import report
     from policy.run import finish_run
+    from policy.validation import chosen_checkpoint
 
     out = Path(out)
     check_folder(config, out)
@@ -114,9 +115,11 @@ def run_curriculum(config: CurriculumConfig, out: Path, progress: bool = True) -
         if progress:
             print(f"stage {i + 1}/{len(config.stages)}: {stage.episodes} episodes in {stage.scenes} -> {run_dir}",
                   flush=True)
-        ckpt = finish_run(config.stage_config(i, init_from), run_dir, progress)
+        last = finish_run(config.stage_config(i, init_from), run_dir, progress)
+        ckpt = chosen_checkpoint(run_dir)  # a stage that validated hands on (and is judged by) its best.pt
         row = {"stage": i + 1, "scenes": stage.scenes, "episodes": stage.episodes, "run": str(run_dir),
-               "checkpoint": str(ckpt), "init_from": init_from or None}
+               "checkpoint": str(ckpt), "init_from": init_from or None,
+               **({"last_checkpoint": str(last)} if ckpt != last else {})}
         if config.eval_episodes:
             evaluation = run_dir / "eval.json"
             if not evaluation.exists():

@@ -31,6 +31,12 @@ BEST = "best.pt"
 """The run folder's best validated checkpoint."""
 
 
+def chosen_checkpoint(run_dir: Path) -> Path:
+    """The checkpoint that stands for a run: best.pt when it validated, else its last checkpoint."""
+    run_dir = Path(run_dir)
+    return run_dir / BEST if (run_dir / BEST).exists() else run_dir / "checkpoint.pt"
+
+
 def score(row: dict) -> tuple[float, float]:
     """What "better" means: more successes, then more reward (how far and how fast it drove)."""
     return float(row["success_rate"]), float(row["reward_mean"])

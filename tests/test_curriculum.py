@@ -43,6 +43,21 @@ def test_stages_run_in_order_each_starting_from_the_weights_the_last_one_ended_w
     assert (tmp_path / "report" / "report.html").exists()
 
 
+def test_a_stage_that_validates_hands_on_its_best_checkpoint(tmp_path):
+    config = CurriculumConfig(stages=(Stage("open_few", 3), Stage("open_few", 1)), eval_episodes=1,
+                              train=make_config(algo="d3qn", validate_every=20, validate_episodes=1, **TINY))
+    summary = run_curriculum(config, tmp_path, progress=False)
+    first, second = tmp_path / "1_open_few", tmp_path / "2_open_few"
+    assert summary["stages"][0]["checkpoint"] == str(first / "best.pt")
+    assert summary["stages"][0]["last_checkpoint"] == str(first / "checkpoint.pt")
+    two = torch.load(second / "checkpoint.pt", weights_only=False)
+    assert two["config"]["init_from"] == str(first / "best.pt")
+    best = torch.load(first / "best.pt", weights_only=False)["agent"]["online"]
+    for name, weights in best.items():  # stage 2 makes no update: its weights are stage 1's best exactly
+        assert torch.equal(weights, two["agent"]["online"][name]), name
+    assert json.loads((first / "eval.json").read_text())["checkpoint"] == str(first / "best.pt")
+
+
 def test_running_it_again_continues_and_a_folder_keeps_its_own_curriculum(tmp_path):
     config = CurriculumConfig(stages=(Stage("open_few", 2), Stage("open_few", 1)),
                               train=make_config(algo="dqn", **TINY), eval_episodes=0)
