@@ -216,12 +216,20 @@ def shift_table(results: dict) -> str:
         return ""
     rows = ["| variant | seed | steps | trained on | " + " | ".join(SHIFT_SENSORS) + " | stereo kept | kinect kept |",
             "|---|---|---|---|" + "---|" * (len(SHIFT_SENSORS) + 2)]
+    groups: dict[tuple[str, int], list[dict]] = {}
     for t in sorted(trials, key=lambda t: (t["variant"], t["steps"], t["seed"])):
-        success = {r["sensor"]: r["success_rate"] for r in t["sensor_shift"]}
-        trained = t["train"].get("sensor", "clean") + (" randomised" if t["train"].get("randomize") else "")
-        kept = [f"{success[s] / success['clean']:.0%}" if success["clean"] else "–" for s in ("stereo", "kinect")]
-        rows.append(f"| {t['variant']} | {t['seed']} | {t['steps']} | {trained} | "
-                    + " | ".join(f"{success[s]:.2f}" for s in SHIFT_SENSORS) + f" | {kept[0]} | {kept[1]} |")
+        groups.setdefault((t["variant"], t["steps"]), []).append(t)
+    for (variant, steps), group in groups.items():
+        trained = group[0]["train"].get("sensor", "clean") + (" randomised" if group[0]["train"].get("randomize")
+                                                              else "")
+        per_seed = [({r["sensor"]: r["success_rate"] for r in t["sensor_shift"]}, str(t["seed"])) for t in group]
+        if len(group) > 1:  # the mean over seeds, kept shares of the mean success
+            per_seed.append(({s: sum(x[s] for x, _ in per_seed) / len(group) for s in SHIFT_SENSORS},
+                             f"mean of {len(group)}"))
+        for success, seed in per_seed:
+            kept = [f"{success[s] / success['clean']:.0%}" if success["clean"] else "–" for s in ("stereo", "kinect")]
+            rows.append(f"| {variant} | {seed} | {steps} | {trained} | "
+                        + " | ".join(f"{success[s]:.2f}" for s in SHIFT_SENSORS) + f" | {kept[0]} | {kept[1]} |")
     return "\n".join(rows)
 
 
