@@ -185,15 +185,15 @@ SHIFT_SENSORS = ("clean", "realsense", "stereo", "kinect")
 """The sensor models of --sensor-shift (the issue's zero-shot sensor shift)."""
 
 
-def sensor_shift(results: dict, a: argparse.Namespace) -> int:
-    """Evaluates each finished trial of --variants / --seeds / --steps (its chosen checkpoint, on the
-    held-out scenes) under every sensor model, unless its row has them already; returns how many it did."""
+def sensor_shift(results: dict, names: list[str], seeds: list[int], a: argparse.Namespace) -> int:
+    """Evaluates each finished trial of the variants `names` at `seeds` and --steps (its chosen checkpoint, on
+    the held-out scenes) under every sensor model, unless its row has them already; returns how many it did."""
     from policy.shipped import evaluation_grid
     from policy.validation import chosen_checkpoint
 
     done = 0
     for key, trial in results["trials"].items():
-        if (trial["variant"] not in a.variant_names or trial["seed"] not in a.seed_list or trial["steps"] != a.steps
+        if (trial["variant"] not in names or trial["seed"] not in seeds or trial["steps"] != a.steps
                 or "sensor_shift" in trial or generator_of(trial) != GENERATOR_VERSION):
             continue
         run_dir = trial_dir(a.out, trial["variant"], trial["seed"], trial["steps"])
@@ -342,13 +342,13 @@ def main() -> None:
         print(f"{reevaluate(load_results(a.results), a)} trial(s) evaluated again")
         print(table(load_results(a.results)))
         return
-    seeds = a.seed_list = [int(s) for s in a.seeds.split(",")]
-    names = a.variant_names = a.variants.split(",")
+    seeds = [int(s) for s in a.seeds.split(",")]
+    names = a.variants.split(",")
     unknown = [n for n in names if n not in VARIANTS]
     if unknown:
         raise SystemExit(f"unknown variant {unknown[0]!r}; choose from {', '.join(VARIANTS)}")
     if a.sensor_shift:
-        print(f"{sensor_shift(load_results(a.results), a)} trial(s) evaluated under every sensor model")
+        print(f"{sensor_shift(load_results(a.results), names, seeds, a)} trial(s) evaluated under every sensor model")
         print(shift_table(load_results(a.results)))
         return
     a.results.parent.mkdir(parents=True, exist_ok=True)

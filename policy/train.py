@@ -246,7 +246,7 @@ class Trainer:
                         self._validate(validator, writer)
             bar.update((self.episode if self.config.episodes else self.env_steps) - bar.n)  # the bar ends at its total
             save_checkpoint(ckpt, self.state())
-            if validator.every and validator.last_step < self.env_steps:  # the last checkpoint is judged too
+            if validator.due_at_end(self.env_steps):  # the last checkpoint is judged too
                 self._validate(validator, writer)
         except KeyboardInterrupt:
             save_checkpoint(ckpt, self.state())

@@ -61,6 +61,10 @@ class Validator:
         return (self.every > 0 and env_steps > self.learning_starts
                 and env_steps // self.every > self.last_step // self.every)
 
+    def due_at_end(self, env_steps: int) -> bool:
+        """Whether the run's last weights still need judging: it validates, and not at these steps yet."""
+        return self.every > 0 and self.last_step < env_steps
+
     def validate(self, agent: Agent, env_steps: int, episode: int, state: Callable[[], dict]) -> dict:
         """Drives the validation episodes with the agent's greedy policy; writes best.pt (from `state()`)
         when it beats every earlier validation. Returns the logged row."""
