@@ -48,6 +48,8 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
     "tau0.01": ("lnd3qn", {"tau": 0.01}, {}),
     "tau0.01_plain": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"}, {}),
     "d3qn_tau0.01": ("d3qn", {"tau": 0.01}, {}),
+    "ddqn_tau0.01": ("ddqn", {"tau": 0.01}, {}),
+    "dqn_tau0.01": ("dqn", {"tau": 0.01}, {}),
     "tau0.01_plain_lr3e-4": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "lr": 3e-4}, {}),
     "tau0.01_plain_every2": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"}, {"train_every": 2}),
     "tau0.01_plain_batch64": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "batch_size": 64}, {}),
