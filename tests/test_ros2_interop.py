@@ -77,10 +77,16 @@ def test_sim_robot_over_dds_streams_to_a_stock_rclpy_node_and_obeys_its_cmd_vel(
     assert depth, f"the stock node received no depth; sim-robot said: {out}{err}"
     assert {(x["width"], x["height"], x["encoding"], x["frame_id"]) for x in depth} == {
         (848, 480, "16UC1", "camera_depth_optical_frame")}
-    # Stamps are sim times of 100 Hz physics steps, 1/30 s apart on average (a dropped tick skips one), and the
-    # node got them at the rate the twin says it published: what the twin reports is what a ROS 2 node sees.
+    # Stamps are sim times of 100 Hz physics steps, one depth period (1/30 s, to a step) apart, or a whole number
+    # of periods where the twin says it dropped ticks (a loaded machine drops them; the count is what's pinned,
+    # not the speed), and the node got them at the rate the twin says it published: what the twin reports is
+    # what a ROS 2 node sees.
     gaps = np.diff([x["stamp_ns"] for x in depth]) / 1e9
-    assert np.all(np.abs(gaps * 100 - np.round(gaps * 100)) < 0.01) and abs(np.median(gaps) - 1 / 30) < 0.008
+    assert np.all(np.abs(gaps * 100 - np.round(gaps * 100)) < 0.01)
+    periods = gaps * sim["requested_hz"]
+    whole = np.round(periods)
+    assert np.all(whole >= 1) and np.all(np.abs(periods - whole) < 0.35), gaps
+    assert (whole - 1).sum() <= sim["dropped"], (gaps, out)
     arrived_hz = (len(depth) - 1) / ((depth[-1]["t"] - depth[0]["t"]) / 1e9)
     assert abs(arrived_hz - sim["depth_hz"]) < 0.2 * sim["depth_hz"], (arrived_hz, out)
     assert len(depth) >= sim["frames"] - 2 * sim["depth_hz"]  # all but what went before discovery matched
