@@ -183,14 +183,10 @@ def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
     return row
 
 
-SHIFT_SENSORS = ("clean", "realsense", "stereo", "kinect")
-"""The sensor models of --sensor-shift (the issue's zero-shot sensor shift)."""
-
-
 def sensor_shift(results: dict, names: list[str], seeds: list[int], a: argparse.Namespace) -> int:
     """Evaluates each finished trial of the variants `names` at `seeds` and --steps (its chosen checkpoint, on
     the held-out scenes) under every sensor model, unless its row has them already; returns how many it did."""
-    from policy.shipped import evaluation_grid
+    from policy.evaluate import SENSOR_SHIFT, evaluate_grid
     from policy.validation import chosen_checkpoint
 
     done = 0
@@ -202,8 +198,8 @@ def sensor_shift(results: dict, names: list[str], seeds: list[int], a: argparse.
         if not (run_dir / "checkpoint.pt").exists():
             print(f"{key}: no checkpoint in {run_dir}; skipped", flush=True)
             continue
-        rows = evaluation_grid(chosen_checkpoint(run_dir), [trial["family"]], list(SHIFT_SENSORS),
-                               int(trial.get("eval_episodes", 20)), a.progress)
+        rows = evaluate_grid(chosen_checkpoint(run_dir), [(trial["family"], s) for s in SENSOR_SHIFT],
+                             int(trial.get("eval_episodes", 20)), progress=a.progress)
         store_trial(a.results, key, {**trial, "sensor_shift": rows})
         print(json.dumps({"sensor_shift": key, "rows": rows}), flush=True)
         done += 1
@@ -213,11 +209,13 @@ def sensor_shift(results: dict, names: list[str], seeds: list[int], a: argparse.
 def shift_table(results: dict) -> str:
     """Markdown: success under each sensor model of the trials evaluated with --sensor-shift, and the share
     of clean success kept under active stereo and Kinect (the issue asks >= 90 %)."""
+    from policy.evaluate import SENSOR_SHIFT
+
     trials = [t for t in results["trials"].values() if "sensor_shift" in t and generator_of(t) == GENERATOR_VERSION]
     if not trials:
         return ""
-    rows = ["| variant | seed | steps | trained on | " + " | ".join(SHIFT_SENSORS) + " | stereo kept | kinect kept |",
-            "|---|---|---|---|" + "---|" * (len(SHIFT_SENSORS) + 2)]
+    rows = ["| variant | seed | steps | trained on | " + " | ".join(SENSOR_SHIFT) + " | stereo kept | kinect kept |",
+            "|---|---|---|---|" + "---|" * (len(SENSOR_SHIFT) + 2)]
     groups: dict[tuple[str, int], list[dict]] = {}
     for t in sorted(trials, key=lambda t: (t["variant"], t["steps"], t["seed"])):
         groups.setdefault((t["variant"], t["steps"]), []).append(t)
@@ -226,12 +224,12 @@ def shift_table(results: dict) -> str:
                                                               else "")
         per_seed = [({r["sensor"]: r["success_rate"] for r in t["sensor_shift"]}, str(t["seed"])) for t in group]
         if len(group) > 1:  # the mean over seeds, kept shares of the mean success
-            per_seed.append(({s: sum(x[s] for x, _ in per_seed) / len(group) for s in SHIFT_SENSORS},
+            per_seed.append(({s: sum(x[s] for x, _ in per_seed) / len(group) for s in SENSOR_SHIFT},
                              f"mean of {len(group)}"))
         for success, seed in per_seed:
             kept = [f"{success[s] / success['clean']:.0%}" if success["clean"] else "–" for s in ("stereo", "kinect")]
             rows.append(f"| {variant} | {seed} | {steps} | {trained} | "
-                        + " | ".join(f"{success[s]:.2f}" for s in SHIFT_SENSORS) + f" | {kept[0]} | {kept[1]} |")
+                        + " | ".join(f"{success[s]:.2f}" for s in SENSOR_SHIFT) + f" | {kept[0]} | {kept[1]} |")
     return "\n".join(rows)
 
 

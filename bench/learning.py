@@ -31,7 +31,6 @@ from pathlib import Path
 RESULTS = Path(__file__).parent / "results" / "learning.json"
 ALGOS = ("lnd3qn", "d3qn", "ddqn", "dqn")
 FAMILIES = ("open_many", "office", "cafe")
-SENSORS = ("clean", "realsense", "stereo", "kinect")
 STAGE_EPISODES = (1500, 150, 150)
 ACCEPT = {"open_many": 0.9, "office": 0.7, "cafe": 0.7}
 """Held-out success each family must reach (the issue's acceptance)."""
@@ -41,17 +40,11 @@ def episodes(n: int, scale: float) -> int:
     return max(1, round(n * scale))
 
 
-def evaluate_rows(checkpoint: Path, grid: list[tuple[str, str]], a: argparse.Namespace) -> list[dict]:
+def evaluate_rows(checkpoint: Path, pairs: list[tuple[str, str]], a: argparse.Namespace) -> list[dict]:
     from policy.env_setup import EnvSetup
-    from policy.evaluate import EvalConfig, evaluate, headline
+    from policy.evaluate import evaluate_grid
 
-    rows = []
-    for family, sensor in grid:
-        config = EvalConfig(scenes=family, scene_seed=1000, episodes=a.eval_episodes,
-                            env=EnvSetup(sensor=sensor, max_steps=a.max_steps))
-        rows.append({"scenes": family, "sensor": sensor, **headline(evaluate(checkpoint, config,
-                                                                            progress=a.progress))})
-    return rows
+    return evaluate_grid(checkpoint, pairs, a.eval_episodes, EnvSetup(max_steps=a.max_steps), a.progress)
 
 
 def comparison_unit(algo: str, seed: int, a: argparse.Namespace) -> dict:
@@ -70,6 +63,7 @@ def comparison_unit(algo: str, seed: int, a: argparse.Namespace) -> dict:
 def curriculum_unit(randomised: bool, seed: int, a: argparse.Namespace) -> dict:
     from policy.config import make_config
     from policy.curriculum import CurriculumConfig, Stage, run_curriculum
+    from policy.evaluate import SENSOR_SHIFT
 
     stages = tuple(Stage(f, episodes(n, a.scale)) for f, n in zip(FAMILIES, STAGE_EPISODES, strict=True))
     train = make_config(algo="lnd3qn", preset="recommended", seed=seed, max_steps=a.max_steps,
@@ -80,7 +74,7 @@ def curriculum_unit(randomised: bool, seed: int, a: argparse.Namespace) -> dict:
     summary = run_curriculum(CurriculumConfig(stages=stages, train=train, eval_episodes=0), out, a.progress)
     minutes = (time.perf_counter() - t) / 60
     final = Path(summary["stages"][-1]["checkpoint"])
-    grid = [(FAMILIES[0], s) for s in SENSORS] + [(f, "realsense") for f in FAMILIES[1:]]
+    grid = [(FAMILIES[0], s) for s in SENSOR_SHIFT] + [(f, "realsense") for f in FAMILIES[1:]]
     stage1 = out / f"1_{FAMILIES[0]}" / "episodes.csv"
     return {"train_minutes": round(minutes, 1), "stage1_minutes": _logged_minutes(stage1), "run": str(out),
             "checkpoint": str(final), "evaluation": evaluate_rows(final, grid, a)}
@@ -123,6 +117,8 @@ def mean_sd(values: list[float], fmt: str) -> str:
 
 def tables(results: dict) -> str:
     """The comparison table, the curriculum table with the sensor shift, and the acceptance verdicts."""
+    from policy.evaluate import SENSOR_SHIFT
+
     out: list[str] = []
     by: dict[tuple, list[dict]] = {}
     for key, unit in results["units"].items():
@@ -155,7 +151,7 @@ def tables(results: dict) -> str:
         out += [f"### Curriculum trained with {trained} (recommended preset)", "",
                 "| held-out scenes | sensor | seeds | success | collisions / 100 m | m per episode |",
                 "|---|---|---|---|---|---|"]
-        for k in sorted(keys, key=lambda k: (FAMILIES.index(k[2]), SENSORS.index(k[3]))):
+        for k in sorted(keys, key=lambda k: (FAMILIES.index(k[2]), SENSOR_SHIFT.index(k[3]))):
             rows = by[k]
             out.append(f"| {k[2]} | {k[3]} | {len(rows)} | {mean_sd([r['success_rate'] for r in rows], '.0%')} | "
                        f"{mean_sd([r['collisions_per_100m'] for r in rows], '.1f')} | "

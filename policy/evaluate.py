@@ -8,6 +8,7 @@ off, no epsilon). Sensor and scenes can differ from training: that is the zero-s
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -109,6 +110,23 @@ HEADLINE = ("success_rate", "mean_distance_before_end_m", "collisions_per_100m",
 def headline(summary: dict) -> dict:
     """The HEADLINE figures of an `evaluate` summary."""
     return {k: summary[k] for k in HEADLINE}
+
+
+SENSOR_SHIFT = ("clean", "realsense", "stereo", "kinect")
+"""The sensor models a zero-shot sensor shift is measured under: clean depth, the RealSense noise model
+training randomises, and two a policy never trains with (rendered active stereo, the Kinect model)."""
+
+
+def evaluate_grid(checkpoint: str | Path, pairs: Iterable[tuple[str, str]], episodes: int,
+                  env: EnvSetup | None = None, progress: bool = True) -> list[dict]:
+    """The policy on the held-out scenes (EvalConfig's scene seed) of each (family, sensor) pair, `env` but
+    for its sensor; one row of HEADLINE figures per pair, naming its scenes, scene seed, sensor and episodes."""
+    rows = []
+    for family, sensor in pairs:
+        config = EvalConfig(scenes=family, episodes=episodes, env=dataclasses.replace(env or EnvSetup(), sensor=sensor))
+        rows.append({"scenes": family, "scene_seed": config.scene_seed, "sensor": sensor, "episodes": episodes,
+                     **headline(evaluate(checkpoint, config, progress=progress))})
+    return rows
 
 
 def write_summary(summary: dict, path: Path) -> None:

@@ -9,12 +9,14 @@ that takes a checkpoint also takes a shipped policy's name (policy.checkpoint.re
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
 import torch
 
 from policy.checkpoint import EVAL_ONLY_DROPPED, contract_of, read_checkpoint, save_checkpoint
+from policy.evaluate import SENSOR_SHIFT, evaluate_grid
 from scenes.atomic import write_text_atomic
 
 EVAL_ONLY_FORMAT = "tracktwin-eval-policy/1"
@@ -79,24 +81,9 @@ def model_card(name: str, policy_file: Path, evaluation: list[dict], notes: str 
     ])
 
 
-def evaluation_grid(policy_file: Path, scenes: list[str], sensors: list[str], episodes: int,
-                    progress: bool = True) -> list[dict]:
-    """The policy on held-out scenes (scene seed 1000) of each family under each sensor model."""
-    from policy.env_setup import EnvSetup
-    from policy.evaluate import EvalConfig, evaluate, headline
-
-    rows = []
-    for family in scenes:
-        for sensor in sensors:
-            config = EvalConfig(scenes=family, episodes=episodes, env=EnvSetup(sensor=sensor))
-            rows.append({"scenes": family, "scene_seed": config.scene_seed, "sensor": sensor, "episodes": episodes,
-                         **headline(evaluate(policy_file, config, progress=progress))})
-    return rows
-
-
 def ship(checkpoint: str | Path, name: str, out_dir: Path, evaluation: list[dict] | None = None,
          scenes: tuple[str, ...] = ("open_few", "office", "cafe"),
-         sensors: tuple[str, ...] = ("clean", "realsense", "stereo", "kinect"), episodes: int = 20,
+         sensors: tuple[str, ...] = SENSOR_SHIFT, episodes: int = 20,
          notes: str = "", progress: bool = True) -> tuple[Path, Path]:
     """Exports the checkpoint as out_dir/NAME.pt, evaluates it (unless `evaluation` rows are given) and writes
     its model card out_dir/NAME.md; returns both paths."""
@@ -108,8 +95,8 @@ def ship(checkpoint: str | Path, name: str, out_dir: Path, evaluation: list[dict
     # The commit the run was trained at (its run folder's versions.json), not the one exporting it.
     commit = json.loads(versions.read_text()).get("git_commit") if versions.exists() else None
     export_policy(checkpoint, policy_file, {"git_commit": commit})
-    rows = evaluation if evaluation is not None else evaluation_grid(policy_file, list(scenes), list(sensors),
-                                                                     episodes, progress)
+    rows = evaluation if evaluation is not None else evaluate_grid(policy_file, itertools.product(scenes, sensors),
+                                                                   episodes, progress=progress)
     card = out_dir / f"{name}.md"
     write_text_atomic(card, model_card(name, policy_file, rows, notes))
     return policy_file, card
