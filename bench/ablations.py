@@ -36,6 +36,8 @@ import shutil
 import time
 from pathlib import Path
 
+from learning import paper_ordering  # bench/learning.py, beside this script
+
 from scenes.atomic import write_json_atomic
 from scenes.generate import GENERATOR_VERSION
 
@@ -65,6 +67,10 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
     "tau0.01_plain_realsense_rand": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"},
                                      {"sensor": "realsense", "randomize": True}),
 }
+
+
+COMPARISON = {"lnd3qn": "tau0.01", "d3qn": "d3qn_tau0.01", "ddqn": "ddqn_tau0.01", "dqn": "dqn_tau0.01"}
+"""The paper's four algorithms at the same tau (0.01) and budget: algorithm -> its variant."""
 
 
 def agent_overrides(algo: str, overrides: dict) -> dict:
@@ -300,6 +306,14 @@ def table(results: dict) -> str:
                     f"{cell('collisions_per_100m', '.1f')} | "
                     f"{cell('mean_distance_before_end_m', '.1f')} | {cell('reward_mean', '.0f')} | "
                     f"{cell('train_minutes', '.1f')} | {last_success(trials)} |")
+    for steps in sorted({s for name, s in groups if name in COMPARISON.values()}):
+        means = {algo: float(np.mean([t["success_rate"] for t in groups[(name, steps)]]))
+                 for algo, name in COMPARISON.items() if (name, steps) in groups}
+        if len(means) < 2:
+            continue
+        seeds = {algo: len(groups[(COMPARISON[algo], steps)]) for algo in means}
+        rows.append(f"\nThe four algorithms at tau 0.01, {steps} steps "
+                    f"({', '.join(f'{a} {n} seed(s)' for a, n in seeds.items())}): {paper_ordering(means)}")
     if stale:
         rows.append(f"\n{stale} trial(s) evaluated on scenes of an older generator are left out: "
                     f"run with --reevaluate.")

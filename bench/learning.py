@@ -23,6 +23,7 @@ Usage: python bench/learning.py [--parts comparison,curriculum,clean] [--seeds 0
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import time
@@ -115,6 +116,18 @@ def mean_sd(values: list[float], fmt: str) -> str:
     return f"{x.mean():{fmt}} ± {x.std():{fmt}}" if len(x) > 1 else f"{x.mean():{fmt}}"
 
 
+def paper_ordering(means: dict[str, float]) -> str:
+    """One sentence: the algorithms by mean success, and whether the paper's ordering (ALGOS, best first)
+    reproduces; it does only if every algorithm present beats the next one strictly (a tie is no ordering)."""
+    order = sorted(means, key=lambda algo: (-means[algo], ALGOS.index(algo)))
+    present = [algo for algo in ALGOS if algo in means]
+    strict = all(means[x] > means[y] for x, y in itertools.pairwise(present))
+    ranked = f"{order[0]} ({means[order[0]]:.0%})" + "".join(
+        f" {'=' if means[x] == means[y] else '>'} {y} ({means[y]:.0%})" for x, y in itertools.pairwise(order))
+    verdict = "reproduces" if strict and len(present) > 1 else "does not reproduce"
+    return f"Ordering by mean success: {ranked}; the paper's (LND3QN > D3QN > DDQN > DQN) {verdict} here."
+
+
 def tables(results: dict) -> str:
     """The comparison table, the curriculum table with the sensor shift, and the acceptance verdicts."""
     from policy.evaluate import SENSOR_SHIFT
@@ -139,10 +152,7 @@ def tables(results: dict) -> str:
                        f"{mean_sd([r['train_minutes'] for r in rows], '.0f')} |")
         means = {algo: sum(r["success_rate"] for r in by[("comparison", algo, FAMILIES[0], "clean")]) /
                  len(by[("comparison", algo, FAMILIES[0], "clean")]) for algo in comparison}
-        order = sorted(means, key=means.get, reverse=True)
-        verdict = "reproduces" if order == [a for a in ALGOS if a in means] else "does not reproduce"
-        out += ["", f"Ordering by mean success: {' > '.join(order)}; the paper's (LND3QN > D3QN > DDQN > DQN) "
-                f"{verdict} here.", ""]
+        out += ["", paper_ordering(means), ""]
     for part in ("randomised", "clean"):
         keys = [k for k in by if k[0] == "curriculum" and k[1] == part]
         if not keys:
