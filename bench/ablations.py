@@ -60,6 +60,8 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
     "plain_hard1000": ("lnd3qn", {"aggregation": "plain", "target_update_every": 1000}, {}),
     "tau0.01_plain_rscale0.1": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "reward_scale": 0.1}, {}),
     "tau0.01_plain_per0.6": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "priority_alpha": 0.6}, {}),
+    # The greedy policy acts with an average of the last ~1,000 updates' weights: the validations swing.
+    "tau0.01_plain_avg0.999": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "average_decay": 0.999}, {}),
     # Validates every 1,000 steps on scene seed 500 and keeps the best (best.pt): the greedy policy swings.
     "tau0.01_plain_best": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"},
                            {"validate_every": 1000, "validate_episodes": 10}),

@@ -67,6 +67,11 @@ class AgentConfig:
     """Importance-weight exponent at the start of prioritised learning, annealed linearly to 1."""
     priority_beta_updates: int = 50_000
     """Updates over which priority_beta reaches 1."""
+    average_decay: float = 0.0
+    """The greedy (evaluation, validation, shipped) policy acts with an exponential moving average of the
+    online weights, decaying by this per update (0.999 averages about the last 1,000 updates): the greedy
+    policy of a single update swings. 0 = the online weights themselves, as in the paper. Exploration
+    always acts with the online weights."""
 
     def __post_init__(self) -> None:
         checks = {"lr": self.lr > 0, "gamma": 0 <= self.gamma <= 1, "tau": 0 < self.tau <= 1,
@@ -76,13 +81,15 @@ class AgentConfig:
                   "target_update_every": self.target_update_every >= 0, "reward_scale": self.reward_scale > 0,
                   "augment_shift": self.augment_shift >= 0, "priority_alpha": self.priority_alpha >= 0,
                   "priority_beta": 0 <= self.priority_beta <= 1,
-                  "priority_beta_updates": self.priority_beta_updates >= 1}
+                  "priority_beta_updates": self.priority_beta_updates >= 1,
+                  "average_decay": 0 <= self.average_decay < 1}
         bad = [name for name, ok in checks.items() if not ok]
         if bad:
             raise ValueError(f"AgentConfig.{bad[0]} is out of range: {getattr(self, bad[0])} (lr > 0, gamma and "
                              f"epsilons in [0, 1], tau in (0, 1], batch_size, epsilon_decay_steps and n_step >= 1, "
                              f"grad_clip, target_update_every, augment_shift and priority_alpha >= 0, "
-                             f"reward_scale > 0, priority_beta in [0, 1], priority_beta_updates >= 1)")
+                             f"reward_scale > 0, priority_beta in [0, 1], priority_beta_updates >= 1, "
+                             f"average_decay in [0, 1))")
 
 
 PRESETS = ("recommended", "paper")
@@ -190,6 +197,11 @@ class Agent:
         self.target = QNetwork(n_actions, config.network, frames, image_hw).to(self.device, memory_format=fmt)
         self.target.load_state_dict(self.online.state_dict())
         self.target.train()  # its noise is resampled for each batch too (NoisyNet DQN)
+        self.averaged: QNetwork | None = None
+        if config.average_decay:
+            self.averaged = QNetwork(n_actions, config.network, frames, image_hw).to(self.device, memory_format=fmt)
+            self.averaged.load_state_dict(self.online.state_dict())
+            self.averaged.eval()
         # Fused Adam (one kernel for all parameters) on CPU and CUDA alike; half the naive update's time
         # was Adam's per-parameter loop.
         self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr, fused=True)
@@ -221,10 +233,11 @@ class Agent:
     def q_values(self, obs: np.ndarray, explore: bool = False) -> np.ndarray:
         """(N, actions) Q-values of (N, frames, H, W) observations; noise only when exploring."""
         noisy = explore and self.config.network.noisy
-        self.online.train(noisy)
+        net = self.online if explore or self.averaged is None else self.averaged
+        net.train(noisy)
         if noisy:
-            self.online.reset_noise(self.noise_gen)
-        return self.online(self._to_tensor(obs)).float().cpu().numpy()
+            net.reset_noise(self.noise_gen)
+        return net(self._to_tensor(obs)).float().cpu().numpy()
 
     def act_batch(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
         """Actions for (N, frames, H, W) observations, one per parallel env; explore=False is the
@@ -303,6 +316,10 @@ class Agent:
                 self.target.load_state_dict(self.online.state_dict())
         else:
             self.soft_update()
+        if self.averaged is not None:
+            with torch.no_grad():
+                torch._foreach_lerp_(list(self.averaged.parameters()), list(self.online.parameters()),
+                                     1.0 - self.config.average_decay)
         return float(loss.item())
 
     def shifted(self, window: torch.Tensor) -> torch.Tensor:
@@ -323,15 +340,26 @@ class Agent:
         torch._foreach_lerp_(list(self.target.parameters()), list(self.online.parameters()), tau)
 
     # --- checkpoints ------------------------------------------------------------------------------
+    def copy_online_weights(self) -> None:
+        """Target (and averaged) weights set to the online ones, as at the start of training."""
+        for copy in (self.target, self.averaged):
+            if copy is not None:
+                copy.load_state_dict(self.online.state_dict())
+
     def state_dict(self) -> dict:
-        return {"online": self.online.state_dict(), "target": self.target.state_dict(),
-                "optimizer": self.optimizer.state_dict(), "steps": self.steps, "updates": self.updates,
-                "noise_gen": self.noise_gen.get_state(), "rng": self.rng.bit_generator.state,
-                "config": dataclasses.asdict(self.config)}
+        state = {"online": self.online.state_dict(), "target": self.target.state_dict(),
+                 "optimizer": self.optimizer.state_dict(), "steps": self.steps, "updates": self.updates,
+                 "noise_gen": self.noise_gen.get_state(), "rng": self.rng.bit_generator.state,
+                 "config": dataclasses.asdict(self.config)}
+        if self.averaged is not None:
+            state["averaged"] = self.averaged.state_dict()
+        return state
 
     def load_state_dict(self, state: dict) -> None:
         self.online.load_state_dict(state["online"])
         self.target.load_state_dict(state["target"])
+        if self.averaged is not None:
+            self.averaged.load_state_dict(state.get("averaged", state["online"]))
         self.optimizer.load_state_dict(state["optimizer"])
         self.steps, self.updates = int(state["steps"]), int(state["updates"])
         self.noise_gen.set_state(state["noise_gen"])

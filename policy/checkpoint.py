@@ -8,6 +8,7 @@ the observation training made (depth range, size, stack, rate, action table).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import pickle
 import zipfile
@@ -67,7 +68,7 @@ class TrainedPolicy:
     """A checkpoint's acting network and the observation it expects."""
 
     agent: Agent
-    """The agent, online network in eval mode (noise off)."""
+    """The agent, its online network holding the acting weights (acting_weights), in eval mode (noise off)."""
     contract: ObservationContract
     """What training fed it."""
     path: Path
@@ -104,13 +105,14 @@ def load_policy(checkpoint: str | Path, device: torch.device | None = None) -> T
     path = resolve_policy(checkpoint)
     state = read_checkpoint(path)
     contract = contract_of(state, path)
-    online = state["agent"]["online"]
+    online = acting_weights(state["agent"])
     heads = _n_actions(online, path)
     if heads != len(contract.actions):
         raise CheckpointError(f"{path}: the network has {heads} actions but its contract's table has "
                               f"{len(contract.actions)}")
-    agent = Agent(agent_config_from_dict(state["agent"]["config"]), heads, device=device, frames=contract.frames,
-                  image_hw=tuple(contract.size))
+    # The acting weights go into `online`, so the loaded agent needs no average of its own.
+    config = dataclasses.replace(agent_config_from_dict(state["agent"]["config"]), average_decay=0.0)
+    agent = Agent(config, heads, device=device, frames=contract.frames, image_hw=tuple(contract.size))
     try:
         load_online_weights(agent.online, online)
     except RuntimeError as e:
@@ -118,6 +120,12 @@ def load_policy(checkpoint: str | Path, device: torch.device | None = None) -> T
                               f"{contract.size[0]}x{contract.size[1]} network ({str(e).splitlines()[0]})") from None
     agent.online.eval()
     return TrainedPolicy(agent, contract, path)
+
+
+def acting_weights(agent_state: dict) -> dict:
+    """The weights a checkpoint's greedy policy acts with: the averaged ones where training kept an average
+    (AgentConfig.average_decay), else the online ones."""
+    return agent_state.get("averaged") or agent_state["online"]
 
 
 EVAL_ONLY_DROPPED = ("weight_sigma", "bias_sigma", "eps_in", "eps_out")

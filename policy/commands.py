@@ -60,6 +60,8 @@ def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", rand
     p.add_argument("--batch-size", type=COUNT, default=None, help=field_help(*AGENT, "batch_size", "the preset's, 32"))
     p.add_argument("--priority-alpha", type=number(float, 0, None), default=None,
                    help=field_help(*AGENT, "priority_alpha", "the preset's, 0"))
+    p.add_argument("--average-decay", type=number(float, 0, 1), default=None,
+                   help=field_help(*AGENT, "average_decay", "the preset's, 0"))
     p.add_argument("--replay-capacity", type=COUNT, default=50_000, help=field_help(*TRAIN, "replay_capacity"))
     p.add_argument("--validate-every", type=NONNEGATIVE_INT, default=0, metavar="STEPS",
                    help=field_help(*TRAIN, "validate_every"))
@@ -213,7 +215,7 @@ def training_config(args: argparse.Namespace, **where) -> TrainConfig:
     if args.init_from and not Path(args.init_from).is_file():
         raise FileNotFoundError(f"{args.init_from}: --init-from checkpoint not found")
     overrides = {k: getattr(args, k) for k in ("tau", "lr", "n_step", "target_update_every", "reward_scale",
-                                               "augment_shift", "batch_size", "priority_alpha")
+                                               "augment_shift", "batch_size", "priority_alpha", "average_decay")
                  if getattr(args, k) is not None}
     if args.aggregation is not None:
         from policy.agent import aggregation_network

@@ -1,10 +1,11 @@
 """Shipped policies: evaluation-only weights in assets/policies/, named, each with its model card.
 
-`export_policy` turns a training checkpoint into what a deployment needs and nothing else: the online
-network's mean weights in bfloat16 (no NoisyNet sigmas, target network or optimiser), its agent config, the
-ObservationContract (depth range, size, stack, rate, action table) and where it came from. Such a file is
-a tenth of the checkpoint's size and loads wherever a checkpoint does (`load_policy`). Every command
-that takes a checkpoint also takes a shipped policy's name (policy.checkpoint.resolve_policy).
+`export_policy` turns a training checkpoint into what a deployment needs and nothing else: the weights its
+greedy policy acts with (checkpoint.acting_weights), their means in bfloat16 (no NoisyNet sigmas, target
+network or optimiser), its agent config, the ObservationContract (depth range, size, stack, rate, action
+table) and where it came from. Such a file is a tenth of the checkpoint's size and loads wherever a
+checkpoint does (`load_policy`). Every command that takes a checkpoint also takes a shipped policy's name
+(policy.checkpoint.resolve_policy).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from pathlib import Path
 
 import torch
 
-from policy.checkpoint import EVAL_ONLY_DROPPED, contract_of, read_checkpoint, save_checkpoint
+from policy.checkpoint import EVAL_ONLY_DROPPED, acting_weights, contract_of, read_checkpoint, save_checkpoint
 from policy.evaluate import SENSOR_SHIFT, evaluate_grid
 from scenes.atomic import write_text_atomic
 
@@ -28,7 +29,7 @@ def export_policy(checkpoint: str | Path, out: Path, provenance: dict | None = N
     state = read_checkpoint(checkpoint)
     contract = contract_of(state, checkpoint)
     weights = {k: (v.to(torch.bfloat16) if v.is_floating_point() else v).clone()
-               for k, v in state["agent"]["online"].items() if k.rsplit(".", 1)[-1] not in EVAL_ONLY_DROPPED}
+               for k, v in acting_weights(state["agent"]).items() if k.rsplit(".", 1)[-1] not in EVAL_ONLY_DROPPED}
     save_checkpoint(out, {
         "format": EVAL_ONLY_FORMAT,
         "agent": {"online": weights, "config": state["agent"]["config"]},

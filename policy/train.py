@@ -30,7 +30,14 @@ import numpy as np
 from tqdm import tqdm
 
 from policy.agent import Agent
-from policy.checkpoint import CheckpointError, contract_of, load_online_weights, read_checkpoint, save_checkpoint
+from policy.checkpoint import (
+    CheckpointError,
+    acting_weights,
+    contract_of,
+    load_online_weights,
+    read_checkpoint,
+    save_checkpoint,
+)
 from policy.config import TrainConfig
 from policy.env_setup import load_scenes
 from policy.episode_log import LEARNING_FIELDS, CsvLog
@@ -79,15 +86,16 @@ class Trainer:
             self._init_from(Path(config.init_from))
 
     def _init_from(self, path: Path) -> None:
-        """Starts from another run's weights; its observation must be this run's (stack, size, actions)."""
+        """Starts from the weights another run's policy acts with; its observation must be this run's (stack,
+        size, actions)."""
         state = read_checkpoint(path, self.agent.device)
         theirs, ours = contract_of(state, path), self.contract
         for name in ("frames", "size", "actions", "max_depth"):
             if getattr(theirs, name) != getattr(ours, name):
                 raise CheckpointError(f"{path}: --init-from was trained with {name} {getattr(theirs, name)}, this "
                                       f"run uses {getattr(ours, name)}")
-        load_online_weights(self.agent.online, state["agent"]["online"])
-        self.agent.target.load_state_dict(self.agent.online.state_dict())
+        load_online_weights(self.agent.online, acting_weights(state["agent"]))
+        self.agent.copy_online_weights()
 
     def _open_envs(self) -> tuple[tuple[int, ...], int, int]:
         """Starts the experience source; returns (observation shape, actions, replay lanes)."""

@@ -445,3 +445,45 @@ def test_twin_train_defaults_to_the_recommended_preset_and_paper_is_one_option_a
         args = build_parser().parse_args(["train", *flags])
         config = training_config(args, scenes="open_few", steps=100)
         assert config.agent.tau == tau and config.preset == (flags[1] if flags else "recommended")
+
+
+def test_the_averaged_weights_follow_the_online_ones_by_the_decay_and_only_the_greedy_policy_acts_with_them():
+    agent = Agent(dataclasses.replace(preset("d3qn"), average_decay=0.9), N_ACTIONS, seed=0, device=torch.device("cpu"))
+    expected = [p.detach().clone() for p in agent.online.parameters()]
+    for i in range(3):
+        agent.update(random_batch(6, seed=i))
+        expected = [e + 0.1 * (o.detach() - e) for e, o in zip(expected, agent.online.parameters(), strict=True)]
+    for e, a in zip(expected, agent.averaged.parameters(), strict=True):
+        torch.testing.assert_close(a, e)
+    obs = obs_batch(2).numpy()
+    with torch.no_grad():
+        online_q = agent.online.eval()(torch.from_numpy(obs)).float().numpy()
+        averaged_q = agent.averaged(torch.from_numpy(obs)).float().numpy()
+    assert not np.allclose(online_q, averaged_q)
+    np.testing.assert_array_equal(agent.q_values(obs, explore=False), averaged_q)
+    np.testing.assert_array_equal(agent.q_values(obs, explore=True), online_q)  # exploring acts online
+    assert Agent(preset("d3qn"), N_ACTIONS, device=torch.device("cpu")).averaged is None  # off: the paper
+
+
+def test_a_checkpoint_keeps_the_average_and_its_loaded_and_shipped_policies_act_with_it(tmp_path):
+    from policy.checkpoint import load_policy, read_checkpoint, save_checkpoint
+    from policy.shipped import export_policy
+    from scenes.contract import ObservationContract
+
+    contract = ObservationContract()
+    config = dataclasses.replace(preset("lnd3qn"), average_decay=0.5)
+    agent = Agent(config, len(contract.actions), seed=0, device=torch.device("cpu"))
+    for i in range(2):
+        agent.update(random_batch(6, seed=i))
+    save_checkpoint(tmp_path / "run.pt", {"agent": agent.state_dict(), "contract": contract.to_dict()})
+    resumed = Agent(config, len(contract.actions), seed=1, device=torch.device("cpu"))
+    resumed.load_state_dict(read_checkpoint(tmp_path / "run.pt")["agent"])
+    for a, b in zip(agent.averaged.parameters(), resumed.averaged.parameters(), strict=True):
+        assert torch.equal(a, b)
+    obs = obs_batch(2).numpy()
+    np.testing.assert_array_equal(load_policy(tmp_path / "run.pt").agent.q_values(obs, explore=False),
+                                  agent.q_values(obs, explore=False))
+    shipped = read_checkpoint(export_policy(tmp_path / "run.pt", tmp_path / "policy.pt"))["agent"]["online"]
+    averaged = agent.averaged.state_dict()
+    assert shipped and all(torch.equal(v, averaged[k].to(v.dtype)) for k, v in shipped.items())
+    assert not torch.equal(averaged["value.2.weight_mu"], agent.online.state_dict()["value.2.weight_mu"])
