@@ -8,6 +8,7 @@ off, no epsilon). Sensor and scenes can differ from training: that is the zero-s
 from __future__ import annotations
 
 import dataclasses
+import logging
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +23,8 @@ from scenes.atomic import write_json_atomic
 from scenes.contract import ObservationContract
 from twin.env import TrackedNavEnv
 
+log = logging.getLogger(__name__)
+
 
 @dataclass(frozen=True)
 class EvalConfig:
@@ -32,7 +35,8 @@ class EvalConfig:
     scene_seed: int = 1000
     """Seed for scenes generated from a family (training uses 0 by default)."""
     family_count: int = 20
-    """Scenes to generate for a family."""
+    """Scenes to generate for a family; more are generated when there are more episodes, so that none
+    drives a scene again (scene i is the same whatever the count)."""
     episodes: int = 20
     """Episodes in all (spread over the scenes)."""
     env: EnvSetup = field(default_factory=EnvSetup)
@@ -59,7 +63,7 @@ def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, co
                    progress: bool = True, video_path: Path | None = None) -> dict:
     """Runs the episodes with an agent in memory (a training's validation uses it) acting deterministically
     on observations of `contract`; `agent=None` is the uniform random policy."""
-    scenes = load_scenes(config.scenes, config.scene_seed, config.family_count)
+    scenes = load_scenes(config.scenes, config.scene_seed, max(config.family_count, config.episodes))
     env_cfg = (config.env.for_contract(contract) if contract else config.env).env_config()
     rng = np.random.default_rng(config.seed)
     episodes = []
@@ -84,6 +88,11 @@ def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, co
                          "success": bool(truncated and not terminated), "distance_m": distance})
     if video is not None:
         video.close()
+    repeated = repeated_episodes(episodes)
+    if repeated:
+        log.warning("%s: %d of %d episodes repeat an earlier one exactly (same scene, same outcome): a "
+                    "deterministic policy drives a scene the same way every time on noise-free depth, so they "
+                    "add no evidence; give more scenes or a noisy sensor", config.scenes, repeated, len(episodes))
     rewards = np.array([e["reward"] for e in episodes])
     distance = sum(e["distance_m"] for e in episodes)
     control_dt = 1.0 / env_cfg.sim.control_hz
@@ -93,6 +102,7 @@ def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, co
         # Which generator (and version) drew the scenes: held-out figures compare only on the same one.
         "scene_generators": sorted({spec.generator.split(" ")[0] or "hand-written" for spec in scenes}),
         "episodes": len(episodes),
+        "repeated_episodes": repeated,
         "success_rate": float(np.mean([e["success"] for e in episodes])),
         "reward_mean": float(rewards.mean()),
         "reward_sd": float(rewards.std()),
@@ -101,6 +111,12 @@ def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, co
         "mean_speed_mps": float(distance / max(sum(e["length"] for e in episodes) * control_dt, 1e-9)),
         "per_episode": episodes,
     }
+
+
+def repeated_episodes(episodes: list[dict]) -> int:
+    """How many episodes are exact repeats of an earlier one (scene, reward, length and distance alike)."""
+    seen = {(e["scene"], e["reward"], e["length"], e["distance_m"]) for e in episodes}
+    return len(episodes) - len(seen)
 
 
 HEADLINE = ("success_rate", "mean_distance_before_end_m", "collisions_per_100m", "reward_mean", "reward_sd")

@@ -202,6 +202,23 @@ def test_eval_reports_success_reward_collision_rate_and_speed(tmp_path):
     assert random["checkpoint"] == "random" and random["episodes"] == 3
 
 
+def test_more_episodes_than_a_familys_scenes_drive_more_scenes_and_exact_repeats_are_counted_and_warned(caplog):
+    from policy.agent import Agent, preset
+    from policy.env_setup import EnvSetup
+    from policy.evaluate import EvalConfig, evaluate_agent
+    from scenes.contract import ObservationContract
+
+    contract = ObservationContract()
+    agent = Agent(preset("lnd3qn"), len(contract.actions), seed=0, device=torch.device("cpu"))
+    family = evaluate_agent(agent, contract, EvalConfig(scenes="open_few", family_count=2, episodes=3,
+                                                        env=EnvSetup(max_steps=3)), progress=False)
+    assert len({e["scene"] for e in family["per_episode"]}) == 3 and family["repeated_episodes"] == 0
+    one_scene = evaluate_agent(agent, contract, EvalConfig(scenes="env1_open", episodes=2, env=EnvSetup(max_steps=3)),
+                               progress=False)
+    assert one_scene["repeated_episodes"] == 1  # deterministic policy, clean depth, the same start
+    assert "1 of 2 episodes repeat an earlier one exactly" in caplog.text
+
+
 def test_eval_and_report_cli_write_json_video_png_csv_and_html(tmp_path):
     run = tmp_path / "run"
     train(make_config(algo="d3qn", episodes=3, **SMALL), run, progress=False)
