@@ -38,7 +38,7 @@ class EvalConfig:
     """Scenes to generate for a family; more are generated when there are more episodes, so that none
     drives a scene again (scene i is the same whatever the count)."""
     episodes: int = 20
-    """Episodes in all (spread over the scenes)."""
+    """Episodes in all: on a family each drives a scene of its own; given scenes are driven in turn."""
     env: EnvSetup = field(default_factory=EnvSetup)
     """Episode length, sensor (another than training's is the transfer test), randomisation; the observation
     (stack, rate, range, actions) comes from the checkpoint's contract."""
