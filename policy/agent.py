@@ -196,13 +196,12 @@ class Agent:
         fmt = self.memory_format
         self.online = QNetwork(n_actions, config.network, frames, image_hw).to(self.device, memory_format=fmt)
         self.target = QNetwork(n_actions, config.network, frames, image_hw).to(self.device, memory_format=fmt)
-        self.target.load_state_dict(self.online.state_dict())
         self.target.train()  # its noise is resampled for each batch too (NoisyNet DQN)
         self.averaged: QNetwork | None = None
         if config.average_decay:
             self.averaged = QNetwork(n_actions, config.network, frames, image_hw).to(self.device, memory_format=fmt)
-            self.averaged.load_state_dict(self.online.state_dict())
             self.averaged.eval()
+        self.copy_online_weights()
         # Fused Adam (one kernel for all parameters) on CPU and CUDA alike; half the naive update's time
         # was Adam's per-parameter loop.
         self.optimizer = torch.optim.Adam(self.online.parameters(), lr=config.lr, fused=True)
@@ -318,9 +317,7 @@ class Agent:
         else:
             self.soft_update()
         if self.averaged is not None:
-            with torch.no_grad():
-                torch._foreach_lerp_(list(self.averaged.parameters()), list(self.online.parameters()),
-                                     1.0 - self.config.average_decay)
+            self._move_towards_online(self.averaged, 1.0 - self.config.average_decay)
         return float(loss.item())
 
     def shifted(self, window: torch.Tensor) -> torch.Tensor:
@@ -337,8 +334,12 @@ class Agent:
 
     @torch.no_grad()
     def soft_update(self) -> None:
-        tau = self.config.tau
-        torch._foreach_lerp_(list(self.target.parameters()), list(self.online.parameters()), tau)
+        self._move_towards_online(self.target, self.config.tau)
+
+    @torch.no_grad()
+    def _move_towards_online(self, net: QNetwork, fraction: float) -> None:
+        """net's parameters moved `fraction` of the way to the online ones (the soft target, the average)."""
+        torch._foreach_lerp_(list(net.parameters()), list(self.online.parameters()), fraction)
 
     # --- checkpoints ------------------------------------------------------------------------------
     def copy_online_weights(self) -> None:
