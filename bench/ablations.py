@@ -38,7 +38,7 @@ from pathlib import Path
 
 from learning import paper_ordering  # bench/learning.py, beside this script
 
-from scenes.atomic import write_json_atomic
+from scenes.atomic import update_json_locked
 from scenes.generate import GENERATOR_VERSION
 
 RESULTS = Path(__file__).parent / "results" / "ablations.json"
@@ -121,17 +121,13 @@ def evaluate_held_out(run_dir: Path, family: str, episodes: int, progress: bool)
 
 
 def store_trial(path: Path, key: str, row: dict) -> None:
-    """Puts one row in the results file, read afresh under a lock: workers of one grid share the file, and
-    two read-modify-writes at once would lose a row."""
-    import fcntl
-
-    with open(path.with_name(path.name + ".lock"), "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        results = load_results(path)
+    """Puts one row in the results file, which workers of one grid share."""
+    def put(results: dict) -> None:
         results["trials"][key] = row
         results["note"] = ("bench/ablations.py: each trial trains on the family at scene seed 0 and is "
                            "evaluated on held-out scenes (scene seed 1000).")
-        write_json_atomic(path, results)
+
+    update_json_locked(path, put, empty=lambda: {"trials": {}})
 
 
 def start_from_shorter(name: str, seed: int, a: argparse.Namespace, run_dir: Path) -> dict | None:

@@ -129,8 +129,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "OUT/episode.webm (VP9) of the first episode. The observation (frame stack, rate, depth range, "
                     "actions) is the checkpoint's; use a different --sensor (e.g. stereo) for the zero-shot "
                     "transfer test.")
-    e.add_argument("checkpoint", help="checkpoint.pt of a run, a shipped policy's name (assets/policies), or "
-                                      "'random' for the random-policy baseline")
+    e.add_argument("checkpoint", help="checkpoint.pt of a run, a shipped policy's name (assets/policies), or a "
+                                      "baseline: 'random' (uniform actions), 'wander' (a reactive rule on depth), "
+                                      "'planner' (a roll-out planner on depth) or 'oracle' (the same planner on "
+                                      "the true map: what the scenes allow)")
     e.add_argument("--scenes", default="open_few",
                    help="scene, file, folder or family (default open_few, generated with --scene-seed)")
     e.add_argument("--scene-seed", type=int, default=1000, help="seed for family scenes (default 1000: held out)")
@@ -257,8 +259,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     config = EvalConfig(scenes=args.scenes, scene_seed=args.scene_seed, episodes=args.episodes, env=env,
                         seed=args.seed)
     args.out.mkdir(parents=True, exist_ok=True)
-    checkpoint = None if args.checkpoint == "random" else args.checkpoint
-    summary = evaluate(checkpoint, config, video_path=args.out / "episode.webm" if args.video else None)
+    summary = evaluate(args.checkpoint, config, video_path=args.out / "episode.webm" if args.video else None)
     write_summary(summary, args.out / "eval.json")
     print(json.dumps({k: v for k, v in summary.items() if k not in ("per_episode", "config")}, indent=2))
     return 0

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,8 +19,10 @@ from tqdm import tqdm
 from policy.agent import Agent
 from policy.checkpoint import load_policy
 from policy.env_setup import EnvSetup, load_scenes
+from policy.planner import DepthPlanner, MapPlanner
 from scenes.atomic import write_json_atomic
 from scenes.contract import ObservationContract
+from twin.drive import wander_policy
 from twin.env import TrackedNavEnv
 
 log = logging.getLogger(__name__)
@@ -50,19 +52,44 @@ class EvalConfig:
             raise ValueError(f"EvalConfig.episodes must be >= 1, got {self.episodes}")
 
 
+BASELINES = ("random", "wander", "planner", "oracle")
+"""Policies that are not trained, by name: uniform random actions; `wander`, a reactive rule on the newest
+depth frame; `planner`, a roll-out planner on the obstacles its depth frames showed; `oracle`, the same
+planner on the scene's true map and pose (policy.planner). A learned policy should beat the first three;
+the oracle's success bounds what a scene family allows this robot."""
+
+Policy = Callable[[np.ndarray, dict], int]
+"""(observation, info) -> action."""
+
+
 def evaluate(checkpoint: str | Path | None, config: EvalConfig, progress: bool = True,
              video_path: Path | None = None) -> dict:
-    """Runs the episodes; `checkpoint=None` evaluates the uniform random policy (a baseline)."""
-    policy = load_policy(checkpoint) if checkpoint is not None else None
-    summary = evaluate_agent(policy.agent if policy else None, policy.contract if policy else None, config,
-                             progress, video_path)
-    return {"checkpoint": str(checkpoint) if checkpoint else "random", **summary}
+    """Runs the episodes; `checkpoint` may also name a baseline (BASELINES; None is 'random')."""
+    baseline = "random" if checkpoint is None else str(checkpoint)
+    if baseline in BASELINES:
+        return {"checkpoint": baseline, **evaluate_agent(None, None, config, progress, video_path, baseline)}
+    policy = load_policy(checkpoint)
+    return {"checkpoint": str(checkpoint), **evaluate_agent(policy.agent, policy.contract, config, progress,
+                                                            video_path)}
+
+
+def baseline_policy(name: str, env: TrackedNavEnv, rng: np.random.Generator) -> Policy:
+    """The BASELINES policy `name` for one episode in `env`; `random` draws from `rng`."""
+    if name == "random":
+        return lambda obs, info: int(rng.integers(env.action_space.n))
+    if name == "wander":
+        return wander_policy(env.config.actions)
+    if name == "planner":
+        return DepthPlanner.for_env(env)
+    if name == "oracle":
+        return MapPlanner.for_env(env)
+    raise ValueError(f"unknown baseline {name!r}; use one of {', '.join(BASELINES)}")
 
 
 def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, config: EvalConfig,
-                   progress: bool = True, video_path: Path | None = None) -> dict:
+                   progress: bool = True, video_path: Path | None = None, baseline: str = "random") -> dict:
     """Runs the episodes with an agent in memory (a training's validation uses it) acting deterministically
-    on observations of `contract`; `agent=None` is the uniform random policy."""
+    on observations of `contract`; with `agent=None`, the BASELINES policy `baseline` acts."""
     scenes = load_scenes(config.scenes, config.scene_seed, max(config.family_count, config.episodes))
     env_cfg = (config.env.for_contract(contract) if contract else config.env).env_config()
     rng = np.random.default_rng(config.seed)
@@ -76,16 +103,17 @@ def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, co
         spec = scenes[i % len(scenes)]
         env = TrackedNavEnv(spec, env_cfg, render_mode="rgb_array" if video is not None and i == 0 else None)
         obs, info = env.reset(seed=config.seed * 100_003 + i)
+        act = (lambda o, _info: agent.act(o, explore=False)) if agent else baseline_policy(baseline, env, rng)
         total, length, distance, terminated, truncated = 0.0, 0, 0.0, False, False
         while not (terminated or truncated):
-            action = agent.act(obs, explore=False) if agent else int(rng.integers(env.action_space.n))
-            obs, reward, terminated, truncated, info = env.step(action)
+            obs, reward, terminated, truncated, info = env.step(act(obs, info))
             total, length, distance = total + reward, length + 1, distance + info["distance"]
             if video is not None and i == 0:
                 video.add(env.render())
         env.close()
         episodes.append({"scene": spec.name, "reward": total, "length": length, "collision": bool(terminated),
-                         "success": bool(truncated and not terminated), "distance_m": distance})
+                         "success": bool(truncated and not terminated), "distance_m": distance,
+                         "hit": info["collided_with"]})
     if video is not None:
         video.close()
     repeated = repeated_episodes(episodes)

@@ -89,10 +89,11 @@ def _eval_or_replay(evaluate_in_scenes, args: argparse.Namespace) -> int:
         return evaluate_in_scenes(args)
     import json
 
+    from policy.evaluate import BASELINES
     from real.policy_replay import evaluate_recording
 
-    if args.checkpoint == "random":
-        raise ValueError("--recording needs a trained policy, not 'random'")
+    if args.checkpoint in BASELINES:
+        raise ValueError(f"--recording needs a trained policy, not the baseline {args.checkpoint!r}")
     summary = evaluate_recording(args.checkpoint, args.recording, args.out, args.depth_topic,
                                  strip_frames=args.strip_frames, reading=depth_reading(args))
     print(json.dumps(summary, indent=2))

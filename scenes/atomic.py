@@ -8,7 +8,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 
@@ -42,3 +42,17 @@ def write_text_atomic(path: Path | str, text: str) -> None:
 def write_json_atomic(path: Path | str, data) -> None:
     """JSON (indented, anything else as str) written atomically."""
     write_text_atomic(path, json.dumps(data, indent=2, default=str) + "\n")
+
+
+def update_json_locked(path: Path | str, update: Callable[[dict], None], empty: Callable[[], dict] = dict) -> None:
+    """Reads the JSON object at `path` (or `empty()` where there is none) afresh under an exclusive lock
+    file beside it, lets `update` change it and writes it back atomically: processes sharing a results
+    file would otherwise lose each other's rows to two read-modify-writes at once."""
+    import fcntl
+
+    path = Path(path)
+    with open(path.with_name(path.name + ".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        data = json.loads(path.read_text()) if path.exists() else empty()
+        update(data)
+        write_json_atomic(path, data)

@@ -114,14 +114,18 @@ class ClearanceMap:
 
     def point_distance(self, x: float, y: float) -> float:
         """Approximate distance (m, +-GRID_M) from a point to the nearest wall or obstacle; 0 inside one."""
+        return float(self.points_distance(np.array([[x, y]]))[0])
+
+    def points_distance(self, xy: np.ndarray) -> np.ndarray:
+        """point_distance of every (..., 2) point at once; 0 outside the floor's 1 m border."""
         if self._grid is None:
             self._grid = self._distance_grid()
         sx, sy = self._spec.floor.size
-        i = int((y + sy / 2 + 1.0) / self.GRID_M)
-        j = int((x + sx / 2 + 1.0) / self.GRID_M)
-        if not (0 <= i < self._grid.shape[0] and 0 <= j < self._grid.shape[1]):
-            return 0.0
-        return float(self._grid[i, j])
+        i = np.floor((xy[..., 1] + sy / 2 + 1.0) / self.GRID_M).astype(int)
+        j = np.floor((xy[..., 0] + sx / 2 + 1.0) / self.GRID_M).astype(int)
+        inside = (i >= 0) & (i < self._grid.shape[0]) & (j >= 0) & (j < self._grid.shape[1])
+        found = self._grid[np.clip(i, 0, self._grid.shape[0] - 1), np.clip(j, 0, self._grid.shape[1] - 1)]
+        return np.where(inside, found, 0.0)
 
     def _distance_grid(self) -> np.ndarray:
         import cv2

@@ -1,0 +1,115 @@
+"""What the scenes allow and what depth alone allows: the untrained policies on the held-out scenes.
+
+Each cell is one policy of `policy.evaluate.BASELINES` on one family's held-out scenes (scene seed 1000,
+the learned policies' evaluation scenes) under one sensor model. The oracle plans on the true map and pose:
+its success bounds what a family allows this robot and its actions. The depth planner plans on what its
+depth frames showed: where it succeeds, depth alone is enough. A learned policy should beat `wander` and
+`random`. Cells go to a JSON file one at a time (atomic, under a lock), so a run can be stopped and
+started again: finished cells are skipped.
+
+Usage: python bench/baselines.py [--policies oracle,planner,wander,random] [--families open_few]
+                                 [--sensors clean,realsense,stereo,kinect] [--episodes 20]
+       python bench/baselines.py --table
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+from policy.evaluate import BASELINES, SENSOR_SHIFT, EvalConfig, evaluate_grid
+from scenes.atomic import update_json_locked
+from scenes.generate import GENERATOR_VERSION
+
+RESULTS = Path(__file__).parent / "results" / "baselines.json"
+
+
+def cell_key(policy: str, family: str, sensor: str, episodes: int) -> str:
+    return f"{policy}|{family}|{sensor}|{episodes}"
+
+
+def store_cell(path: Path, key: str, row: dict) -> None:
+    """Puts one cell in the results file, which parallel runs may share."""
+    def put(results: dict) -> None:
+        results.setdefault("cells", {})[key] = row
+        results["note"] = "bench/baselines.py: untrained policies on held-out scenes (scene seed 1000)."
+
+    update_json_locked(path, put)
+
+
+def run(a: argparse.Namespace) -> None:
+    import json
+
+    done = json.loads(a.results.read_text()).get("cells", {}) if a.results.exists() else {}
+    for policy in a.policies:
+        for family in a.families:
+            for sensor in a.sensors:
+                key = cell_key(policy, family, sensor, a.episodes)
+                if key in done:
+                    continue
+                start = time.perf_counter()
+                row = evaluate_grid(policy, [(family, sensor)], a.episodes, progress=not a.quiet)[0]
+                row.update(policy=policy, minutes=round((time.perf_counter() - start) / 60, 1),
+                           scene_generator=GENERATOR_VERSION,
+                           command=f"python bench/baselines.py --policies {policy} --families {family} "
+                                   f"--sensors {sensor} --episodes {a.episodes}")
+                store_cell(a.results, key, row)
+                print(json.dumps(row), flush=True)
+
+
+def table(results: Path) -> str:
+    import json
+
+    cells = json.loads(results.read_text()).get("cells", {}) if results.exists() else {}
+    rows = sorted({(c["policy"], c["scenes"], c["episodes"]) for c in cells.values()},
+                  key=lambda r: (BASELINES.index(r[0]) if r[0] in BASELINES else 99, r[1]))
+    lines = ["| policy | scenes | episodes | " + " | ".join(SENSOR_SHIFT) + " | m per episode (clean) |",
+             "|---|---|---|" + "---|" * (len(SENSOR_SHIFT) + 1)]
+    for policy, family, episodes in rows:
+        found = {c["sensor"]: c for c in cells.values()
+                 if (c["policy"], c["scenes"], c["episodes"]) == (policy, family, episodes)}
+        shown = [f"{found[s]['success_rate']:.2f}" if s in found else "–" for s in SENSOR_SHIFT]
+        distance = f"{found['clean']['mean_distance_before_end_m']:.1f}" if "clean" in found else "–"
+        lines.append(f"| {policy} | {family} | {episodes} | " + " | ".join(shown) + f" | {distance} |")
+    return "\n".join(lines)
+
+
+def names(text: str, allowed: tuple[str, ...], option: str) -> list[str]:
+    chosen = [x.strip() for x in text.split(",") if x.strip()]
+    unknown = [x for x in chosen if x not in allowed]
+    if unknown or not chosen:
+        sys.exit(f"baselines.py: {option} {text!r}: use names from {', '.join(allowed)}")
+    return chosen
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policies", default="oracle,planner,wander,random", help="baselines to evaluate")
+    p.add_argument("--families", default="open_few", help="scene families (held-out scene seed 1000)")
+    p.add_argument("--sensors", default=",".join(SENSOR_SHIFT), help="sensor models")
+    p.add_argument("--episodes", type=int, default=EvalConfig().episodes, help="episodes per cell (default 20)")
+    p.add_argument("--results", type=Path, default=RESULTS, help="results file (default bench/results/baselines.json)")
+    p.add_argument("--threads", type=int, default=1, help="torch and OpenCV threads (default 1)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--table", action="store_true", help="print the markdown table of the results and exit")
+    a = p.parse_args()
+    if a.table:
+        print(table(a.results))
+        return
+    if a.episodes < 1:
+        sys.exit(f"baselines.py: --episodes must be >= 1, got {a.episodes}")
+    a.policies = names(a.policies, BASELINES, "--policies")
+    a.sensors = names(a.sensors, SENSOR_SHIFT, "--sensors")
+    a.families = [x.strip() for x in a.families.split(",") if x.strip()]
+    os.environ.setdefault("OMP_NUM_THREADS", str(a.threads))
+    import cv2
+
+    cv2.setNumThreads(a.threads)
+    run(a)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,287 @@
+"""Hand-written planners: the references a learned policy is measured against.
+
+Both roll every action out, followed by a few escape manoeuvres from the same action table (an action sets
+only v or only w, so slowing down and turning hard take two steps), and stop a roll-out where the inflated
+footprint meets an obstacle. Among the actions whose best manoeuvre lasts the whole horizon, they take the
+one that can be held longest, with a little of the paper's reward to break ties; if none lasts, the one
+that lasts longest. They differ in what they know of the obstacles:
+
+- `DepthPlanner` sees what a learned policy sees, the newest depth frame, plus what the robot knows of
+  itself: the camera's intrinsics and mount, its footprint and the command in force. It remembers obstacle
+  points (depth pixels between `min_height` and `max_height` above the floor) of its last frames by dead
+  reckoning. Where it succeeds, the task is solvable from depth alone.
+- `MapPlanner` is an oracle: it knows the scene's walls and obstacles and the robot's true pose (persons
+  are not in its map). Where it fails, no policy with this robot's actions is likely to succeed: that bounds
+  the success a scene family allows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from scenes.contract import ActionTable, Intrinsics
+from scenes.geometry import ClearanceMap
+from twin.env import TrackedNavEnv
+from twin.track_drive import integrate_planar
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """How a planner looks ahead and, for the depth planner, sees."""
+
+    horizon_s: float = 16.0
+    """How long each manoeuvre is rolled out (s): the longest delay (3 s), slowing and turning (0.4 s) and
+    a full circle at the slow speed and the hardest turn (12 s). A circle closed without a collision can be
+    driven for ever among static obstacles, so a manoeuvre that ends in one is safe beyond the horizon."""
+    rollout_dt: float = 0.2
+    """Time step of the roll-outs (s)."""
+    hold_s: float = 3.0
+    """Among safe actions, being able to hold one for longer than this (s) counts no more."""
+    reward_weight: float = 0.1
+    """Weight of the paper's step reward (at most 4.2, at full speed) against those seconds."""
+    clearance_weight: float = 4.0
+    """Weight of the best manoeuvre's smallest distance to an obstacle (m) against those seconds: a plan
+    that grazes a wall fails as soon as a closer look moves the wall a few centimetres."""
+    clearance_cap_m: float = 0.5
+    """That distance counts up to this (m)."""
+    delay_steps: tuple[int, ...] = tuple(range(1, 16))
+    """Control steps an escape may keep the first action's command before it slows down and turns hard.
+    With every count from 1, the rest of last step's escape is among this step's: an escape once found
+    stays found."""
+    margin_m: float = 0.1
+    """A roll-out ends where a point of the footprint's outline comes this close to an obstacle (m)."""
+    min_height: float = 0.04
+    """Depth points lower than this above the floor are floor (m)."""
+    max_height: float = 0.6
+    """Depth points higher than this pass over the robot (m)."""
+    memory_frames: int = 60
+    """Frames whose obstacle points the depth planner remembers, the newest included."""
+    cell_m: float = 0.05
+    """Obstacle points fall into cells of this size, and footprint samples are this far apart (m)."""
+    pixel_stride: int = 2
+    """Every n-th pixel row and column is read."""
+
+    def __post_init__(self) -> None:
+        if not 0 < self.rollout_dt <= self.horizon_s:
+            raise ValueError(f"PlannerConfig needs 0 < rollout_dt <= horizon_s, got {self.rollout_dt}, "
+                             f"{self.horizon_s}")
+        if min(self.memory_frames, self.pixel_stride) < 1 or self.cell_m <= 0:
+            raise ValueError("PlannerConfig.memory_frames and pixel_stride must be >= 1, cell_m > 0")
+
+
+REPEAT = -1
+"""In a manoeuvre: take the first action again."""
+
+
+class _RolloutPlanner:
+    """What both planners share: the manoeuvres, their roll-outs and the choice; `_distance` is what differs."""
+
+    def __init__(self, actions: ActionTable, footprint: tuple[float, float], control_dt: float,
+                 config: PlannerConfig | None):
+        self.actions, self.control_dt = actions, control_dt
+        self.config = cfg = config or PlannerConfig()
+        self._half = np.array(footprint) / 2
+        self._body = _outline(self._half, spacing=0.1)
+        self._times = np.arange(1, round(cfg.horizon_s / cfg.rollout_dt) + 1) * cfg.rollout_dt
+        self._plans = self._manoeuvres()
+        self._poses: dict[tuple[float, float], np.ndarray] = {}
+
+    def __call__(self, observation: np.ndarray, info: dict) -> int:
+        v, w = info["command"]
+        self._observe(observation, info)
+        poses = self._rollouts(v, w)  # (actions, manoeuvres, times, 3) in the robot's frame
+        # The few short manoeuvres first; the delayed ones only for actions still without an escape.
+        short = len(self._plans) - 2 * len(self.config.delay_steps)
+        survival, clearance = np.zeros(poses.shape[:2]), np.zeros(poses.shape[:2])
+        survival[:, :short], clearance[:, :short] = self._survival(poses[:, :short])
+        horizon = len(self._times) * self.config.rollout_dt
+        stuck = survival.max(axis=1) < horizon - 1e-9
+        if stuck.any():
+            survival[stuck, short:], clearance[stuck, short:] = self._survival(poses[stuck, short:])
+        cfg, best, best_key = self.config, 0, None
+        for index in range(len(self.actions)):
+            # An action is as good as its best manoeuvre: the longest, then the one farthest from obstacles.
+            escape = max(zip(survival[index], clearance[index], strict=True))
+            first_v, first_w = self.actions.apply(index, v, w)
+            reward = first_v**2 * np.cos(3.0 * first_v * first_w)
+            # Manoeuvre 0 holds the action itself.
+            key = (escape[0] >= horizon - 1e-9, escape[0], min(survival[index, 0], cfg.hold_s)
+                   + cfg.reward_weight * reward + cfg.clearance_weight * min(escape[1], cfg.clearance_cap_m))
+            if best_key is None or key > best_key:
+                best, best_key = index, key
+        return best
+
+    def _survival(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(seconds each (..., times, 3) roll-out lasts before the footprint comes within the margin of an
+        obstacle, the footprint's smallest distance to one until then)."""
+        nearest = self._distance(_place(self._body, poses.reshape(-1, 3))).min(axis=1).reshape(poses.shape[:-1])
+        blocked = nearest < self.config.margin_m
+        steps = np.where(blocked.any(axis=-1), blocked.argmax(axis=-1), len(self._times))
+        before = np.where(np.arange(len(self._times)) < steps[..., None], nearest, np.inf)
+        return steps * self.config.rollout_dt, np.minimum(before.min(axis=-1), 10.0)
+
+    def _observe(self, observation: np.ndarray, info: dict) -> None:
+        """Takes in what this step shows."""
+
+    def _distance(self, samples: np.ndarray) -> np.ndarray:
+        """Distance (m) from each (..., 2) robot-frame point to the nearest obstacle the planner knows of."""
+        raise NotImplementedError
+
+    def _manoeuvres(self) -> list[tuple[int, ...]]:
+        """The continuations tried after a first action (as offsets into the action table; -1 repeats the
+        first action, which keeps its command): hold it; or turn hard and slow down, at once or after each
+        of `delay_steps`. A hard turn is then held to the horizon."""
+        table = self.actions.actions
+        slow = min((i for i, a in enumerate(table) if a.component == "v"), key=lambda i: table[i].value)
+        turns = [i for i, a in enumerate(table) if a.component == "w"]
+        hard = [max(turns, key=lambda i: table[i].value), min(turns, key=lambda i: table[i].value)]
+        plans: list[tuple[int, ...]] = [(), *((t,) for t in hard), *((t, slow) for t in hard),
+                                         *((slow, t) for t in hard)]
+        return plans + [(*(REPEAT,) * k, slow, t) for t in hard for k in self.config.delay_steps]
+
+    def _rollouts(self, v: float, w: float) -> np.ndarray:
+        """The roll-out poses from command (v, w), cached per command."""
+        key = (round(v, 6), round(w, 6))
+        if key not in self._poses:
+            self._poses[key] = np.array([[self._rollout(v, w, (first, *(first if a == REPEAT else a for a in m)))
+                                          for m in self._plans] for first in range(len(self.actions))])
+        return self._poses[key]
+
+    def _rollout(self, v: float, w: float, plan: tuple[int, ...]) -> np.ndarray:
+        """(times, 3) poses when `plan`'s actions are taken one per control step, the last one held."""
+        poses = np.empty((len(self._times), 3))
+        x = y = yaw = elapsed = 0.0
+        taken = 0
+        for i, t in enumerate(self._times):
+            step = int(np.ceil(t / self.control_dt - 1e-9)) - 1  # the control step that (t - dt, t] is in
+            while taken < len(plan) and taken <= step:
+                v, w = self.actions.apply(plan[taken], v, w)
+                taken += 1
+            x, y, yaw = integrate_planar(x, y, yaw, v, w, t - elapsed)
+            elapsed = t
+            poses[i] = x, y, yaw
+        return poses
+
+
+class DepthPlanner(_RolloutPlanner):
+    """A policy `(observation, info) -> action` that plans on the obstacles its depth frames showed."""
+
+    def __init__(self, actions: ActionTable, intrinsics: Intrinsics, optical_in_base: np.ndarray,
+                 footprint: tuple[float, float], control_dt: float, config: PlannerConfig | None = None):
+        super().__init__(actions, footprint, control_dt, config)
+        cfg = self.config
+        self._rows = np.arange(0, intrinsics.height, cfg.pixel_stride)
+        self._cols = np.arange(0, intrinsics.width, cfg.pixel_stride)
+        u, v = np.meshgrid(self._cols, self._rows)
+        # Rays in the optical frame (x right, y down, z forward) per metre of depth, turned into base_link.
+        rays = np.stack([(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy,
+                         np.ones(u.shape)], axis=-1).reshape(-1, 3)
+        self._rays = rays @ optical_in_base[:3, :3].T
+        self._camera = optical_in_base[:3, 3]
+        fastest = max(abs(a.value) for a in actions.actions if a.component == "v")
+        self._reach = fastest * cfg.horizon_s + float(np.hypot(*self._half)) + cfg.margin_m + cfg.cell_m
+        self._memory: list[np.ndarray] = []
+
+    @classmethod
+    def for_env(cls, env: TrackedNavEnv, config: PlannerConfig | None = None) -> DepthPlanner:
+        """The planner for the robot and camera of `env` (base_link's origin is on the floor)."""
+        robot, sim = env.sim.robot, env.config.sim
+        return cls(env.config.actions, sim.camera.policy_intrinsics(), robot.optical_in_base(),
+                   (robot.geometry.length, robot.geometry.width), 1.0 / sim.control_hz, config)
+
+    @property
+    def obstacle_points(self) -> np.ndarray:
+        """(N, 2) the remembered obstacle points in the robot's frame (x forward, y left, metres)."""
+        return self._thin(np.concatenate(self._memory)) if self._memory else np.zeros((0, 2))
+
+    def _observe(self, observation: np.ndarray, info: dict) -> None:
+        """Moves the remembered points by the last step's dead reckoning and adds the newest frame's."""
+        if info.get("step", 0) == 0:
+            self._memory.clear()
+        elif self._memory:
+            v, w = info["command"]
+            x, y, yaw = integrate_planar(0.0, 0.0, 0.0, v, w, self.control_dt)
+            self._memory = [_place_inverse(p, (x, y, yaw)) for p in self._memory]
+        self._memory.append(self._thin(self._obstacle_points(observation[-1])))
+        del self._memory[:-self.config.memory_frames]
+        self._grid = self._occupancy(self.obstacle_points)
+
+    def _obstacle_points(self, frame: np.ndarray) -> np.ndarray:
+        """(N, 2) base-frame (x forward, y left) points of the obstacles `frame` shows."""
+        cfg = self.config
+        depth = frame[np.ix_(self._rows, self._cols)].reshape(-1)
+        valid = depth > 0
+        points = self._camera + self._rays[valid] * depth[valid, None]
+        return points[(points[:, 2] > cfg.min_height) & (points[:, 2] < cfg.max_height), :2]
+
+    def _thin(self, points: np.ndarray) -> np.ndarray:
+        """One point per occupied cell, at the cell's centre."""
+        cell = self.config.cell_m
+        return (np.unique(np.floor(points / cell).astype(np.int64), axis=0) + 0.5) * cell
+
+    def _occupancy(self, points: np.ndarray) -> np.ndarray:
+        """Distance (m) from each cell of a square grid around the robot to the nearest remembered point."""
+        size = int(np.ceil(2 * self._reach / self.config.cell_m))
+        free = np.ones((size, size), np.uint8)
+        index = np.floor((points + self._reach) / self.config.cell_m).astype(int)
+        keep = ((index >= 0) & (index < size)).all(axis=1)
+        free[index[keep, 0], index[keep, 1]] = 0
+        return cv2.distanceTransform(free, cv2.DIST_L2, 5) * self.config.cell_m
+
+    def _distance(self, samples: np.ndarray) -> np.ndarray:
+        size = self._grid.shape[0]
+        index = np.floor((samples + self._reach) / self.config.cell_m).astype(int)
+        inside = ((index >= 0) & (index < size)).all(axis=-1)
+        found = self._grid[np.clip(index[..., 0], 0, size - 1), np.clip(index[..., 1], 0, size - 1)]
+        # Cell centre to cell centre: up to a cell longer than the true distance.
+        return np.where(inside, found - self.config.cell_m, np.inf)
+
+
+class MapPlanner(_RolloutPlanner):
+    """The oracle: plans on the scene's true walls and obstacles from the robot's true pose (`info["pose"]`)."""
+
+    def __init__(self, clearance: ClearanceMap, actions: ActionTable, footprint: tuple[float, float],
+                 control_dt: float, config: PlannerConfig | None = None):
+        super().__init__(actions, footprint, control_dt, config)
+        self._clearance = clearance
+        self._pose = np.zeros(3)
+
+    @classmethod
+    def for_env(cls, env: TrackedNavEnv, config: PlannerConfig | None = None) -> MapPlanner:
+        """The oracle for the scene and robot of `env`."""
+        robot = env.sim.robot
+        return cls(env.sim.clearance, env.config.actions, (robot.geometry.length, robot.geometry.width),
+                   1.0 / env.config.sim.control_hz, config)
+
+    def _observe(self, observation: np.ndarray, info: dict) -> None:
+        self._pose = np.asarray(info["pose"], float)
+
+    def _distance(self, samples: np.ndarray) -> np.ndarray:
+        world = _place(samples.reshape(-1, 2), self._pose[None]).reshape(samples.shape)
+        return self._clearance.points_distance(world) - ClearanceMap.GRID_M  # the grid's error, to be safe
+
+
+def _outline(half: np.ndarray, spacing: float) -> np.ndarray:
+    """(k, 2) points around a rectangle of half sizes `half` and along its long axis, at most `spacing`
+    apart: an obstacle cannot come inside the rectangle between roll-out steps without nearing one."""
+    xs = np.linspace(-half[0], half[0], int(np.ceil(2 * half[0] / spacing)) + 1)
+    ys = np.linspace(-half[1], half[1], int(np.ceil(2 * half[1] / spacing)) + 1)[1:-1]
+    return np.concatenate([np.stack([xs, np.full_like(xs, y)], 1) for y in (-half[1], 0.0, half[1])]
+                          + [np.stack([np.full_like(ys, x), ys], 1) for x in (-half[0], half[0])])
+
+
+def _place(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """(poses, k, 2) the (k, 2) robot-frame `points` placed at each (x, y, yaw) of `poses`."""
+    c, s = np.cos(poses[:, 2, None]), np.sin(poses[:, 2, None])
+    return np.stack([poses[:, 0, None] + c * points[:, 0] - s * points[:, 1],
+                     poses[:, 1, None] + s * points[:, 0] + c * points[:, 1]], axis=-1)
+
+
+def _place_inverse(points: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
+    """`points` expressed in the frame of `pose`."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    dx, dy = points[..., 0] - pose[0], points[..., 1] - pose[1]
+    return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)

@@ -1,0 +1,90 @@
+"""The hand-written baselines: the depth planner's view of the world, the planners' driving, `twin eval` by name."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from samples import open_floor, wall_ahead
+
+from policy.planner import DepthPlanner, MapPlanner, PlannerConfig
+from scenes.geometry import ClearanceMap
+from scenes.spec import Box, Pose2D
+from twin.env import TrackedNavEnv
+
+FAST = 1  # the paper's table: action 1 sets v = 1.2 m/s
+
+
+def boxes_and_wall():
+    return open_floor(Box(center=(2.5, 0.8), size=(0.5, 0.5, 0.5)), Box(center=(3.0, -1.0), size=(0.4, 0.6, 1.0)),
+                      walls=[wall_ahead(5.0)], size=(14.0, 14.0))
+
+
+def to_world(points: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
+    x, y, yaw = pose
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.stack([x + c * points[:, 0] - s * points[:, 1], y + s * points[:, 0] + c * points[:, 1]], axis=1)
+
+
+def test_the_depth_planners_obstacle_points_lie_on_the_scenes_obstacles_and_follow_the_robot():
+    spec = boxes_and_wall()
+    truth = ClearanceMap(spec)  # the spec's own footprints, not the planner's view of them
+    env = TrackedNavEnv(spec)
+    planner = DepthPlanner.for_env(env)
+    obs, info = env.reset(seed=0)
+    planner(obs, info)
+    seen = to_world(planner.obstacle_points, info["pose"])
+    # Cells are 5 cm; the grid distance is good to 4 cm.
+    assert np.mean(truth.points_distance(seen) <= 0.1) > 0.97
+    for centre, reach in (((2.5, 0.8), 0.4), ((3.0, -1.0), 0.45)):  # both boxes and the wall are seen
+        assert (np.hypot(*(seen - centre).T) < reach).sum() >= 5
+    assert (seen[:, 0] > 4.9).sum() >= 5
+    # Straight on at 1.2 m/s for 1 s: the first frame's points, moved by dead reckoning, are still on the
+    # obstacles where the physics put the robot.
+    for _ in range(5):
+        obs, _, terminated, _, info = env.step(FAST)
+        assert not terminated
+        planner(obs, info)
+    remembered = to_world(planner.obstacle_points, info["pose"])
+    assert np.mean(truth.points_distance(remembered) <= 0.1) > 0.97
+    assert info["pose"][0] > 1.0
+    env.close()
+
+
+@pytest.mark.parametrize("planner_type", [DepthPlanner, MapPlanner])
+def test_a_planner_keeps_the_robot_off_the_walls_of_a_small_room_where_full_speed_crashes(planner_type):
+    room = open_floor(walls=[wall_ahead(2.0)], size=(5.0, 5.0), start=Pose2D(-0.5, 0.0, 0.0))
+    env = TrackedNavEnv(room)
+    env.reset(seed=0)
+    for step in range(20):  # the control: straight on at full speed hits the wall within seconds
+        *_, terminated, _, info = env.step(FAST)
+        if terminated:
+            break
+    assert terminated and step < 15
+    planner = planner_type.for_env(env)
+    obs, info = env.reset(seed=0)
+    for _ in range(150):  # 30 s: more than two laps of the room
+        obs, _, terminated, _, info = env.step(planner(obs, info))
+        assert not terminated, f"{planner_type.__name__} hit {info['collided_with']}"
+    assert info["closest_obstacle_distance"] > 0.0
+    env.close()
+
+
+def test_a_planner_config_with_an_impossible_roll_out_is_refused():
+    with pytest.raises(ValueError, match="rollout_dt"):
+        PlannerConfig(rollout_dt=0.0)
+    with pytest.raises(ValueError, match="memory_frames"):
+        PlannerConfig(memory_frames=0)
+
+
+def test_twin_eval_runs_a_baseline_by_name_and_names_it_in_the_summary(tmp_path):
+    from twin.cli import main
+
+    out = tmp_path / "eval"
+    assert main(["eval", "oracle", "--scenes", "open_few", "--episodes", "1", "--max-steps", "15",
+                 "--out", str(out)]) == 0
+    summary = json.loads((out / "eval.json").read_text())
+    assert summary["checkpoint"] == "oracle" and summary["episodes"] == 1
+    assert summary["per_episode"][0]["length"] == 15 and summary["success_rate"] == 1.0
+    assert summary["per_episode"][0]["hit"] == ""
