@@ -10,13 +10,14 @@ that lasts longest. They differ in what they know of the obstacles:
   itself: the camera's intrinsics and mount, its footprint and the command in force. It remembers obstacle
   points (depth pixels between `min_height` and `max_height` above the floor) of its last frames by dead
   reckoning. Where it succeeds, the task is solvable from depth alone.
-- `MapPlanner` is an oracle: it knows the scene's walls and obstacles and the robot's true pose (persons
-  are not in its map). Where it fails, no policy with this robot's actions is likely to succeed: that bounds
-  the success a scene family allows.
+- `MapPlanner` is an oracle: it knows the scene's walls and obstacles, where the persons are now (not
+  where they will walk) and the robot's true pose. Where it fails among static obstacles, no policy with
+  this robot's actions is likely to succeed: that bounds the success a scene family allows.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -25,6 +26,7 @@ import numpy as np
 from scenes.contract import ActionTable, Intrinsics
 from scenes.geometry import ClearanceMap
 from twin.env import TrackedNavEnv
+from twin.persons import BODY_RADIUS
 from twin.track_drive import integrate_planar
 
 
@@ -244,24 +246,29 @@ class MapPlanner(_RolloutPlanner):
     """The oracle: plans on the scene's true walls and obstacles from the robot's true pose (`info["pose"]`)."""
 
     def __init__(self, clearance: ClearanceMap, actions: ActionTable, footprint: tuple[float, float],
-                 control_dt: float, config: PlannerConfig | None = None):
+                 control_dt: float, config: PlannerConfig | None = None,
+                 persons: Callable[[], list[tuple[float, float]]] = list):
         super().__init__(actions, footprint, control_dt, config)
-        self._clearance = clearance
+        self._clearance, self._persons = clearance, persons
         self._pose = np.zeros(3)
 
     @classmethod
     def for_env(cls, env: TrackedNavEnv, config: PlannerConfig | None = None) -> MapPlanner:
-        """The oracle for the scene and robot of `env`."""
-        robot = env.sim.robot
-        return cls(env.sim.clearance, env.config.actions, (robot.geometry.length, robot.geometry.width),
-                   1.0 / env.config.sim.control_hz, config)
+        """The oracle for the scene, persons and robot of `env`."""
+        robot, sim = env.sim.robot, env.sim
+        return cls(sim.clearance, env.config.actions, (robot.geometry.length, robot.geometry.width),
+                   1.0 / env.config.sim.control_hz, config, lambda: [p.position() for p in sim.persons])
 
     def _observe(self, observation: np.ndarray, info: dict) -> None:
         self._pose = np.asarray(info["pose"], float)
+        self._people = np.array(self._persons(), float).reshape(-1, 2)
 
     def _distance(self, samples: np.ndarray) -> np.ndarray:
         world = _place(samples.reshape(-1, 2), self._pose[None]).reshape(samples.shape)
-        return self._clearance.points_distance(world) - ClearanceMap.GRID_M  # the grid's error, to be safe
+        distance = self._clearance.points_distance(world) - ClearanceMap.GRID_M  # the grid's error, to be safe
+        for x, y in self._people:
+            distance = np.minimum(distance, np.hypot(world[..., 0] - x, world[..., 1] - y) - BODY_RADIUS)
+        return distance
 
 
 def _outline(half: np.ndarray, spacing: float) -> np.ndarray:
