@@ -4,8 +4,8 @@ Each cell is one policy of `policy.evaluate.BASELINES` on one family's held-out 
 the learned policies' evaluation scenes) under one sensor model. The oracle plans on the true map and pose:
 its success bounds what a family allows this robot and its actions. The depth planner plans on what its
 depth frames showed: where it succeeds, depth alone is enough. A learned policy should beat `wander` and
-`random`. Cells go to a JSON file one at a time (atomic, under a lock), so a run can be stopped and
-started again: finished cells are skipped.
+`random`. The oracle reads no depth, so it is evaluated on clean depth only. Cells go to a JSON file one at
+a time (atomic, under a lock), so a run can be stopped and started again: finished cells are skipped.
 
 Usage: python bench/baselines.py [--policies oracle,planner,wander,random] [--families open_few]
                                  [--sensors clean,realsense,stereo,kinect] [--episodes 20]
@@ -46,7 +46,7 @@ def run(a: argparse.Namespace) -> None:
     done = json.loads(a.results.read_text()).get("cells", {}) if a.results.exists() else {}
     for policy in a.policies:
         for family in a.families:
-            for sensor in a.sensors:
+            for sensor in ["clean"] if policy == "oracle" else a.sensors:  # the oracle reads no depth
                 key = cell_key(policy, family, sensor, a.episodes)
                 if key in done:
                     continue

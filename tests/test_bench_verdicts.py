@@ -18,3 +18,28 @@ def test_the_papers_ordering_reproduces_only_when_each_algorithm_strictly_beats_
     assert "lnd3qn (50%) = d3qn (50%) > dqn (10%)" in tie and tie.endswith("does not reproduce here.")
     assert paper_ordering({"lnd3qn": 0.2, "d3qn": 0.35}).startswith("Ordering by mean success: d3qn (35%) > lnd3qn")
     assert "does not reproduce" in paper_ordering({"lnd3qn": 0.9})  # one algorithm orders nothing
+
+
+def test_the_baselines_run_stores_each_cell_once_and_its_table_shows_them_per_sensor(tmp_path):
+    import json
+    import subprocess
+
+    results = tmp_path / "baselines.json"
+    script = Path(__file__).parents[1] / "bench" / "baselines.py"
+    run = [sys.executable, str(script), "--results", str(results), "--episodes", "1", "--quiet"]
+    bad = subprocess.run([*run, "--policies", "oracle,nobody"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode != 0 and "--policies" in bad.stderr and "Traceback" not in bad.stderr
+    done = subprocess.run([*run, "--policies", "oracle,random", "--sensors", "clean,kinect"], capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    cells = json.loads(results.read_text())["cells"]
+    # The oracle reads no depth: one clean cell; random gets one per sensor.
+    assert sorted(cells) == ["oracle|open_few|clean|1", "random|open_few|clean|1", "random|open_few|kinect|1"]
+    again = subprocess.run([*run, "--policies", "random", "--sensors", "clean"], capture_output=True, text=True,
+                           timeout=120)
+    assert again.returncode == 0 and again.stdout == ""  # a finished cell is skipped
+    table = subprocess.run([sys.executable, str(script), "--results", str(results), "--table"],
+                           capture_output=True, text=True, timeout=120).stdout
+    rows = {line.split("|")[1].strip(): line for line in table.splitlines()[2:]}
+    assert rows.keys() == {"random", "oracle"}
+    assert f"| {cells['oracle|open_few|clean|1']['success_rate']:.2f} | – | – | – |" in rows["oracle"]
