@@ -1,10 +1,11 @@
 """Hand-written planners: the references a learned policy is measured against.
 
-Both roll every action out, followed by a few escape manoeuvres from the same action table (an action sets
-only v or only w, so slowing down and turning hard take two steps), and stop a roll-out where the inflated
-footprint meets an obstacle. Among the actions whose best manoeuvre lasts the whole horizon, they take the
-one that can be held longest, with a little of the paper's reward to break ties; if none lasts, the one
-that lasts longest. They differ in what they know of the obstacles:
+Both roll every action out, followed by escape manoeuvres from the same action table (an action sets only v
+or only w, so slowing down and turning hard take two steps), and end a roll-out where the footprint comes
+within `margin_m` of an obstacle. An escape that lasts the horizon ends in a closed circle, which the robot
+could drive for ever. Among the actions that keep such an escape, they take the one that can be held
+longest, weighed with its escape's clearance and a little of the paper's reward; if none keeps one, the one
+whose escape lasts longest. They differ in what they know of the obstacles:
 
 - `DepthPlanner` sees what a learned policy sees, the newest depth frame, plus what the robot knows of
   itself: the camera's intrinsics and mount, its footprint and the command in force. It remembers obstacle
@@ -62,7 +63,7 @@ class PlannerConfig:
     memory_frames: int = 60
     """Frames whose obstacle points the depth planner remembers, the newest included."""
     cell_m: float = 0.05
-    """Obstacle points fall into cells of this size, and footprint samples are this far apart (m)."""
+    """The depth planner's obstacle points fall into cells of this size (m)."""
     pixel_stride: int = 2
     """Every n-th pixel row and column is read."""
 

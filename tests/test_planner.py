@@ -57,11 +57,11 @@ def test_a_planner_keeps_the_robot_off_the_walls_of_a_small_room_where_full_spee
     room = open_floor(walls=[wall_ahead(2.0)], size=(5.0, 5.0), start=Pose2D(-0.5, 0.0, 0.0))
     env = TrackedNavEnv(room)
     env.reset(seed=0)
-    for step in range(20):  # the control: straight on at full speed hits the wall within seconds
+    for _ in range(20):  # the control: straight on at full speed hits the wall within seconds
         *_, terminated, _, info = env.step(FAST)
         if terminated:
             break
-    assert terminated and step < 15
+    assert terminated and info["step"] < 15
     planner = planner_type.for_env(env)
     obs, info = env.reset(seed=0)
     for _ in range(150):  # 30 s: more than two laps of the room
