@@ -18,6 +18,7 @@ whose escape lasts longest. They differ in what they know of the obstacles:
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -29,6 +30,8 @@ from scenes.geometry import ClearanceMap
 from twin.env import TrackedNavEnv
 from twin.persons import BODY_RADIUS
 from twin.track_drive import integrate_planar
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -104,6 +107,8 @@ class _RolloutPlanner:
         stuck = survival.max(axis=1) < horizon - 1e-9
         if stuck.any():
             survival[stuck, short:], clearance[stuck, short:] = self._survival(poses[stuck, short:])
+        if not survival.any():
+            self._boxed_in(info)
         cfg, best, best_key = self.config, 0, None
         for index in range(len(self.actions)):
             # An action is as good as its best manoeuvre: the longest, then the one farthest from obstacles.
@@ -128,6 +133,9 @@ class _RolloutPlanner:
 
     def _observe(self, observation: np.ndarray, info: dict) -> None:
         """Takes in what this step shows."""
+
+    def _boxed_in(self, info: dict) -> None:
+        """Every manoeuvre is blocked from its first step: the choice left is blind."""
 
     def _distance(self, samples: np.ndarray) -> np.ndarray:
         """Distance (m) from each (..., 2) robot-frame point to the nearest obstacle the planner knows of."""
@@ -187,6 +195,7 @@ class DepthPlanner(_RolloutPlanner):
         fastest = max(abs(a.value) for a in actions.actions if a.component == "v")
         self._reach = fastest * cfg.horizon_s + float(np.hypot(*self._half)) + cfg.margin_m + cfg.cell_m
         self._memory: list[np.ndarray] = []
+        self._episode, self._warned_in_episode = 0, -1
 
     @classmethod
     def for_env(cls, env: TrackedNavEnv, config: PlannerConfig | None = None) -> DepthPlanner:
@@ -204,6 +213,7 @@ class DepthPlanner(_RolloutPlanner):
         """Moves the remembered points by the last step's dead reckoning and adds the newest frame's."""
         if info.get("step", 0) == 0:
             self._memory.clear()
+            self._episode += 1
         elif self._memory:
             v, w = info["command"]
             x, y, yaw = integrate_planar(0.0, 0.0, 0.0, v, w, self.control_dt)
@@ -211,6 +221,16 @@ class DepthPlanner(_RolloutPlanner):
         self._memory.append(self._thin(self._obstacle_points(observation[-1])))
         del self._memory[:-self.config.memory_frames]
         self._grid = self._occupancy(self.obstacle_points)
+
+    def _boxed_in(self, info: dict) -> None:
+        # Once per episode: with clear ground around, this means phantom points near the robot (active
+        # stereo's mismatches on the near floor do it), and the planner then drives blind.
+        if self._warned_in_episode != self._episode:
+            self._warned_in_episode = self._episode
+            log.warning("depth planner: at step %d every manoeuvre is blocked at once (obstacle points within "
+                        "%.2f m of the footprint); if the robot is not against an obstacle, the depth holds "
+                        "phantom points near it and the planner is driving blind", info.get("step", 0),
+                        self.config.margin_m)
 
     def _obstacle_points(self, frame: np.ndarray) -> np.ndarray:
         """(N, 2) base-frame (x forward, y left) points of the obstacles `frame` shows."""

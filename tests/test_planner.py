@@ -88,3 +88,17 @@ def test_twin_eval_runs_a_baseline_by_name_and_names_it_in_the_summary(tmp_path)
     assert summary["checkpoint"] == "oracle" and summary["episodes"] == 1
     assert summary["per_episode"][0]["length"] == 15 and summary["success_rate"] == 1.0
     assert summary["per_episode"][0]["hit"] == ""
+
+
+def test_the_depth_planner_warns_when_phantom_points_beside_it_block_every_manoeuvre(caplog):
+    env = TrackedNavEnv(open_floor(size=(14.0, 14.0)))
+    planner = DepthPlanner.for_env(env)
+    obs, info = env.reset(seed=0)
+    with caplog.at_level("WARNING", logger="policy.planner"):
+        planner(obs, info)
+        assert "driving blind" not in caplog.text  # an empty floor blocks nothing
+        phantom = obs.copy()
+        phantom[-1, -20:, :] = 0.25  # the near floor read 25 cm away, as stereo mismatches do
+        planner(phantom, info)
+    assert "driving blind" in caplog.text
+    env.close()
