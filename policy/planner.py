@@ -278,7 +278,7 @@ class MapPlanner(_RolloutPlanner):
         """The oracle for the scene, persons and robot of `env`."""
         robot, sim = env.sim.robot, env.sim
         return cls(sim.clearance, env.config.actions, (robot.geometry.length, robot.geometry.width),
-                   1.0 / env.config.sim.control_hz, config, lambda: [p.position() for p in sim.persons])
+                   1.0 / env.config.sim.control_hz, config, lambda: [p.position for p in sim.persons])
 
     def _observe(self, observation: np.ndarray, info: dict) -> None:
         self._pose = np.asarray(info["pose"], float)

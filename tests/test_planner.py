@@ -71,6 +71,28 @@ def test_a_planner_keeps_the_robot_off_the_walls_of_a_small_room_where_full_spee
     env.close()
 
 
+def test_the_oracle_steers_round_a_person_standing_in_its_way():
+    import dataclasses
+
+    from scenes.spec import Person
+
+    standing = Person(start=(2.0, 0.0), waypoints=((2.0, 0.0),), loop=False, speed=0.5)
+    spec = dataclasses.replace(open_floor(size=(14.0, 14.0)), persons=(standing,))
+    env = TrackedNavEnv(spec)
+    env.reset(seed=0)
+    for _ in range(15):  # the control: straight on at full speed walks into the person
+        *_, terminated, _, info = env.step(FAST)
+        if terminated:
+            break
+    assert terminated and info["collided_with"].startswith("persons")
+    oracle = MapPlanner.for_env(env)
+    obs, info = env.reset(seed=0)
+    for _ in range(40):
+        obs, _, terminated, _, info = env.step(oracle(obs, info))
+        assert not terminated, f"the oracle hit {info['collided_with']}"
+    env.close()
+
+
 def test_a_planner_config_with_an_impossible_roll_out_is_refused():
     with pytest.raises(ValueError, match="rollout_dt"):
         PlannerConfig(rollout_dt=0.0)
