@@ -2,10 +2,11 @@
 
 Each cell is one policy of `policy.evaluate.BASELINES` on one family's held-out scenes (scene seed 1000,
 the learned policies' evaluation scenes) under one sensor model. The oracle plans on the true map and pose:
-its success bounds what a family allows this robot and its actions. The depth planner plans on what its
-depth frames showed: where it succeeds, depth alone is enough. A learned policy should beat `wander` and
-`random`. The oracle reads no depth, so it is evaluated on clean depth only. Cells go to a JSON file one at
-a time (atomic, under a lock), so a run can be stopped and started again: finished cells are skipped.
+its success is what a family allows this robot at least (it is a heuristic, not an optimal planner). The
+depth planner plans on what its depth frames showed: where it succeeds, depth alone is enough. A learned
+policy should beat `wander` and `random`. The oracle reads no depth, so it is evaluated on clean depth
+only. Cells go to a JSON file one at a time (atomic, under a lock), so a run can be stopped and started
+again: finished cells are skipped.
 
 Usage: python bench/baselines.py [--policies oracle,planner,wander,random] [--families open_few]
                                  [--sensors clean,realsense,stereo,kinect] [--episodes 20]

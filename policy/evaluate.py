@@ -56,7 +56,7 @@ BASELINES = ("random", "wander", "planner", "oracle")
 """Policies that are not trained, by name: uniform random actions; `wander`, a reactive rule on the newest
 depth frame; `planner`, a roll-out planner on the obstacles its depth frames showed; `oracle`, the same
 planner on the scene's true map and pose (policy.planner). A learned policy should beat the first three;
-the oracle's success bounds what a scene family allows this robot."""
+the oracle's success shows what a family allows this robot at least."""
 
 Policy = Callable[[np.ndarray, dict], int]
 """(observation, info) -> action."""

@@ -12,8 +12,9 @@ whose escape lasts longest. They differ in what they know of the obstacles:
   points (depth pixels between `min_height` and `max_height` above the floor) of its last frames by dead
   reckoning. Where it succeeds, the task is solvable from depth alone.
 - `MapPlanner` is an oracle: it knows the scene's walls and obstacles, where the persons are now (not
-  where they will walk) and the robot's true pose. Where it fails among static obstacles, no policy with
-  this robot's actions is likely to succeed: that bounds the success a scene family allows.
+  where they will walk) and the robot's true pose. Its success is what a policy with this robot's actions
+  can reach when it knows the map: a floor under what a scene family allows. It is a heuristic, not an
+  optimal planner, so a scene it fails is not proven impossible.
 """
 
 from __future__ import annotations
