@@ -102,8 +102,8 @@ RECOMMENDED: dict[str, object] = {"tau": 0.01, "leaky_aggregation": False}
   15,000-step run the agent learnt to drive straight into walls (0 % held-out success; 10-45 % with 0.01).
 - plain dueling aggregation (V + A - mean A) instead of LeakyReLU(V + A - mean A): the LeakyReLU squashes
   the negative Q-values that collisions produce (the paper's rewards are mostly negative near obstacles),
-  and LND3QN with it reached 10 % against 40 % with the plain aggregation at equal budget (25 % against 50 %
-  at tau 0.01: `tau0.01` and `tau0.01_plain_best`'s last checkpoint, seed 0).
+  and LND3QN with it reached 10 % against 40 % with the plain aggregation at equal budget (tau 0.001). At
+  tau 0.01 it is within the noise: 48 % over 2 seeds (`tau0.01`) against 53 % over 3 (`tau0.01_plain`).
 `leaky_aggregation` applies only to the dueling algorithms."""
 
 
