@@ -41,10 +41,17 @@ def store_cell(path: Path, key: str, row: dict) -> None:
     update_json_locked(path, put)
 
 
+def load_cells(path: Path) -> dict:
+    """The cells of a results file (none where there is no file)."""
+    import json
+
+    return json.loads(path.read_text()).get("cells", {}) if path.exists() else {}
+
+
 def run(a: argparse.Namespace) -> None:
     import json
 
-    done = json.loads(a.results.read_text()).get("cells", {}) if a.results.exists() else {}
+    done = load_cells(a.results)
     for policy in a.policies:
         for family in a.families:
             for sensor in ["clean"] if policy == "oracle" else a.sensors:  # the oracle reads no depth
@@ -62,9 +69,7 @@ def run(a: argparse.Namespace) -> None:
 
 
 def table(results: Path) -> str:
-    import json
-
-    cells = json.loads(results.read_text()).get("cells", {}) if results.exists() else {}
+    cells = load_cells(results)
     rows = sorted({(c["policy"], c["scenes"], c["episodes"]) for c in cells.values()},
                   key=lambda r: (BASELINES.index(r[0]) if r[0] in BASELINES else 99, r[1]))
     lines = ["| policy | scenes | episodes | " + " | ".join(SENSOR_SHIFT) + " | m per episode (clean) |",

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,7 +22,7 @@ from policy.env_setup import EnvSetup, load_scenes
 from policy.planner import DepthPlanner, MapPlanner
 from scenes.atomic import write_json_atomic
 from scenes.contract import ObservationContract
-from twin.drive import wander_policy
+from twin.drive import Policy, wander_policy
 from twin.env import TrackedNavEnv
 
 log = logging.getLogger(__name__)
@@ -57,10 +57,6 @@ BASELINES = ("random", "wander", "planner", "oracle")
 depth frame; `planner`, a roll-out planner on the obstacles its depth frames showed; `oracle`, the same
 planner on the scene's true map and pose (policy.planner). A learned policy should beat the first three;
 the oracle's success shows what a family allows this robot at least."""
-
-Policy = Callable[[np.ndarray, dict], int]
-"""(observation, info) -> action."""
-
 
 def evaluate(checkpoint: str | Path | None, config: EvalConfig, progress: bool = True,
              video_path: Path | None = None) -> dict:

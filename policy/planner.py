@@ -272,7 +272,7 @@ class MapPlanner(_RolloutPlanner):
                  persons: Callable[[], list[tuple[float, float]]] = list):
         super().__init__(actions, footprint, control_dt, config)
         self._clearance, self._persons = clearance, persons
-        self._pose = np.zeros(3)
+        self._pose, self._people = np.zeros(3), np.zeros((0, 2))
 
     @classmethod
     def for_env(cls, env: TrackedNavEnv, config: PlannerConfig | None = None) -> MapPlanner:
