@@ -65,6 +65,9 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
     # Validates every 1,000 steps on scene seed 500 and keeps the best (best.pt): the greedy policy swings.
     "tau0.01_plain_best": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"},
                            {"validate_every": 1000, "validate_episodes": 10}),
+    # A depth planner labels every visited state; the agent adds DQfD's margin loss towards the labels.
+    "tau0.01_plain_teacher10": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "imitation_weight": 10.0},
+                                {"teacher": "planner"}),
     # Trains on randomised RealSense depth (and lighting, materials, slip, persons): the sensor-shift runs.
     "tau0.01_plain_realsense_rand": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"},
                                      {"sensor": "realsense", "randomize": True}),

@@ -72,6 +72,12 @@ class AgentConfig:
     online weights, decaying by this per update (0.999 averages about the last 1,000 updates): the greedy
     policy of a single update swings. 0 = the online weights themselves, as in the paper. Exploration
     always acts with the online weights."""
+    imitation_weight: float = 0.0
+    """Weight of the large-margin imitation loss (DQfD, Hester et al. 2018) on states a teacher labelled
+    (TrainConfig.teacher): max_a [Q(s, a) + margin (a != a_T)] - Q(s, a_T). 0 = none, as in the paper."""
+    imitation_margin: float = 1.0
+    """How far (in Q) the teacher's action must lead every other before the imitation loss is 0; about a
+    step's reward at full speed."""
 
     def __post_init__(self) -> None:
         checks = {"lr": self.lr > 0, "gamma": 0 <= self.gamma <= 1, "tau": 0 < self.tau <= 1,
@@ -82,12 +88,14 @@ class AgentConfig:
                   "augment_shift": self.augment_shift >= 0, "priority_alpha": self.priority_alpha >= 0,
                   "priority_beta": 0 <= self.priority_beta <= 1,
                   "priority_beta_updates": self.priority_beta_updates >= 1,
-                  "average_decay": 0 <= self.average_decay < 1}
+                  "average_decay": 0 <= self.average_decay < 1, "imitation_weight": self.imitation_weight >= 0,
+                  "imitation_margin": self.imitation_margin >= 0}
         bad = [name for name, ok in checks.items() if not ok]
         if bad:
             raise ValueError(f"AgentConfig.{bad[0]} is out of range: {getattr(self, bad[0])} (lr > 0, gamma and "
                              f"epsilons in [0, 1], tau in (0, 1], batch_size, epsilon_decay_steps and n_step >= 1, "
-                             f"grad_clip, target_update_every, augment_shift and priority_alpha >= 0, "
+                             f"grad_clip, target_update_every, augment_shift, priority_alpha and the imitation's "
+                             f"weight and margin >= 0, "
                              f"reward_scale > 0, priority_beta in [0, 1], priority_beta_updates >= 1, "
                              f"average_decay in [0, 1))")
 
@@ -304,6 +312,8 @@ class Agent:
             weights = torch.from_numpy(batch.weights).to(self.device)
             loss = (weights * (q_taken - y) ** 2).mean()
             self.last_td_errors = (y - q_taken).detach().float().cpu().numpy()  # the priorities' new values
+        if self.config.imitation_weight > 0 and batch.labels is not None:
+            loss = loss + self.config.imitation_weight * self.imitation_loss(q, batch.labels)
         self.last_q_mean = float(q_taken.detach().mean())  # for the learning curves
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -319,6 +329,18 @@ class Agent:
         if self.averaged is not None:
             self._move_towards_online(self.averaged, 1.0 - self.config.average_decay)
         return float(loss.item())
+
+    def imitation_loss(self, q: torch.Tensor, labels: np.ndarray) -> torch.Tensor:
+        """DQfD's large-margin loss, averaged over the whole batch (unlabelled samples count 0):
+        max_a [Q(s, a) + margin (a != label)] - Q(s, label)."""
+        labelled = torch.from_numpy(labels >= 0).to(self.device)
+        if not bool(labelled.any()):
+            return q.new_zeros(())
+        target = torch.from_numpy(np.maximum(labels, 0)).to(self.device)
+        margins = torch.full_like(q, self.config.imitation_margin)
+        margins.scatter_(1, target[:, None], 0.0)
+        gap = (q + margins).max(dim=1).values - q.gather(1, target[:, None]).squeeze(1)
+        return (gap * labelled).mean()
 
     def shifted(self, window: torch.Tensor) -> torch.Tensor:
         """Each sample's frames moved by one random (dy, dx) within +-augment_shift pixels, edges repeated."""

@@ -62,6 +62,9 @@ def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", rand
                    help=field_help(*AGENT, "priority_alpha", "the preset's, 0"))
     p.add_argument("--average-decay", type=number(float, 0, 1), default=None,
                    help=field_help(*AGENT, "average_decay", "the preset's, 0"))
+    p.add_argument("--teacher", choices=("planner", "oracle"), default="", help=field_help(*TRAIN, "teacher", "none"))
+    p.add_argument("--imitation-weight", type=number(float, 0, None), default=None,
+                   help=field_help(*AGENT, "imitation_weight", "the preset's, 0; try 10 with --teacher"))
     p.add_argument("--replay-capacity", type=COUNT, default=50_000, help=field_help(*TRAIN, "replay_capacity"))
     p.add_argument("--validate-every", type=NONNEGATIVE_INT, default=0, metavar="STEPS",
                    help=field_help(*TRAIN, "validate_every"))
@@ -217,7 +220,8 @@ def training_config(args: argparse.Namespace, **where) -> TrainConfig:
     if args.init_from and not Path(args.init_from).is_file():
         raise FileNotFoundError(f"{args.init_from}: --init-from checkpoint not found")
     overrides = {k: getattr(args, k) for k in ("tau", "lr", "n_step", "target_update_every", "reward_scale",
-                                               "augment_shift", "batch_size", "priority_alpha", "average_decay")
+                                               "augment_shift", "batch_size", "priority_alpha", "average_decay",
+                                               "imitation_weight")
                  if getattr(args, k) is not None}
     if args.aggregation is not None:
         from policy.agent import aggregation_network
@@ -228,7 +232,8 @@ def training_config(args: argparse.Namespace, **where) -> TrainConfig:
                        learning_starts=args.learning_starts, train_every=args.train_every, envs=args.envs,
                        actors=args.actors, ray_address=args.ray_address, replay_capacity=args.replay_capacity,
                        max_steps=args.max_steps, validate_every=args.validate_every,
-                       validate_episodes=args.validate_episodes, agent_overrides=overrides, **where)
+                       validate_episodes=args.validate_episodes, teacher=args.teacher, agent_overrides=overrides,
+                       **where)
 
 
 def cmd_export_policy(args: argparse.Namespace) -> int:

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 from policy.agent import AgentConfig, agent_config_from_dict, preset
 from policy.env_setup import ENV_SETUP_FIELDS, EnvSetup, env_setup_from_dict
+from policy.planner import PLANNERS
 
 
 @dataclass(frozen=True)
@@ -62,6 +63,10 @@ class TrainConfig:
     validate_scene_seed: int = 500
     """Scene seed of a family's validation scenes: neither training's nor the held-out evaluation's (1000).
     Scenes that are not a family are validated on themselves."""
+    teacher: str = ""
+    """A planner that labels every state the agent visits with its own action, for the agent's imitation
+    loss (policy.teacher; 'planner' sees depth only, 'oracle' the map; '' = none, as in the paper). The
+    labels never steer the robot, and the trained policy acts on depth alone."""
     init_from: str = ""
     """A checkpoint whose network weights start this run (env 1 -> env 2 -> env 3 transfer)."""
     agent: AgentConfig = field(default_factory=AgentConfig)
@@ -75,6 +80,12 @@ class TrainConfig:
         for name in ("envs", "train_every", "validate_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.teacher and self.teacher not in PLANNERS:
+            raise ValueError(f"TrainConfig.teacher must be one of {', '.join(PLANNERS)} or empty, got {self.teacher!r}")
+        if self.teacher and self.actors:
+            raise ValueError("TrainConfig.teacher works with local envs only, not with Ray actors (actors > 0)")
+        if self.agent.imitation_weight > 0 and not self.teacher:
+            raise ValueError("TrainConfig: agent.imitation_weight > 0 needs a teacher to label the states")
         if self.episodes == 0 and self.steps == 0:
             raise ValueError("TrainConfig: a budget is needed: episodes or steps > 0")
 

@@ -19,7 +19,7 @@ from tqdm import tqdm
 from policy.agent import Agent
 from policy.checkpoint import load_policy
 from policy.env_setup import EnvSetup, load_scenes
-from policy.planner import DepthPlanner, MapPlanner
+from policy.planner import PLANNERS, planner_for
 from scenes.atomic import write_json_atomic
 from scenes.contract import ObservationContract
 from twin.drive import Policy, wander_policy
@@ -52,7 +52,7 @@ class EvalConfig:
             raise ValueError(f"EvalConfig.episodes must be >= 1, got {self.episodes}")
 
 
-BASELINES = ("random", "wander", "planner", "oracle")
+BASELINES = ("random", "wander", *PLANNERS)
 """Policies that are not trained, by name: uniform random actions; `wander`, a reactive rule on the newest
 depth frame; `planner`, a roll-out planner on the obstacles its depth frames showed; `oracle`, the same
 planner on the scene's true map and pose (policy.planner). A learned policy should beat the first three;
@@ -75,10 +75,8 @@ def baseline_policy(name: str, env: TrackedNavEnv, rng: np.random.Generator) -> 
         return lambda obs, info: int(rng.integers(env.action_space.n))
     if name == "wander":
         return wander_policy(env.config.actions)
-    if name == "planner":
-        return DepthPlanner.for_env(env)
-    if name == "oracle":
-        return MapPlanner.for_env(env)
+    if name in PLANNERS:
+        return planner_for(name, env)
     raise ValueError(f"unknown baseline {name!r}; use one of {', '.join(BASELINES)}")
 
 

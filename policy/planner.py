@@ -34,6 +34,9 @@ from twin.track_drive import integrate_planar
 
 log = logging.getLogger(__name__)
 
+_ROLLOUTS: dict[tuple, np.ndarray] = {}
+"""Roll-out poses by (actions, footprint, control step, config, command): they depend on nothing else."""
+
 
 @dataclass(frozen=True)
 class PlannerConfig:
@@ -70,6 +73,9 @@ class PlannerConfig:
     """The depth planner's obstacle points fall into cells of this size (m)."""
     pixel_stride: int = 2
     """Every n-th pixel row and column is read."""
+    warn_blind: bool = True
+    """The depth planner warns, once per episode, when every manoeuvre is blocked at once; a teacher
+    labelling a learner's states turns it off (the learner drives into walls, so it is no news there)."""
 
     def __post_init__(self) -> None:
         if not 0 < self.rollout_dt <= self.horizon_s:
@@ -94,7 +100,7 @@ class _RolloutPlanner:
         self._body = _outline(self._half, spacing=0.1)
         self._times = np.arange(1, round(cfg.horizon_s / cfg.rollout_dt) + 1) * cfg.rollout_dt
         self._plans = self._manoeuvres()
-        self._poses: dict[tuple[float, float], np.ndarray] = {}
+        self._rollout_key = (actions, tuple(footprint), control_dt, cfg)
 
     def __call__(self, observation: np.ndarray, info: dict) -> int:
         v, w = info["command"]
@@ -155,12 +161,13 @@ class _RolloutPlanner:
         return plans + [(*(REPEAT,) * k, slow, t) for t in hard for k in self.config.delay_steps]
 
     def _rollouts(self, v: float, w: float) -> np.ndarray:
-        """The roll-out poses from command (v, w), cached per command."""
-        key = (round(v, 6), round(w, 6))
-        if key not in self._poses:
-            self._poses[key] = np.array([[self._rollout(v, w, (first, *(first if a == REPEAT else a for a in m)))
+        """The roll-out poses from command (v, w), cached per command for every planner of the same robot,
+        action table and config (a planner lives one episode; the poses cost about 0.1 s per command)."""
+        key = (*self._rollout_key, round(v, 6), round(w, 6))
+        if key not in _ROLLOUTS:
+            _ROLLOUTS[key] = np.array([[self._rollout(v, w, (first, *(first if a == REPEAT else a for a in m)))
                                           for m in self._plans] for first in range(len(self.actions))])
-        return self._poses[key]
+        return _ROLLOUTS[key]
 
     def _rollout(self, v: float, w: float, plan: tuple[int, ...]) -> np.ndarray:
         """(times, 3) poses when `plan`'s actions are taken one per control step, the last one held."""
@@ -226,7 +233,7 @@ class DepthPlanner(_RolloutPlanner):
     def _boxed_in(self, info: dict) -> None:
         # Once per episode: with clear ground around, this means phantom points near the robot (active
         # stereo's mismatches on the near floor do it), and the planner then drives blind.
-        if self._warned_in_episode != self._episode:
+        if self.config.warn_blind and self._warned_in_episode != self._episode:
             self._warned_in_episode = self._episode
             log.warning("depth planner: at step %d every manoeuvre is blocked at once (obstacle points within "
                         "%.2f m of the footprint); if the robot is not against an obstacle, the depth holds "
@@ -314,3 +321,17 @@ def _place_inverse(points: np.ndarray, pose: tuple[float, float, float]) -> np.n
     c, s = np.cos(pose[2]), np.sin(pose[2])
     dx, dy = points[..., 0] - pose[0], points[..., 1] - pose[1]
     return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+
+
+PLANNERS = ("planner", "oracle")
+"""The planners by name: `planner` is DepthPlanner, `oracle` is MapPlanner."""
+
+
+def planner_for(name: str, env: TrackedNavEnv, config: PlannerConfig | None = None) -> _RolloutPlanner:
+    """The PLANNERS planner `name` for one episode in `env`."""
+    if name == "planner":
+        return DepthPlanner.for_env(env, config)
+    if name == "oracle":
+        return MapPlanner.for_env(env, config)
+    raise ValueError(f"unknown planner {name!r}; use one of {', '.join(PLANNERS)}")
+

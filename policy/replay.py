@@ -18,6 +18,9 @@ a transition is drawn with probability p^alpha / sum p^alpha, p = |TD error| + e
 that undo the bias. Sampling is a cumulative sum over the buffer: it adds about 0.2 ms per batch at 50,000
 entries (0.73 against 0.55 ms uniform, measured on 2 busy cores), against about 60 ms for the update, so no
 sum tree is needed.
+
+With a teacher (TrainConfig.teacher), each frame also stores the teacher's action in the state that frame
+ends, and batches carry it as `labels` (the agent's imitation loss).
 """
 
 from __future__ import annotations
@@ -27,6 +30,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from scenes.contract import depth_to_mm
+
+NO_LABEL = -1
+"""A state no teacher labelled."""
 
 
 class ReplayMemoryError(MemoryError):
@@ -82,6 +88,8 @@ class Batch:
     """(B,) int64 where each sample sits in its lane, for the priority update."""
     lanes: np.ndarray | None = None
     """(B,) int64 which lane each sample came from."""
+    labels: np.ndarray | None = None
+    """(B,) int64 the teacher's action in each sample's state (-1 where it gave none); None without a teacher."""
 
     @property
     def stack(self) -> int:
@@ -120,6 +128,8 @@ class FrameReplay:
         self._terminal = np.zeros(capacity, bool)
         self._has_next = np.zeros(capacity, bool)  # entry k starts a stored transition (k+1 is its next)
         self._episode_start = np.zeros(capacity, np.int64)  # absolute index of the episode's first frame
+        self._label = np.full(capacity, NO_LABEL, np.int64)  # the teacher's action in the state ending at frame k
+        self._labelled = False
         self.total = 0  # absolute index of the next entry
         self._current_start = -1
 
@@ -131,8 +141,10 @@ class FrameReplay:
     def to_mm(frame_m: np.ndarray) -> np.ndarray:
         return depth_to_mm(np.asarray(frame_m))
 
-    def _write(self, frame_m: np.ndarray) -> int:
+    def _write(self, frame_m: np.ndarray, label: int) -> int:
         k = self.total % self.capacity
+        self._label[k] = label
+        self._labelled |= label != NO_LABEL
         # uint16 frames are millimetres already (sent compact by the Ray actors); floats are metres.
         self._frame[k] = frame_m if frame_m.dtype == np.uint16 else self.to_mm(frame_m)
         self._has_next[k] = False
@@ -142,19 +154,20 @@ class FrameReplay:
         self.total += 1
         return k
 
-    def add_first(self, frame_m: np.ndarray) -> None:
-        """The first frame of an episode (after reset or autoreset)."""
+    def add_first(self, frame_m: np.ndarray, label: int = -1) -> None:
+        """The first frame of an episode (after reset or autoreset); `label` is a teacher's action in the
+        state it ends (-1: none)."""
         self._current_start = self.total
-        self._write(frame_m)
+        self._write(frame_m, label)
 
-    def add(self, action: int, reward: float, terminated: bool, next_frame_m: np.ndarray) -> None:
-        """One step from the last written frame. A truncated step is added like any other (it bootstraps);
-        only `terminated` stops the bootstrap."""
+    def add(self, action: int, reward: float, terminated: bool, next_frame_m: np.ndarray, label: int = -1) -> None:
+        """One step from the last written frame, `label` the teacher's action in the state it leads to. A
+        truncated step is added like any other (it bootstraps); only `terminated` stops the bootstrap."""
         if self._current_start < 0:
             raise RuntimeError("FrameReplay.add before add_first: start each episode with its first frame")
         prev = (self.total - 1) % self.capacity
         self._action[prev], self._reward[prev], self._terminal[prev] = action, reward, terminated
-        self._write(next_frame_m)
+        self._write(next_frame_m, label)
         self._has_next[prev] = True
         if self._priority is not None:
             self._priority[prev] = self._max_priority ** self.alpha
@@ -206,9 +219,10 @@ class FrameReplay:
         offsets = np.arange(-(self.frames - 1), 1 + n_step)
         idx = np.maximum(absolute[:, None] + offsets[None, :], starts[:, None])
         window = self._frame[idx % self.capacity]
+        labels = self._label[slots] if self._labelled else None
         if n_step == 1:
             return Batch(window=window, actions=self._action[slots], rewards=self._reward[slots],
-                         terminals=self._terminal[slots].astype(np.float32))
+                         terminals=self._terminal[slots].astype(np.float32), labels=labels)
         # Transition k of the return exists while its entry still holds this episode's next step; it stops
         # after a termination.
         entry = absolute[:, None] + np.arange(n_step)[None, :]
@@ -226,7 +240,7 @@ class FrameReplay:
         discounts = np.where(terminal, 0.0, gamma ** steps).astype(np.float32)
         return Batch(window=window, actions=self._action[slots], rewards=rewards,
                      terminals=terminal.astype(np.float32), discounts=discounts, next_offset=steps.astype(np.int64),
-                     frames=self.frames)
+                     frames=self.frames, labels=labels)
 
 
 class ParallelReplay:
@@ -279,8 +293,12 @@ def concatenate(parts: list[Batch]) -> Batch:
     """One batch of several (from replay lanes)."""
     def cat(name: str):
         values = [getattr(b, name) for b in parts]
+        if name == "labels" and any(v is not None for v in values):  # a lane without labels yet has none
+            values = [np.full(len(b.actions), NO_LABEL, np.int64) if v is None else v for b, v in zip(parts, values,
+                                                                                                       strict=True)]
         return None if values[0] is None else np.concatenate(values)
 
     return Batch(window=cat("window"), actions=cat("actions"), rewards=cat("rewards"), terminals=cat("terminals"),
                  discounts=cat("discounts"), next_offset=cat("next_offset"), frames=parts[0].frames,
-                 weights=cat("weights"), probs=cat("probs"), slots=cat("slots"), lanes=cat("lanes"))
+                 weights=cat("weights"), probs=cat("probs"), slots=cat("slots"), lanes=cat("lanes"),
+                 labels=cat("labels"))

@@ -6,7 +6,9 @@ policy's ObservationContract). policy.run starts, resumes or distributes a run.
 
 The twins run as a Gymnasium vector env (`envs` of them; more than one run in their own processes)
 with next-step autoreset: the step that returns a reset observation is not a transition, so the
-replay starts a new episode there instead. Each env has its own replay lane. An episode still running
+replay starts a new episode there instead. Each env has its own replay lane. With a teacher
+(TrainConfig.teacher) each env is wrapped in policy.teacher.TeacherLabels and every stored frame carries
+the teacher's action in the state it ends. An episode still running
 when the budget ends is not logged.
 
 Resume (`policy.run.resume(run_dir)`) restores the agent (networks, optimiser, its generators and step counts)
@@ -42,7 +44,8 @@ from policy.config import TrainConfig
 from policy.env_setup import load_scenes
 from policy.episode_log import LEARNING_FIELDS, CsvLog
 from policy.provenance import library_versions
-from policy.replay import ParallelReplay
+from policy.replay import NO_LABEL, ParallelReplay
+from policy.teacher import LABEL_KEY, WithTeacher
 from policy.validation import Validator
 from scenes.atomic import write_json_atomic
 from twin import interrupts
@@ -105,7 +108,8 @@ class Trainer:
 
             torch.set_num_threads(c.learner_threads)
         self.envs = make_vector_env(self.scenes, self.env_config, c.envs, in_workers=c.overlap,
-                                    render_threads=1 if c.overlap or c.envs > 1 else 0)
+                                    render_threads=1 if c.overlap or c.envs > 1 else 0,
+                                    wrapper=WithTeacher(c.teacher) if c.teacher else None)
         return self.envs.single_observation_space.shape, int(self.envs.single_action_space.n), self.config.envs
 
     def _close_envs(self) -> None:
@@ -160,9 +164,9 @@ class Trainer:
     def episodes(self):
         """Steps all envs until the budget is spent; yields each completed episode's log row."""
         c, n = self.config, self.config.envs
-        obs, _ = self.envs.reset(seed=seeds_for(c.seed * 100_003 + self.episode, n))
+        obs, info = self.envs.reset(seed=seeds_for(c.seed * 100_003 + self.episode, n))
         for i in range(n):
-            self.replay.lanes[i].add_first(obs[i, -1])
+            self.replay.lanes[i].add_first(obs[i, -1], _label(info, i))
         reward, length, distance = np.zeros(n), np.zeros(n, int), np.zeros(n)
         started = np.full(n, time.perf_counter())
         resetting = np.zeros(n, bool)  # the next step of this env is Gymnasium's autoreset step
@@ -178,11 +182,12 @@ class Trainer:
                 obs, rewards, terminated, truncated, info = self.envs.step(actions)
             for i in range(n):
                 if resetting[i]:  # obs[i] is a new episode's first frame, not the result of actions[i]
-                    self.replay.lanes[i].add_first(obs[i, -1])
+                    self.replay.lanes[i].add_first(obs[i, -1], _label(info, i))
                     resetting[i] = False
                     reward[i], length[i], distance[i], started[i] = 0.0, 0, 0.0, time.perf_counter()
                     continue
-                self.replay.lanes[i].add(int(actions[i]), float(rewards[i]), bool(terminated[i]), obs[i, -1])
+                self.replay.lanes[i].add(int(actions[i]), float(rewards[i]), bool(terminated[i]), obs[i, -1],
+                                         _label(info, i))
                 self.env_steps += 1
                 reward[i] += rewards[i]
                 length[i] += 1
@@ -267,3 +272,9 @@ class Trainer:
             log.warning("no learning updates were made: learning_starts (%d) was never passed in %d env steps; the "
                         "checkpoint holds the initial weights", self.config.learning_starts, self.env_steps)
         return ckpt
+
+
+def _label(info: dict, i: int) -> int:
+    """The teacher's action in env i's newest observation (NO_LABEL without a teacher)."""
+    labels = info.get(LABEL_KEY)
+    return NO_LABEL if labels is None else int(labels[i])

@@ -7,7 +7,7 @@ autoreset. Each scene's twin is built on first use and kept (building one costs 
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -57,13 +57,15 @@ class MultiSceneEnv(gym.Env):
 
 
 def make_vector_env(scenes: Sequence[SceneSpec], config: EnvConfig, n: int, in_workers: bool = False,
-                    render_threads: int = 0) -> gym.vector.VectorEnv:
+                    render_threads: int = 0, wrapper: Callable[[gym.Env], gym.Env] | None = None
+                    ) -> gym.vector.VectorEnv:
     """n MultiSceneEnvs with next-step autoreset: in this process for n = 1 (unless `in_workers`), else one
     process each (spawned: SAPIEN and Vulkan must not be forked); `render_threads` > 0 caps each worker's
-    lavapipe threads, so workers and a learner beside them do not oversubscribe the cores."""
+    lavapipe threads, so workers and a learner beside them do not oversubscribe the cores. `wrapper` (picklable)
+    wraps each MultiSceneEnv, in its worker."""
     if n < 1:
         raise ValueError(f"the number of envs must be >= 1, got {n}")
-    fns = [_Factory(scenes, config, render_threads) for _ in range(n)]
+    fns = [_Factory(scenes, config, render_threads, wrapper) for _ in range(n)]
     if n == 1 and not in_workers:
         return gym.vector.SyncVectorEnv(fns)
     return gym.vector.AsyncVectorEnv(fns, context="spawn")
@@ -72,13 +74,15 @@ def make_vector_env(scenes: Sequence[SceneSpec], config: EnvConfig, n: int, in_w
 class _Factory:
     """A picklable env constructor for spawned workers."""
 
-    def __init__(self, scenes: Sequence[SceneSpec], config: EnvConfig, render_threads: int = 0):
-        self.scenes, self.config, self.render_threads = list(scenes), config, render_threads
+    def __init__(self, scenes: Sequence[SceneSpec], config: EnvConfig, render_threads: int = 0,
+                 wrapper: Callable[[gym.Env], gym.Env] | None = None):
+        self.scenes, self.config, self.render_threads, self.wrapper = list(scenes), config, render_threads, wrapper
 
-    def __call__(self) -> MultiSceneEnv:
+    def __call__(self) -> gym.Env:
         if self.render_threads:  # before the worker's Vulkan device exists
             os.environ["LP_NUM_THREADS"] = str(self.render_threads)
-        return MultiSceneEnv(self.scenes, self.config)
+        env = MultiSceneEnv(self.scenes, self.config)
+        return self.wrapper(env) if self.wrapper else env
 
 
 def seeds_for(base: int, n: int) -> list[int]:

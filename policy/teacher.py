@@ -1,0 +1,53 @@
+"""A teacher for training: a planner that labels every state the agent visits with the action it would take.
+
+The agent still acts on its own (the labels never steer the robot), so the labelled states are the ones the
+learner reaches, as in DAgger (Ross et al. 2011); with AgentConfig.imitation_weight > 0 it learns a
+large-margin loss towards the labels beside its TD loss (DQfD, Hester et al. 2018). The trained policy acts
+on depth stacks alone: the teacher exists only in training. `planner` (policy.planner.DepthPlanner) sees what
+the robot could know on the real machine; `oracle` (MapPlanner) uses the scene's map, a privileged teacher.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from policy.planner import PLANNERS, PlannerConfig, planner_for
+
+TEACHING = PlannerConfig(warn_blind=False)
+"""The planner's config as a teacher."""
+
+LABEL_KEY = "teacher_action"
+"""The info entry that holds the teacher's action in the observation a reset or step returns."""
+
+
+class TeacherLabels(gym.Wrapper):
+    """A MultiSceneEnv whose reset and step infos carry the teacher's action in the state they return."""
+
+    def __init__(self, env: gym.Env, teacher: str):
+        super().__init__(env)
+        self.teacher = teacher  # planner_for refuses an unknown name at the first reset
+        self._planner = None
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._planner = planner_for(self.teacher, self.env.unwrapped.current, TEACHING)  # this episode's scene
+        info[LABEL_KEY] = self._planner(obs, info)
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        # The state after the episode's end is never learnt from: no label, no planning.
+        info[LABEL_KEY] = -1 if terminated or truncated else self._planner(obs, info)
+        return obs, reward, terminated, truncated, info
+
+
+class WithTeacher:
+    """A picklable wrapper factory for make_vector_env (the envs may be in spawned workers)."""
+
+    def __init__(self, teacher: str):
+        if teacher not in PLANNERS:
+            raise ValueError(f"unknown teacher {teacher!r}; use one of {', '.join(PLANNERS)}")
+        self.teacher = teacher
+
+    def __call__(self, env: gym.Env) -> TeacherLabels:
+        return TeacherLabels(env, self.teacher)

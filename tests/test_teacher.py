@@ -1,0 +1,117 @@
+"""A planner teaching the learner: labels in the replay, DQfD's margin loss, the wrapper on a real twin, training."""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from policy.agent import Agent, preset
+from policy.config import make_config
+from policy.env_setup import load_scenes
+from policy.planner import DepthPlanner
+from policy.replay import NO_LABEL, Batch, FrameReplay, ParallelReplay
+from policy.teacher import LABEL_KEY, TeacherLabels
+from policy.train import Trainer
+from twin.multi_scene import MultiSceneEnv
+
+N_ACTIONS = 7
+
+
+def frame(value_mm: int) -> np.ndarray:
+    return np.full((8, 8), value_mm / 1000.0, np.float32)
+
+
+@pytest.mark.parametrize("n_step", [1, 3])
+def test_a_batch_carries_the_teachers_label_of_each_samples_state(n_step):
+    replay = FrameReplay(capacity=50, frame_shape=(8, 8))
+    replay.add_first(frame(100), label=0)
+    for k in range(1, 12):  # frame 100 + k is labelled k % 7, the last one (an episode's end) not at all
+        replay.add(1, 0.0, k == 11, frame(100 + k), label=NO_LABEL if k == 11 else k % 7)
+    batch = replay.sample(40, np.random.default_rng(0), n_step=n_step)
+    newest_frame_of_state = batch.states[:, -1, 0, 0].astype(int) - 100
+    assert np.array_equal(batch.labels, newest_frame_of_state % 7)
+
+
+def test_batches_of_an_untaught_replay_carry_no_labels_and_lanes_without_labels_read_as_unlabelled():
+    untaught = FrameReplay(capacity=20, frame_shape=(8, 8))
+    untaught.add_first(frame(1))
+    untaught.add(0, 0.0, False, frame(2))
+    assert untaught.sample(4, np.random.default_rng(0)).labels is None
+    lanes = ParallelReplay(40, 2, frame_shape=(8, 8))
+    lanes.lanes[0].add_first(frame(1), label=3)
+    lanes.lanes[0].add(0, 0.0, False, frame(2), label=4)
+    lanes.lanes[1].add_first(frame(5))
+    lanes.lanes[1].add(0, 0.0, False, frame(6))
+    batch = lanes.sample(64, np.random.default_rng(1))
+    assert set(batch.labels[batch.lanes == 0]) == {3} and set(batch.labels[batch.lanes == 1]) == {NO_LABEL}
+
+
+def test_the_imitation_loss_is_dqfds_margin_loss_averaged_over_the_batch():
+    agent = Agent(dataclasses.replace(preset("d3qn"), imitation_weight=1.0, imitation_margin=0.5), 3,
+                  device=torch.device("cpu"))
+    q = torch.tensor([[1.0, 2.0, 0.0],    # label 1 leads by 1.0 > margin: 0
+                      [1.0, 1.2, 0.0],    # label 1 leads by 0.2: 0.5 - 0.2 = 0.3
+                      [3.0, 1.0, 0.0],    # label 2 trails by 3: 3.5
+                      [9.0, 0.0, 0.0]])   # unlabelled: 0
+    loss = agent.imitation_loss(q, np.array([1, 1, 2, NO_LABEL]))
+    assert float(loss) == pytest.approx((0.0 + 0.3 + 3.5 + 0.0) / 4)
+    assert float(agent.imitation_loss(q, np.full(4, NO_LABEL))) == 0.0
+
+
+def test_updates_with_the_imitation_loss_make_the_teachers_action_the_greedy_one():
+    rng = np.random.default_rng(0)
+    window = rng.integers(500, 9000, (16, 5, 128, 160)).astype(np.uint16)
+    labels = rng.integers(0, N_ACTIONS, 16)
+    batch = Batch(window=window, actions=rng.integers(0, N_ACTIONS, 16), rewards=np.zeros(16, np.float32),
+                  terminals=np.zeros(16, np.float32), labels=labels)
+    greedy = []
+    for weight in (0.0, 10.0):
+        agent = Agent(dataclasses.replace(preset("d3qn", lr=1e-3), imitation_weight=weight), N_ACTIONS, seed=0,
+                      device=torch.device("cpu"))
+        for _ in range(60):
+            agent.update(batch)
+        greedy.append(agent.act_batch(window[:, :4].astype(np.float32) / 1000, explore=False))
+    assert (greedy[1] == labels).mean() == 1.0
+    assert (greedy[0] == labels).mean() < 0.5  # the TD loss alone does not learn the labels
+
+
+def test_the_wrapper_labels_each_state_with_an_independent_depth_planners_action_and_ends_unlabelled():
+    env = TeacherLabels(MultiSceneEnv(load_scenes("real_a_two_boxes_wall", 0, 1)), "planner")
+    obs, info = env.reset(seed=3)
+    reference = DepthPlanner.for_env(env.unwrapped.current)  # a second planner, fed the same frames
+    labels = []
+    for _ in range(200):
+        assert info[LABEL_KEY] == reference(obs, info)
+        labels.append(info[LABEL_KEY])
+        obs, _, terminated, truncated, info = env.step(3 if len(labels) % 4 else 0)  # not the teacher's choice
+        if terminated or truncated:
+            assert info[LABEL_KEY] == NO_LABEL
+            break
+    env.close()
+    assert len(labels) > 5 and len(set(labels)) > 1
+
+
+def test_training_with_a_teacher_fills_the_replay_with_labels_and_learns_from_them(tmp_path):
+    config = make_config(algo="lnd3qn", scenes="real_a_two_boxes_wall", steps=80, learning_starts=40,
+                         replay_capacity=500, max_steps=60, teacher="planner",
+                         agent_overrides={"imitation_weight": 5.0})
+    trainer = Trainer(config, tmp_path, progress=False)
+    trainer.train()
+    labels = trainer.replay.sample(256, np.random.default_rng(0)).labels
+    assert labels.min() >= 0 and labels.max() < N_ACTIONS  # every state a transition leaves is labelled
+    assert len(set(labels)) > 1 and len(trainer.losses) > 0
+
+
+def test_imitation_without_a_teacher_is_refused_with_a_clear_error():
+    with pytest.raises(ValueError, match="needs a teacher"):
+        make_config(algo="lnd3qn", agent_overrides={"imitation_weight": 1.0})
+    with pytest.raises(ValueError, match="teacher must be one of"):
+        make_config(algo="lnd3qn", teacher="tutor")
+    done = subprocess.run([sys.executable, "-m", "twin.cli", "train", "--imitation-weight", "5", "--steps", "10"],
+                          capture_output=True, text=True)
+    assert done.returncode != 0 and "needs a teacher" in done.stderr and "Traceback" not in done.stderr
