@@ -115,6 +115,14 @@ RECOMMENDED: dict[str, object] = {"tau": 0.01, "leaky_aggregation": False}
 `leaky_aggregation` applies only to the dueling algorithms."""
 
 
+def teacher_agreement(q: torch.Tensor, labels: np.ndarray | None) -> float:
+    """The share of labelled samples whose greedy action is the teacher's (nan when none is labelled)."""
+    if labels is None or not (labels >= 0).any():
+        return float("nan")
+    greedy = q.detach().argmax(dim=1).cpu().numpy()
+    return float((greedy == labels)[labels >= 0].mean())
+
+
 def preset(algo: Algo, name: str = "paper", **overrides) -> AgentConfig:
     """The algorithm as the paper has it (what each baseline drops from LND3QN), or with the recommended
     preset's deviations (RECOMMENDED); `overrides` come on top."""
@@ -216,6 +224,7 @@ class Agent:
         self.steps = 0  # environment steps taken (for epsilon)
         self.updates = 0
         self.last_q_mean = float("nan")
+        self.last_teacher_agreement = float("nan")  # share of a batch's labelled states where argmax Q is the label
         self.last_td_errors: np.ndarray | None = None
 
     # --- acting -----------------------------------------------------------------------------------
@@ -312,6 +321,7 @@ class Agent:
             weights = torch.from_numpy(batch.weights).to(self.device)
             loss = (weights * (q_taken - y) ** 2).mean()
             self.last_td_errors = (y - q_taken).detach().float().cpu().numpy()  # the priorities' new values
+        self.last_teacher_agreement = teacher_agreement(q, batch.labels)
         if self.config.imitation_weight > 0 and batch.labels is not None:
             loss = loss + self.config.imitation_weight * self.imitation_loss(q, batch.labels)
         self.last_q_mean = float(q_taken.detach().mean())  # for the learning curves

@@ -9,18 +9,23 @@ from pathlib import Path
 EPISODE_FIELDS = ["episode", "env_steps", "scene", "reward", "length", "collision", "success", "distance_m",
                   "seconds"]
 """The columns of episodes.csv."""
-LEARNING_FIELDS = ["episode", "env_steps", "updates", "loss", "q_mean"]
-"""The columns of learning.csv: mean loss and mean Q of the taken actions over the updates since the last row."""
+LEARNING_FIELDS = ["episode", "env_steps", "updates", "loss", "q_mean", "teacher_agreement"]
+"""The columns of learning.csv: mean loss and mean Q of the taken actions over the updates since the last row,
+and with a teacher the share of labelled samples whose greedy action was the teacher's."""
 
 
 class CsvLog:
-    """Appends rows to a CSV log (the header once); every row is on disk before the next step."""
+    """Appends rows to a CSV log (the header once); every row is on disk before the next step. A log that
+    exists keeps its own columns (a run resumed from an older version): fields it lacks are dropped."""
 
     def __init__(self, path: Path, fields: list[str] = EPISODE_FIELDS):
         self.path = Path(path)
-        new = not self.path.exists()
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        if not new:
+            with open(self.path, newline="") as f:
+                fields = next(csv.reader(f), None) or fields
         self._file = open(self.path, "a", newline="")  # noqa: SIM115 (closed in close())
-        self._csv = csv.DictWriter(self._file, fieldnames=fields)
+        self._csv = csv.DictWriter(self._file, fieldnames=fields, extrasaction="ignore")
         if new:
             self._csv.writeheader()
 

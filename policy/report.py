@@ -202,14 +202,21 @@ def report(run_dirs: list[Path], out: Path, evaluation=None) -> Path:
     images["success.png"] = figure_png(fig, out / "success.png")
     plt.close(fig)
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    taught = any(r.get("teacher_agreement") for run in runs for r in run.learning)
+    fig, axes = plt.subplots(1, 3 if taught else 2, figsize=(16 if taught else 11, 3.8))
     for run in runs:
         if run.learning:
             steps = [int(r["env_steps"]) for r in run.learning]
             axes[0].plot(steps, [float(r["loss"]) for r in run.learning], label=f"{run.algo} ({run.name})", lw=1)
             axes[1].plot(steps, [float(r["q_mean"]) for r in run.learning], lw=1)
-    for ax, title, ylabel in ((axes[0], "TD loss (mean between episodes)", "MSE loss"),
-                              (axes[1], "Q of the actions taken", "mean Q")):
+            if taught:
+                axes[2].plot(steps, [float(r.get("teacher_agreement") or "nan") for r in run.learning], lw=1)
+    panels = [(axes[0], "loss (TD, plus imitation with a teacher)", "loss"),
+              (axes[1], "Q of the actions taken", "mean Q")]
+    if taught:
+        axes[2].set_ylim(-0.02, 1.02)
+        panels.append((axes[2], "greedy action = the teacher's", "share of labelled samples"))
+    for ax, title, ylabel in panels:
         ax.set_title(title)
         ax.set_xlabel("env steps")
         ax.set_ylabel(ylabel)

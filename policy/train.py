@@ -85,6 +85,7 @@ class Trainer:
         self.env_steps = 0
         self.losses: list[float] = []
         self.q_means: list[float] = []
+        self.agreements: list[float] = []  # with the teacher, per update (nan without one)
         if config.init_from:
             self._init_from(Path(config.init_from))
 
@@ -156,6 +157,7 @@ class Trainer:
             if self.agent.last_td_errors is not None:
                 self.replay.update_priorities(batch, self.agent.last_td_errors)
             self.q_means.append(self.agent.last_q_mean)
+            self.agreements.append(self.agent.last_teacher_agreement)
             updates_done += 1
             if after_update is not None:
                 after_update(updates_done)
@@ -239,7 +241,8 @@ class Trainer:
                         learning.write({"episode": row["episode"], "env_steps": row["env_steps"],
                                         "updates": self.agent.updates,
                                         "loss": round(float(np.mean(self.losses[logged_updates:])), 6),
-                                        "q_mean": round(float(np.mean(self.q_means[logged_updates:])), 6)})
+                                        "q_mean": round(float(np.mean(self.q_means[logged_updates:])), 6),
+                                        **_agreement(self.agreements[logged_updates:])})
                         logged_updates = len(self.losses)
                     recent = ([*recent, row])[-20:]
                     for key in ("reward", "length", "success", "distance_m"):
@@ -272,6 +275,12 @@ class Trainer:
             log.warning("no learning updates were made: learning_starts (%d) was never passed in %d env steps; the "
                         "checkpoint holds the initial weights", self.config.learning_starts, self.env_steps)
         return ckpt
+
+
+def _agreement(values: list[float]) -> dict:
+    """learning.csv's teacher_agreement over some updates: blank where no update saw a label."""
+    seen = [v for v in values if not np.isnan(v)]
+    return {"teacher_agreement": round(float(np.mean(seen)), 4)} if seen else {}
 
 
 def _label(info: dict, i: int) -> int:

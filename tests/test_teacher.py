@@ -13,6 +13,7 @@ import torch
 from policy.agent import Agent, preset
 from policy.config import make_config
 from policy.env_setup import load_scenes
+from policy.episode_log import read_log
 from policy.planner import DepthPlanner
 from policy.replay import NO_LABEL, Batch, FrameReplay, ParallelReplay
 from policy.teacher import LABEL_KEY, TeacherLabels
@@ -97,7 +98,7 @@ def test_the_wrapper_labels_each_state_with_an_independent_depth_planners_action
 
 
 def test_training_with_a_teacher_fills_the_replay_with_labels_and_learns_from_them(tmp_path):
-    config = make_config(algo="lnd3qn", scenes="real_a_two_boxes_wall", steps=80, learning_starts=40,
+    config = make_config(algo="lnd3qn", scenes="real_a_two_boxes_wall", steps=160, learning_starts=40,
                          replay_capacity=500, max_steps=60, teacher="planner",
                          agent_overrides={"imitation_weight": 5.0})
     trainer = Trainer(config, tmp_path, progress=False)
@@ -105,6 +106,8 @@ def test_training_with_a_teacher_fills_the_replay_with_labels_and_learns_from_th
     labels = trainer.replay.sample(256, np.random.default_rng(0)).labels
     assert labels.min() >= 0 and labels.max() < N_ACTIONS  # every state a transition leaves is labelled
     assert len(set(labels)) > 1 and len(trainer.losses) > 0
+    agreement = [float(r["teacher_agreement"]) for r in read_log(tmp_path / "learning.csv")]
+    assert agreement and all(0.0 <= a <= 1.0 for a in agreement)
 
 
 def test_imitation_without_a_teacher_is_refused_with_a_clear_error():

@@ -356,3 +356,15 @@ def test_prioritised_replay_learns_the_priorities_of_what_it_samples(tmp_path):
     assert len(trainer.losses) == 60 and np.isfinite(trainer.losses).all()
     assert len(np.unique(np.round(p[p > 0], 6))) > 10  # TD errors, not the one initial priority
     assert trainer.agent.priority_beta() > trainer.agent.config.priority_beta  # annealing towards 1
+
+
+def test_a_log_written_by_an_older_version_keeps_its_columns_when_a_resumed_run_appends(tmp_path):
+    from policy.episode_log import LEARNING_FIELDS, CsvLog
+
+    path = tmp_path / "learning.csv"
+    path.write_text("episode,env_steps,updates,loss,q_mean\n1,10,5,0.5,1.0\n")
+    with CsvLog(path, LEARNING_FIELDS) as log:
+        log.write({"episode": 2, "env_steps": 20, "updates": 15, "loss": 0.4, "q_mean": 1.5, "teacher_agreement": 0.9})
+    assert path.read_text().splitlines() == ["episode,env_steps,updates,loss,q_mean", "1,10,5,0.5,1.0",
+                                             "2,20,15,0.4,1.5"]
+
