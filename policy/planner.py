@@ -334,4 +334,3 @@ def planner_for(name: str, env: TrackedNavEnv, config: PlannerConfig | None = No
     if name == "oracle":
         return MapPlanner.for_env(env, config)
     raise ValueError(f"unknown planner {name!r}; use one of {', '.join(PLANNERS)}")
-

@@ -154,13 +154,14 @@ class FrameReplay:
         self.total += 1
         return k
 
-    def add_first(self, frame_m: np.ndarray, label: int = -1) -> None:
+    def add_first(self, frame_m: np.ndarray, label: int = NO_LABEL) -> None:
         """The first frame of an episode (after reset or autoreset); `label` is a teacher's action in the
-        state it ends (-1: none)."""
+        state it ends (NO_LABEL: none)."""
         self._current_start = self.total
         self._write(frame_m, label)
 
-    def add(self, action: int, reward: float, terminated: bool, next_frame_m: np.ndarray, label: int = -1) -> None:
+    def add(self, action: int, reward: float, terminated: bool, next_frame_m: np.ndarray,
+            label: int = NO_LABEL) -> None:
         """One step from the last written frame, `label` the teacher's action in the state it leads to. A
         truncated step is added like any other (it bootstraps); only `terminated` stops the bootstrap."""
         if self._current_start < 0:

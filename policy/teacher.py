@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from policy.planner import PLANNERS, PlannerConfig, planner_for
+from policy.planner import PlannerConfig, planner_for
+from policy.replay import NO_LABEL
 
 TEACHING = PlannerConfig(warn_blind=False)
 """The planner's config as a teacher."""
@@ -37,16 +38,15 @@ class TeacherLabels(gym.Wrapper):
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         # The state after the episode's end is never learnt from: no label, no planning.
-        info[LABEL_KEY] = -1 if terminated or truncated else self._planner(obs, info)
+        info[LABEL_KEY] = NO_LABEL if terminated or truncated else self._planner(obs, info)
         return obs, reward, terminated, truncated, info
 
 
 class WithTeacher:
-    """A picklable wrapper factory for make_vector_env (the envs may be in spawned workers)."""
+    """A picklable wrapper factory for make_vector_env (the envs may be in spawned workers); TrainConfig
+    has checked the teacher's name."""
 
     def __init__(self, teacher: str):
-        if teacher not in PLANNERS:
-            raise ValueError(f"unknown teacher {teacher!r}; use one of {', '.join(PLANNERS)}")
         self.teacher = teacher
 
     def __call__(self, env: gym.Env) -> TeacherLabels:

@@ -110,6 +110,19 @@ def test_training_with_a_teacher_fills_the_replay_with_labels_and_learns_from_th
     assert agreement and all(0.0 <= a <= 1.0 for a in agreement)
 
 
+def test_twin_train_offers_exactly_the_planners_as_teachers():
+    import argparse
+
+    from policy.commands import add_commands
+    from policy.planner import PLANNERS
+
+    sub = argparse.ArgumentParser().add_subparsers()
+    add_commands(sub)
+    train = sub.choices["train"]
+    teacher = next(a for a in train._actions if "--teacher" in a.option_strings)
+    assert tuple(teacher.choices) == PLANNERS
+
+
 def test_imitation_without_a_teacher_is_refused_with_a_clear_error():
     with pytest.raises(ValueError, match="needs a teacher"):
         make_config(algo="lnd3qn", agent_overrides={"imitation_weight": 1.0})
