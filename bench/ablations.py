@@ -68,6 +68,20 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
     # A depth planner labels every visited state; the agent adds DQfD's margin loss towards the labels.
     "tau0.01_plain_teacher10": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "imitation_weight": 10.0},
                                 {"teacher": "planner"}),
+    # 12 stacked frames (2.4 s) instead of 4: the depth planner with 4 / 12 / 60 frames of memory reaches
+    # 80 / 90 / 100 % on held-out open_few, so memory limits what four frames allow.
+    "tau0.01_plain_stack12": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"}, {"frame_stack": 12}),
+    "tau0.01_plain_stack12_teacher10": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "imitation_weight": 10.0},
+                                        {"teacher": "planner", "frame_stack": 12}),
+    # The same, and the teacher drives at first (DAgger's beta: all steps at the start, none from half the budget).
+    "tau0.01_plain_stack12_teacher10_drive1": ("lnd3qn", {"tau": 0.01, "aggregation": "plain",
+                                                          "imitation_weight": 10.0},
+                                               {"teacher": "planner", "frame_stack": 12, "teacher_drive": 1.0}),
+    # The network also sees the command in force (v, w): an action sets one of them and keeps the other, so
+    # four depth frames alone do not tell what an action will do.
+    "tau0.01_plain_command": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"}, {"command_input": True}),
+    "tau0.01_plain_stack12_command": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"},
+                                      {"frame_stack": 12, "command_input": True}),
     # Trains on randomised RealSense depth (and lighting, materials, slip, persons): the sensor-shift runs.
     "tau0.01_plain_realsense_rand": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"},
                                      {"sensor": "realsense", "randomize": True}),

@@ -10,6 +10,7 @@ again: finished cells are skipped.
 
 Usage: python bench/baselines.py [--policies oracle,planner,wander,random] [--families open_few]
                                  [--sensors clean,realsense,stereo,kinect] [--episodes 20]
+                                 [--memory-frames 60]
        python bench/baselines.py --table
 """
 
@@ -22,6 +23,7 @@ import time
 from pathlib import Path
 
 from policy.evaluate import BASELINES, SENSOR_SHIFT, EvalConfig, evaluate_grid
+from policy.planner import PlannerConfig
 from scenes.atomic import update_json_locked
 from scenes.generate import GENERATOR_VERSION
 
@@ -48,30 +50,47 @@ def load_cells(path: Path) -> dict:
     return json.loads(path.read_text()).get("cells", {}) if path.exists() else {}
 
 
+def policy_label(policy: str, memory_frames: int) -> str:
+    """A results row's policy: the depth planner with another memory than its default is named with it."""
+    default = PlannerConfig().memory_frames
+    return policy if policy != "planner" or memory_frames == default else f"planner, {memory_frames} frames"
+
+
 def run(a: argparse.Namespace) -> None:
     import json
 
     done = load_cells(a.results)
+    planner = PlannerConfig(memory_frames=a.memory_frames)
+    memory = "" if a.memory_frames == PlannerConfig().memory_frames else f" --memory-frames {a.memory_frames}"
     for policy in a.policies:
+        label = policy_label(policy, a.memory_frames)
         for family in a.families:
             for sensor in ["clean"] if policy == "oracle" else a.sensors:  # the oracle reads no depth
-                key = cell_key(policy, family, sensor, a.episodes)
+                key = cell_key(label, family, sensor, a.episodes)
                 if key in done:
                     continue
                 start = time.perf_counter()
-                row = evaluate_grid(policy, [(family, sensor)], a.episodes, progress=not a.quiet)[0]
-                row.update(policy=policy, minutes=round((time.perf_counter() - start) / 60, 1),
+                row = evaluate_grid(policy, [(family, sensor)], a.episodes, progress=not a.quiet, planner=planner)[0]
+                row.update(policy=label, minutes=round((time.perf_counter() - start) / 60, 1),
                            scene_generator=GENERATOR_VERSION,
                            command=f"python bench/baselines.py --policies {policy} --families {family} "
-                                   f"--sensors {sensor} --episodes {a.episodes}")
+                                   f"--sensors {sensor} --episodes {a.episodes}{memory}")
                 store_cell(a.results, key, row)
                 print(json.dumps(row), flush=True)
+
+
+def row_order(row: tuple[str, str, int]) -> tuple:
+    """Table order: BASELINES' order, the depth planner's rows from the longest memory down, then family."""
+    policy, family, _ = row
+    base, _, memory = policy.partition(", ")
+    frames = int(memory.split()[0]) if memory else PlannerConfig().memory_frames
+    return BASELINES.index(base) if base in BASELINES else len(BASELINES), -frames, family
 
 
 def table(results: Path) -> str:
     cells = load_cells(results)
     rows = sorted({(c["policy"], c["scenes"], c["episodes"]) for c in cells.values()},
-                  key=lambda r: (BASELINES.index(r[0]) if r[0] in BASELINES else 99, r[1]))
+                  key=row_order)
     lines = ["| policy | scenes | episodes | " + " | ".join(SENSOR_SHIFT) + " | m per episode (clean) |",
              "|---|---|---|" + "---|" * (len(SENSOR_SHIFT) + 1)]
     for policy, family, episodes in rows:
@@ -97,6 +116,9 @@ def main() -> None:
     p.add_argument("--families", default="open_few", help="scene families (held-out scene seed 1000)")
     p.add_argument("--sensors", default=",".join(SENSOR_SHIFT), help="sensor models")
     p.add_argument("--episodes", type=int, default=EvalConfig().episodes, help="episodes per cell (default 20)")
+    p.add_argument("--memory-frames", type=int, default=PlannerConfig().memory_frames,
+                   help="depth frames the depth planner remembers (default %(default)s); another count is a row of "
+                        "its own, which shows what a policy's frame stack allows")
     p.add_argument("--results", type=Path, default=RESULTS, help="results file (default bench/results/baselines.json)")
     p.add_argument("--threads", type=int, default=1, help="torch and OpenCV threads (default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -105,8 +127,8 @@ def main() -> None:
     if a.table:
         print(table(a.results))
         return
-    if a.episodes < 1:
-        sys.exit(f"baselines.py: --episodes must be >= 1, got {a.episodes}")
+    if a.episodes < 1 or a.memory_frames < 1:
+        sys.exit(f"baselines.py: --episodes and --memory-frames must be >= 1, got {a.episodes}, {a.memory_frames}")
     a.policies = names(a.policies, BASELINES, "--policies")
     a.sensors = names(a.sensors, SENSOR_SHIFT, "--sensors")
     a.families = [x.strip() for x in a.families.split(",") if x.strip()]

@@ -199,7 +199,7 @@ class Agent:
     """Online and target networks, the optimiser, acting and learning."""
 
     def __init__(self, config: AgentConfig, n_actions: int, seed: int = 0, device: torch.device | None = None,
-                 frames: int = 4, image_hw: tuple[int, int] = (128, 160)):
+                 frames: int = 4, image_hw: tuple[int, int] = (128, 160), command_inputs: int = 0):
         self.config, self.n_actions = config, n_actions
         self.device = device or default_device()
         torch.manual_seed(seed)
@@ -209,13 +209,15 @@ class Agent:
         self.memory_format = torch.channels_last if self.device.type == "cuda" else torch.contiguous_format
         if self.device.type == "cpu":
             keep_freed_memory_in_process()
-        fmt = self.memory_format
-        self.online = QNetwork(n_actions, config.network, frames, image_hw).to(self.device, memory_format=fmt)
-        self.target = QNetwork(n_actions, config.network, frames, image_hw).to(self.device, memory_format=fmt)
+        def network() -> QNetwork:
+            return (QNetwork(n_actions, config.network, frames, image_hw, command_inputs)
+                    .to(self.device, memory_format=self.memory_format))
+
+        self.online, self.target = network(), network()
         self.target.train()  # its noise is resampled for each batch too (NoisyNet DQN)
         self.averaged: QNetwork | None = None
         if config.average_decay:
-            self.averaged = QNetwork(n_actions, config.network, frames, image_hw).to(self.device, memory_format=fmt)
+            self.averaged = network()
             self.averaged.eval()
         self.copy_online_weights()
         # Fused Adam (one kernel for all parameters) on CPU and CUDA alike; half the naive update's time
@@ -246,20 +248,25 @@ class Agent:
         t = t.float().mul_(1e-3) if t.dtype != torch.float32 else t
         return t.contiguous(memory_format=self.memory_format)
 
+    def _commands(self, commands: np.ndarray | None) -> torch.Tensor | None:
+        """(N, 2) commands in force (ObservationContract.command_vector) on the device; None if not given."""
+        return None if commands is None else torch.from_numpy(np.asarray(commands, np.float32)).to(self.device)
+
     @torch.no_grad()
-    def q_values(self, obs: np.ndarray, explore: bool = False) -> np.ndarray:
-        """(N, actions) Q-values of (N, frames, H, W) observations; noise only when exploring."""
+    def q_values(self, obs: np.ndarray, explore: bool = False, commands: np.ndarray | None = None) -> np.ndarray:
+        """(N, actions) Q-values of (N, frames, H, W) observations (and their (N, 2) commands in force, for a
+        policy that sees them); noise only when exploring."""
         noisy = explore and self.config.network.noisy
         net = self.online if explore or self.averaged is None else self.averaged
         net.train(noisy)
         if noisy:
             net.reset_noise(self.noise_gen)
-        return net(self._to_tensor(obs)).float().cpu().numpy()
+        return net(self._to_tensor(obs), self._commands(commands)).float().cpu().numpy()
 
-    def act_batch(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
+    def act_batch(self, obs: np.ndarray, explore: bool = True, commands: np.ndarray | None = None) -> np.ndarray:
         """Actions for (N, frames, H, W) observations, one per parallel env; explore=False is the
         deterministic evaluation policy. One noise sample serves the whole batch (a step of all envs)."""
-        actions = self.q_values(obs, explore).argmax(axis=1)
+        actions = self.q_values(obs, explore, commands).argmax(axis=1)
         if explore:
             self.steps += len(actions)
             if self.config.epsilon_greedy:
@@ -267,9 +274,9 @@ class Agent:
                 actions[explore_now] = self.rng.integers(0, self.n_actions, int(explore_now.sum()))
         return actions
 
-    def act(self, obs: np.ndarray, explore: bool = True) -> int:
-        """Action for one (frames, H, W) observation."""
-        return int(self.act_batch(obs[None], explore)[0])
+    def act(self, obs: np.ndarray, explore: bool = True, command: np.ndarray | None = None) -> int:
+        """Action for one (frames, H, W) observation (and its (2,) command in force, for a policy that sees it)."""
+        return int(self.act_batch(obs[None], explore, None if command is None else np.asarray(command)[None])[0])
 
     # --- learning ---------------------------------------------------------------------------------
     def targets(self, batch: Batch, window: torch.Tensor | None = None) -> torch.Tensor:
@@ -286,9 +293,10 @@ class Agent:
             next_window = window[torch.arange(len(idx), device=self.device)[:, None], idx]
         with torch.no_grad():
             next_states = self.online.normalise(next_window)  # parameter-free: serves both networks
-            q_next_target = self.target.forward_normalised(next_states)
+            next_commands = self._commands(batch.next_commands)
+            q_next_target = self.target.forward_normalised(next_states, next_commands)
             if c.double:
-                a_star = self.online.forward_normalised(next_states).argmax(dim=1, keepdim=True)
+                a_star = self.online.forward_normalised(next_states, next_commands).argmax(dim=1, keepdim=True)
             else:
                 a_star = q_next_target.argmax(dim=1, keepdim=True)
             bootstrap = q_next_target.gather(1, a_star).squeeze(1)
@@ -311,7 +319,7 @@ class Agent:
         # One bfloat16 region for all three passes, so each online weight is cast once. The pass that
         # needs gradients goes first: the casts it caches carry them (see QNetwork.mixed_precision).
         with self.online.mixed_precision(self.device, len(batch.actions)):
-            q = self.online(window[:, : batch.stack])
+            q = self.online(window[:, : batch.stack], self._commands(batch.commands))
             y = self.targets(batch, window)
         q_taken = q.gather(1, torch.from_numpy(batch.actions).to(self.device)[:, None]).squeeze(1)
         if batch.weights is None:

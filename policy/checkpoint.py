@@ -112,12 +112,15 @@ def load_policy(checkpoint: str | Path, device: torch.device | None = None) -> T
                               f"{len(contract.actions)}")
     # The acting weights go into `online`, so the loaded agent needs no average of its own.
     config = dataclasses.replace(agent_config_from_dict(state["agent"]["config"]), average_decay=0.0)
-    agent = Agent(config, heads, device=device, frames=contract.frames, image_hw=tuple(contract.size))
+    agent = Agent(config, heads, device=device, frames=contract.frames, image_hw=tuple(contract.size),
+                  command_inputs=2 if contract.command else 0)
     try:
         load_online_weights(agent.online, online)
     except RuntimeError as e:
         raise CheckpointError(f"{path}: its weights do not fit a {contract.frames}-frame "
-                              f"{contract.size[0]}x{contract.size[1]} network ({str(e).splitlines()[0]})") from None
+                              f"{contract.size[0]}x{contract.size[1]} network"
+                              f"{' that sees the command' if contract.command else ''} "
+                              f"({str(e).splitlines()[0]})") from None
     agent.online.eval()
     return TrainedPolicy(agent, contract, path)
 

@@ -63,6 +63,10 @@ def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", rand
     p.add_argument("--average-decay", type=number(float, 0, 1), default=None,
                    help=field_help(*AGENT, "average_decay", "the preset's, 0"))
     p.add_argument("--teacher", choices=("planner", "oracle"), default="", help=field_help(*TRAIN, "teacher", "none"))
+    p.add_argument("--teacher-drive", type=number(float, 0, 1), default=0.0, metavar="SHARE",
+                   help=field_help(*TRAIN, "teacher_drive", "0; needs --teacher"))
+    p.add_argument("--frame-stack", type=COUNT, default=4, help=field_help(*ENV, "frame_stack", "4, the paper's"))
+    p.add_argument("--command-input", action="store_true", help=field_help(*ENV, "command_input"))
     p.add_argument("--imitation-weight", type=number(float, 0, None), default=None,
                    help=field_help(*AGENT, "imitation_weight", "the preset's, 0; try 10 with --teacher"))
     p.add_argument("--replay-capacity", type=COUNT, default=50_000, help=field_help(*TRAIN, "replay_capacity"))
@@ -232,7 +236,9 @@ def training_config(args: argparse.Namespace, **where) -> TrainConfig:
                        learning_starts=args.learning_starts, train_every=args.train_every, envs=args.envs,
                        actors=args.actors, ray_address=args.ray_address, replay_capacity=args.replay_capacity,
                        max_steps=args.max_steps, validate_every=args.validate_every,
-                       validate_episodes=args.validate_episodes, teacher=args.teacher, agent_overrides=overrides,
+                       validate_episodes=args.validate_episodes, teacher=args.teacher,
+                       teacher_drive=args.teacher_drive, frame_stack=args.frame_stack,
+                       command_input=args.command_input, agent_overrides=overrides,
                        **where)
 
 

@@ -67,6 +67,10 @@ class TrainConfig:
     """A planner that labels every state the agent visits with its own action, for the agent's imitation
     loss (policy.teacher; 'planner' sees depth only, 'oracle' the map; '' = none, as in the paper). The
     labels never steer the robot, and the trained policy acts on depth alone."""
+    teacher_drive: float = 0.0
+    """Share of steps at the start in which the teacher's action is taken instead of the agent's, falling
+    linearly to 0 at half the budget (DAgger's beta): early replay holds the teacher's driving, later the
+    agent's own (0 = the agent always drives)."""
     init_from: str = ""
     """A checkpoint whose network weights start this run (env 1 -> env 2 -> env 3 transfer)."""
     agent: AgentConfig = field(default_factory=AgentConfig)
@@ -84,6 +88,13 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.teacher must be one of {', '.join(PLANNERS)} or empty, got {self.teacher!r}")
         if self.teacher and self.actors:
             raise ValueError("TrainConfig.teacher works with local envs only, not with Ray actors (actors > 0)")
+        if self.env.command_input and self.actors:
+            raise ValueError("TrainConfig: env.command_input works with local envs only, not with Ray actors "
+                             "(actors > 0)")
+        if not 0 <= self.teacher_drive <= 1:
+            raise ValueError(f"TrainConfig.teacher_drive must be in [0, 1], got {self.teacher_drive}")
+        if self.teacher_drive > 0 and not self.teacher:
+            raise ValueError("TrainConfig: teacher_drive > 0 needs a teacher to drive")
         if self.agent.imitation_weight > 0 and not self.teacher:
             raise ValueError("TrainConfig: agent.imitation_weight > 0 needs a teacher to label the states")
         if self.episodes == 0 and self.steps == 0:

@@ -40,6 +40,8 @@ class EnvSetup:
     """Depth range of the camera (m): farther reads invalid, and observations are clipped to it."""
     actions: ActionTable = field(default_factory=ActionTable)
     """How an action becomes a (v, w) command."""
+    command_input: bool = False
+    """The policy also sees the command in force (ObservationContract.command); off is the paper's."""
 
     def env_config(self) -> EnvConfig:
         """The TrackedNav env config of this set-up."""
@@ -50,13 +52,13 @@ class EnvSetup:
     def contract(self, sensor: str | None = None, sensor_params: dict | None = None) -> ObservationContract:
         """The observation a policy trained in this set-up has."""
         return ObservationContract(max_depth=self.max_depth, frames=self.frame_stack, rate_hz=self.control_hz,
-                                   actions=self.actions, sensor=sensor or self.sensor,
+                                   actions=self.actions, command=self.command_input, sensor=sensor or self.sensor,
                                    sensor_params=dict(sensor_params or {}))
 
     def for_contract(self, contract: ObservationContract) -> EnvSetup:
         """This set-up with a trained policy's observation (its sensor stays this set-up's own)."""
         return replace(self, frame_stack=contract.frames, control_hz=contract.rate_hz, max_depth=contract.max_depth,
-                       actions=contract.actions)
+                       actions=contract.actions, command_input=contract.command)
 
     def __post_init__(self) -> None:
         if self.max_steps < 1:

@@ -19,7 +19,7 @@ from tqdm import tqdm
 from policy.agent import Agent
 from policy.checkpoint import load_policy
 from policy.env_setup import EnvSetup, load_scenes
-from policy.planner import PLANNERS, planner_for
+from policy.planner import PLANNERS, PlannerConfig, planner_for
 from scenes.atomic import write_json_atomic
 from scenes.contract import ObservationContract
 from twin.drive import Policy, wander_policy
@@ -46,6 +46,9 @@ class EvalConfig:
     (stack, rate, range, actions) comes from the checkpoint's contract."""
     seed: int = 0
     """Episode seeds."""
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    """How the planner baselines look ahead and see (memory_frames: the depth frames the depth planner
+    remembers); a trained policy ignores it."""
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
@@ -69,15 +72,25 @@ def evaluate(checkpoint: str | Path | None, config: EvalConfig, progress: bool =
                                                             video_path)}
 
 
-def baseline_policy(name: str, env: TrackedNavEnv, rng: np.random.Generator) -> Policy:
-    """The BASELINES policy `name` for one episode in `env`; `random` draws from `rng`."""
+def baseline_policy(name: str, env: TrackedNavEnv, rng: np.random.Generator,
+                    planner: PlannerConfig | None = None) -> Policy:
+    """The BASELINES policy `name` for one episode in `env`; `random` draws from `rng`, the planners are
+    set up by `planner`."""
     if name == "random":
         return lambda obs, info: int(rng.integers(env.action_space.n))
     if name == "wander":
         return wander_policy(env.config.actions)
     if name in PLANNERS:
-        return planner_for(name, env)
+        return planner_for(name, env, planner)
     raise ValueError(f"unknown baseline {name!r}; use one of {', '.join(BASELINES)}")
+
+
+def agent_policy(agent: Agent, contract: ObservationContract | None) -> Policy:
+    """The agent's deterministic policy `(observation, info) -> action`, given the command in force from
+    info["command"] when its contract says it sees it."""
+    if contract is not None and contract.command:
+        return lambda obs, info: agent.act(obs, explore=False, command=contract.command_vector(*info["command"]))
+    return lambda obs, _info: agent.act(obs, explore=False)
 
 
 def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, config: EvalConfig,
@@ -97,7 +110,7 @@ def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, co
         spec = scenes[i % len(scenes)]
         env = TrackedNavEnv(spec, env_cfg, render_mode="rgb_array" if video is not None and i == 0 else None)
         obs, info = env.reset(seed=config.seed * 100_003 + i)
-        act = (lambda o, _info: agent.act(o, explore=False)) if agent else baseline_policy(baseline, env, rng)
+        act = (agent_policy(agent, contract) if agent else baseline_policy(baseline, env, rng, config.planner))
         total, length, distance, terminated, truncated = 0.0, 0, 0.0, False, False
         while not (terminated or truncated):
             obs, reward, terminated, truncated, info = env.step(act(obs, info))
@@ -156,12 +169,15 @@ training randomises, and two a policy never trains with (rendered active stereo,
 
 
 def evaluate_grid(checkpoint: str | Path, pairs: Iterable[tuple[str, str]], episodes: int,
-                  env: EnvSetup | None = None, progress: bool = True) -> list[dict]:
+                  env: EnvSetup | None = None, progress: bool = True,
+                  planner: PlannerConfig | None = None) -> list[dict]:
     """The policy on the held-out scenes (EvalConfig's scene seed) of each (family, sensor) pair, `env` but
-    for its sensor; one row of HEADLINE figures per pair, naming its scenes, scene seed, sensor and episodes."""
+    for its sensor (a planner baseline set up by `planner`); one row of HEADLINE figures per pair, naming its
+    scenes, scene seed, sensor and episodes."""
     rows = []
     for family, sensor in pairs:
-        config = EvalConfig(scenes=family, episodes=episodes, env=dataclasses.replace(env or EnvSetup(), sensor=sensor))
+        config = EvalConfig(scenes=family, episodes=episodes, planner=planner or PlannerConfig(),
+                            env=dataclasses.replace(env or EnvSetup(), sensor=sensor))
         rows.append({"scenes": family, "scene_seed": config.scene_seed, "sensor": sensor, "episodes": episodes,
                      **headline(evaluate(checkpoint, config, progress=progress))})
     return rows

@@ -127,10 +127,10 @@ def _same_padding(size: tuple[int, int], kernel: tuple[int, int], stride: int) -
 
 
 class QNetwork(nn.Module):
-    """Depth stack in, one Q-value per action out."""
+    """Depth stack (and, with `command_inputs`, the command in force) in, one Q-value per action out."""
 
     def __init__(self, n_actions: int, config: NetworkConfig | None = None, frames: int = 4,
-                 image_hw: tuple[int, int] = (128, 160)):
+                 image_hw: tuple[int, int] = (128, 160), command_inputs: int = 0):
         super().__init__()
         self.config = cfg = config or NetworkConfig()
         h, w = image_hw
@@ -148,16 +148,17 @@ class QNetwork(nn.Module):
         self.ln1 = nn.LayerNorm([32, h1, w1]) if cfg.layer_norm else nn.Identity()
         self.ln2 = nn.LayerNorm([64, h2, w2]) if cfg.layer_norm else nn.Identity()
         self.features = 64 * h2 * w2
+        self.command_inputs = command_inputs  # joined to the depth features, before each head's hidden layer
+        joined = self.features + command_inputs
 
         def linear(i: int, o: int) -> nn.Module:
             return NoisyLinear(i, o, cfg.sigma0) if cfg.noisy else nn.Linear(i, o)
 
         if cfg.dueling:
-            self.value = nn.Sequential(linear(self.features, cfg.hidden), nn.ReLU(), linear(cfg.hidden, 1))
-            self.advantage = nn.Sequential(linear(self.features, cfg.hidden), nn.ReLU(),
-                                           linear(cfg.hidden, n_actions))
+            self.value = nn.Sequential(linear(joined, cfg.hidden), nn.ReLU(), linear(cfg.hidden, 1))
+            self.advantage = nn.Sequential(linear(joined, cfg.hidden), nn.ReLU(), linear(cfg.hidden, n_actions))
         else:
-            self.q = nn.Sequential(linear(self.features, cfg.hidden), nn.ReLU(), linear(cfg.hidden, n_actions))
+            self.q = nn.Sequential(linear(joined, cfg.hidden), nn.ReLU(), linear(cfg.hidden, n_actions))
         self.n_actions = n_actions
 
     def normalise(self, depth: torch.Tensor) -> torch.Tensor:
@@ -181,15 +182,20 @@ class QNetwork(nn.Module):
         x = F.relu(self.conv3(x))
         return x.flatten(1)
 
-    def forward(self, depth: torch.Tensor) -> torch.Tensor:
-        """Q-values of depth stacks in metres."""
-        return self.forward_normalised(self.normalise(depth))
+    def forward(self, depth: torch.Tensor, command: torch.Tensor | None = None) -> torch.Tensor:
+        """Q-values of depth stacks in metres ((N, command_inputs) commands too, when the network takes them)."""
+        return self.forward_normalised(self.normalise(depth), command)
 
-    def forward_normalised(self, x: torch.Tensor) -> torch.Tensor:
+    def forward_normalised(self, x: torch.Tensor, command: torch.Tensor | None = None) -> torch.Tensor:
         """Q-values of an input that `normalise` made."""
+        if (command is None) != (self.command_inputs == 0):
+            raise ValueError(f"this Q-network takes {self.command_inputs} command inputs, "
+                             f"given {'none' if command is None else command.shape[-1]}")
         streams = [self.value, self.advantage] if self.config.dueling else [self.q]
         with self.mixed_precision(x.device, len(x)):
             features = grad_scale(self.trunk(x), self.config.conv_grad_scale)
+            if command is not None:
+                features = torch.cat([features, command.to(features.dtype)], dim=1)
             hidden = [stream[:-1](features) for stream in streams]
         # Output layers in float32: Q-values near 100 need finer steps than bfloat16's 0.4 %.
         with torch.autocast(x.device.type, enabled=False):

@@ -90,6 +90,11 @@ class Batch:
     """(B,) int64 which lane each sample came from."""
     labels: np.ndarray | None = None
     """(B,) int64 the teacher's action in each sample's state (-1 where it gave none); None without a teacher."""
+    commands: np.ndarray | None = None
+    """(B, 2) float32 the command in force in each sample's state (ObservationContract.command_vector); None
+    where the replay stores none."""
+    next_commands: np.ndarray | None = None
+    """(B, 2) float32 the command in force in the state the return bootstraps from."""
 
     @property
     def stack(self) -> int:
@@ -113,7 +118,7 @@ class FrameReplay:
     """Circular, frame-deduplicated replay buffer."""
 
     def __init__(self, capacity: int = 50_000, frame_shape: tuple[int, int] = (128, 160), frames: int = 4,
-                 ram_fraction: float = 0.8, alpha: float = 0.0):
+                 ram_fraction: float = 0.8, alpha: float = 0.0, commands: bool = False):
         check_fits_in_ram(capacity, frame_shape, ram_fraction)
         if alpha < 0:
             raise ValueError(f"priority alpha must be >= 0, got {alpha}")
@@ -129,6 +134,7 @@ class FrameReplay:
         self._has_next = np.zeros(capacity, bool)  # entry k starts a stored transition (k+1 is its next)
         self._episode_start = np.zeros(capacity, np.int64)  # absolute index of the episode's first frame
         self._label = np.full(capacity, NO_LABEL, np.int64)  # the teacher's action in the state ending at frame k
+        self._command = np.zeros((capacity, 2), np.float32) if commands else None  # in force in that state
         self._labelled = False
         self.total = 0  # absolute index of the next entry
         self._current_start = -1
@@ -141,8 +147,12 @@ class FrameReplay:
     def to_mm(frame_m: np.ndarray) -> np.ndarray:
         return depth_to_mm(np.asarray(frame_m))
 
-    def _write(self, frame_m: np.ndarray, label: int) -> int:
+    def _write(self, frame_m: np.ndarray, label: int, command: np.ndarray | None) -> int:
         k = self.total % self.capacity
+        if self._command is not None:
+            if command is None:
+                raise ValueError("this replay stores the command in force with each frame; none was given")
+            self._command[k] = command
         self._label[k] = label
         self._labelled |= label != NO_LABEL
         # uint16 frames are millimetres already (sent compact by the Ray actors); floats are metres.
@@ -154,21 +164,22 @@ class FrameReplay:
         self.total += 1
         return k
 
-    def add_first(self, frame_m: np.ndarray, label: int = NO_LABEL) -> None:
+    def add_first(self, frame_m: np.ndarray, label: int = NO_LABEL, command: np.ndarray | None = None) -> None:
         """The first frame of an episode (after reset or autoreset); `label` is a teacher's action in the
-        state it ends (NO_LABEL: none)."""
+        state it ends (NO_LABEL: none), `command` the command in force there (a replay made with commands)."""
         self._current_start = self.total
-        self._write(frame_m, label)
+        self._write(frame_m, label, command)
 
     def add(self, action: int, reward: float, terminated: bool, next_frame_m: np.ndarray,
-            label: int = NO_LABEL) -> None:
-        """One step from the last written frame, `label` the teacher's action in the state it leads to. A
-        truncated step is added like any other (it bootstraps); only `terminated` stops the bootstrap."""
+            label: int = NO_LABEL, command: np.ndarray | None = None) -> None:
+        """One step from the last written frame, `label` the teacher's action and `command` the command in
+        force in the state it leads to. A truncated step is added like any other (it bootstraps); only
+        `terminated` stops the bootstrap."""
         if self._current_start < 0:
             raise RuntimeError("FrameReplay.add before add_first: start each episode with its first frame")
         prev = (self.total - 1) % self.capacity
         self._action[prev], self._reward[prev], self._terminal[prev] = action, reward, terminated
-        self._write(next_frame_m, label)
+        self._write(next_frame_m, label, command)
         self._has_next[prev] = True
         if self._priority is not None:
             self._priority[prev] = self._max_priority ** self.alpha
@@ -221,9 +232,12 @@ class FrameReplay:
         idx = np.maximum(absolute[:, None] + offsets[None, :], starts[:, None])
         window = self._frame[idx % self.capacity]
         labels = self._label[slots] if self._labelled else None
+        # The commands in force at each window frame; a state's is its newest frame's.
+        commands = None if self._command is None else self._command[idx % self.capacity]
         if n_step == 1:
             return Batch(window=window, actions=self._action[slots], rewards=self._reward[slots],
-                         terminals=self._terminal[slots].astype(np.float32), labels=labels)
+                         terminals=self._terminal[slots].astype(np.float32), labels=labels,
+                         **self._commands_of(commands, np.ones(len(slots), np.int64)))
         # Transition k of the return exists while its entry still holds this episode's next step; it stops
         # after a termination.
         entry = absolute[:, None] + np.arange(n_step)[None, :]
@@ -241,7 +255,15 @@ class FrameReplay:
         discounts = np.where(terminal, 0.0, gamma ** steps).astype(np.float32)
         return Batch(window=window, actions=self._action[slots], rewards=rewards,
                      terminals=terminal.astype(np.float32), discounts=discounts, next_offset=steps.astype(np.int64),
-                     frames=self.frames, labels=labels)
+                     frames=self.frames, labels=labels, **self._commands_of(commands, steps))
+
+    def _commands_of(self, window_commands: np.ndarray | None, next_offset: np.ndarray) -> dict:
+        """Batch's commands and next_commands from the (B, frames + n, 2) commands of the window's frames."""
+        if window_commands is None:
+            return {}
+        rows = np.arange(len(window_commands))
+        return {"commands": window_commands[:, self.frames - 1],
+                "next_commands": window_commands[rows, next_offset + self.frames - 1]}
 
 
 class ParallelReplay:
@@ -250,9 +272,10 @@ class ParallelReplay:
     Capacity is shared equally."""
 
     def __init__(self, capacity: int, lanes: int, frame_shape: tuple[int, int] = (128, 160), frames: int = 4,
-                 alpha: float = 0.0):
+                 alpha: float = 0.0, commands: bool = False):
         check_fits_in_ram(capacity, frame_shape)
-        self.lanes = [FrameReplay(capacity // lanes, frame_shape, frames, alpha=alpha) for _ in range(lanes)]
+        self.lanes = [FrameReplay(capacity // lanes, frame_shape, frames, alpha=alpha, commands=commands)
+                      for _ in range(lanes)]
         self.prioritised = alpha > 0
 
     def __len__(self) -> int:

@@ -77,9 +77,9 @@ class Trainer:
         self.agent_config = dataclasses.replace(config.agent, network=network)
         obs_shape, n_actions, lanes = self._open_envs()
         self.agent = Agent(self.agent_config, n_actions, seed=config.seed, frames=obs_shape[0],
-                           image_hw=obs_shape[1:])
+                           image_hw=obs_shape[1:], command_inputs=2 if self.contract.command else 0)
         self.replay = ParallelReplay(config.replay_capacity, lanes, obs_shape[1:], obs_shape[0],
-                                     alpha=config.agent.priority_alpha)
+                                     alpha=config.agent.priority_alpha, commands=self.contract.command)
         self.rng = np.random.default_rng([config.seed, 1])
         self.episode = 0
         self.env_steps = 0
@@ -94,7 +94,7 @@ class Trainer:
         size, actions)."""
         state = read_checkpoint(path, self.agent.device)
         theirs, ours = contract_of(state, path), self.contract
-        for name in ("frames", "size", "actions", "max_depth"):
+        for name in ("frames", "size", "actions", "max_depth", "command"):
             if getattr(theirs, name) != getattr(ours, name):
                 raise CheckpointError(f"{path}: --init-from was trained with {name} {getattr(theirs, name)}, this "
                                       f"run uses {getattr(ours, name)}")
@@ -167,29 +167,31 @@ class Trainer:
         """Steps all envs until the budget is spent; yields each completed episode's log row."""
         c, n = self.config, self.config.envs
         obs, info = self.envs.reset(seed=seeds_for(c.seed * 100_003 + self.episode, n))
+        commands = self._commands(info)
         for i in range(n):
-            self.replay.lanes[i].add_first(obs[i, -1], _label(info, i))
+            self.replay.lanes[i].add_first(obs[i, -1], _label(info, i), _row(commands, i))
         reward, length, distance = np.zeros(n), np.zeros(n, int), np.zeros(n)
         started = np.full(n, time.perf_counter())
         resetting = np.zeros(n, bool)  # the next step of this env is Gymnasium's autoreset step
         updates_done = self.updates_due()
         while not self.done():
             interrupts.check()
-            actions = self.agent.act_batch(obs)
+            actions = self._teacher_overrides(self.agent.act_batch(obs, commands=commands), info)
             if c.overlap:  # the twins step in their processes while this one learns
                 self.envs.step_async(actions)
                 updates_done = self.learn(updates_done)
                 obs, rewards, terminated, truncated, info = self.envs.step_wait()
             else:
                 obs, rewards, terminated, truncated, info = self.envs.step(actions)
+            commands = self._commands(info)
             for i in range(n):
                 if resetting[i]:  # obs[i] is a new episode's first frame, not the result of actions[i]
-                    self.replay.lanes[i].add_first(obs[i, -1], _label(info, i))
+                    self.replay.lanes[i].add_first(obs[i, -1], _label(info, i), _row(commands, i))
                     resetting[i] = False
                     reward[i], length[i], distance[i], started[i] = 0.0, 0, 0.0, time.perf_counter()
                     continue
                 self.replay.lanes[i].add(int(actions[i]), float(rewards[i]), bool(terminated[i]), obs[i, -1],
-                                         _label(info, i))
+                                         _label(info, i), _row(commands, i))
                 self.env_steps += 1
                 reward[i] += rewards[i]
                 length[i] += 1
@@ -207,6 +209,28 @@ class Trainer:
             if not c.overlap:  # overlapped, the next step's wait does this step's learning
                 updates_done = self.learn(updates_done)
         self.learn(updates_done)  # what is still due when the budget ends
+
+    def _commands(self, info: dict) -> np.ndarray | None:
+        """(envs, 2) commands in force that the envs report, as the policy sees them (None: it sees none)."""
+        if not self.contract.command:
+            return None
+        return np.stack([self.contract.command_vector(*command) for command in info["command"]])
+
+    def teacher_drive_share(self) -> float:
+        """The share of steps the teacher drives now: TrainConfig.teacher_drive, falling linearly to 0 at half
+        the budget."""
+        c = self.config
+        done = self.episode / c.episodes if c.episodes > 0 else self.env_steps / c.steps
+        return c.teacher_drive * max(0.0, 1.0 - 2.0 * done)
+
+    def _teacher_overrides(self, actions: np.ndarray, info: dict) -> np.ndarray:
+        """`actions` with the teacher's in the steps it drives (none without teacher_drive)."""
+        share = self.teacher_drive_share()
+        if share <= 0:
+            return actions
+        labels = np.asarray(info[LABEL_KEY], dtype=actions.dtype)
+        drives = (self.rng.random(len(actions)) < share) & (labels != NO_LABEL)
+        return np.where(drives, labels, actions)
 
     def _validate(self, validator: Validator, writer) -> None:
         row = validator.validate(self.agent, self.env_steps, self.episode, self.state)
@@ -281,6 +305,10 @@ def _agreement(values: list[float]) -> dict:
     """learning.csv's teacher_agreement over some updates: blank where no update saw a label."""
     seen = [v for v in values if not np.isnan(v)]
     return {"teacher_agreement": round(float(np.mean(seen)), 4)} if seen else {}
+
+
+def _row(values: np.ndarray | None, i: int) -> np.ndarray | None:
+    return None if values is None else values[i]
 
 
 def _label(info: dict, i: int) -> int:

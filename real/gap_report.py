@@ -157,20 +157,28 @@ def assess_unpaired(label: str, frames: list[np.ndarray], source: str) -> Record
 def policy_agreement(policy, real: list[np.ndarray], twin: list[np.ndarray], batch: int = 32) -> dict:
     """How often the policy (a policy.checkpoint.TrainedPolicy) picks the same action on the real and on
     the twin frame stack, and the gap in Q-values, over every window of its contract's consecutive frames,
-    each frame preprocessed as in training."""
-    frames, agent = policy.contract.frames, policy.agent
+    each frame preprocessed as in training. A policy that sees the command in force is asked under every
+    command its action table can put in force (the same one on both sides), since depth decides only
+    together with it."""
+    contract, agent = policy.contract, policy.agent
+    frames = contract.frames
     if len(real) < frames:
         return {}
-    r = np.stack([policy.contract.preprocess(d) for d in real])
-    t = np.stack([policy.contract.preprocess(d) for d in twin])
+    r = np.stack([contract.preprocess(d) for d in real])
+    t = np.stack([contract.preprocess(d) for d in twin])
     windows = np.arange(len(real) - frames + 1)
+    commands = ([contract.command_vector(v, w) for v, w in contract.actions.reachable_commands()]
+                if contract.command else [None])
     q_real, q_twin = [], []
-    for start in range(0, len(windows), batch):
-        w = windows[start:start + batch]
-        q_real.append(agent.q_values(np.stack([r[i:i + frames] for i in w])))
-        q_twin.append(agent.q_values(np.stack([t[i:i + frames] for i in w])))
+    for command in commands:
+        for start in range(0, len(windows), batch):
+            w = windows[start:start + batch]
+            given = None if command is None else np.repeat(command[None], len(w), axis=0)
+            q_real.append(agent.q_values(np.stack([r[i:i + frames] for i in w]), commands=given))
+            q_twin.append(agent.q_values(np.stack([t[i:i + frames] for i in w]), commands=given))
     qr, qt = np.concatenate(q_real), np.concatenate(q_twin)
-    return {"windows": len(qr), "action_agreement": float((qr.argmax(1) == qt.argmax(1)).mean()),
+    return {"windows": len(windows), "commands": len(commands),
+            "action_agreement": float((qr.argmax(1) == qt.argmax(1)).mean()),
             "q_gap_mean_abs": float(np.abs(qr - qt).mean()),
             "max_q_gap_mean_abs": float(np.abs(qr.max(1) - qt.max(1)).mean())}
 

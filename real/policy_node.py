@@ -81,7 +81,9 @@ class StackedPolicy:
             self.stack.extend([frame] * self.contract.frames)
         else:
             self.stack.append(frame)
-        q = self.agent.q_values(np.stack(self.stack)[None], explore=False)[0]
+        # A policy that sees the command in force gets the one its last decision left (the running command).
+        command = self.contract.command_vector(self.v, self.w)[None] if self.contract.command else None
+        q = self.agent.q_values(np.stack(self.stack)[None], explore=False, commands=command)[0]
         action = int(q.argmax())
         self.v, self.w = self.actions.apply(action, self.v, self.w)
         return action, q

@@ -91,6 +91,13 @@ class ActionTable:
     def __len__(self) -> int:
         return len(self.actions)
 
+    def reachable_commands(self) -> list[tuple[float, float]]:
+        """Every (v, w) the table can put in force: the initial one, then each v it sets with each w it sets."""
+        vs = sorted({a.value for a in self.actions if a.component == "v"}) or [self.initial_v]
+        ws = sorted({a.value for a in self.actions if a.component == "w"}) or [self.initial_w]
+        initial = (self.initial_v, self.initial_w)
+        return [initial, *((v, w) for v in vs for w in ws if (v, w) != initial)]
+
     def apply(self, index: int, v: float, w: float) -> tuple[float, float]:
         """The new (v, w) after taking action `index` in command (v, w)."""
         a = self.actions[index]
@@ -116,6 +123,18 @@ class ObservationContract:
     """The depth sensor model trained with (clean, realsense, kinect, stereo)."""
     sensor_params: dict[str, float] = field(default_factory=dict)
     """Its parameter values where they differ from the model's defaults (a calibrated profile)."""
+    command: bool = False
+    """The policy also sees the command in force (v, w), as `command_vector` scales it. An action sets one of
+    the two and keeps the other, so depth alone does not tell what an action will do (the paper's policy
+    does not see it)."""
+
+    def command_vector(self, v: float, w: float) -> np.ndarray:
+        """(2,) float32: the command in force as the policy sees it, v and w over the largest |v| and |w| the
+        action table sets (1 where it sets none)."""
+        def largest(component: str) -> float:
+            return max((abs(a.value) for a in self.actions.actions if a.component == component), default=0.0) or 1.0
+
+        return np.array([v / largest("v"), w / largest("w")], np.float32)
 
     def to_dict(self) -> dict:
         """Plain types, for a checkpoint or JSON."""

@@ -110,6 +110,26 @@ def test_training_with_a_teacher_fills_the_replay_with_labels_and_learns_from_th
     assert agreement and all(0.0 <= a <= 1.0 for a in agreement)
 
 
+def test_the_teacher_drives_the_early_steps_and_hands_over_by_half_the_budget(tmp_path):
+    config = make_config(algo="lnd3qn", scenes="real_a_two_boxes_wall", steps=200, learning_starts=40,
+                         replay_capacity=500, max_steps=60, teacher="planner", teacher_drive=1.0)
+    trainer = Trainer(config, tmp_path, progress=False)
+    shares = []
+    for steps in (0, 50, 100, 150):
+        trainer.env_steps = steps
+        shares.append(trainer.teacher_drive_share())
+    assert shares == [1.0, 0.5, 0.0, 0.0]
+    trainer.env_steps = 0
+    trainer.train()
+    lane = trainer.replay.lanes[0]
+    taken = lane._has_next[:lane.total] & (lane._label[:lane.total] != NO_LABEL)
+    followed = lane._action[:lane.total] == lane._label[:lane.total]
+    early = np.flatnonzero(taken)[:20]  # the teacher's share is above 0.8 there
+    assert followed[early].mean() >= 0.8
+    with pytest.raises(ValueError, match="teacher_drive > 0 needs a teacher"):
+        make_config(algo="lnd3qn", teacher_drive=0.5)
+
+
 def test_twin_train_offers_exactly_the_planners_as_teachers():
     import argparse
 

@@ -54,6 +54,9 @@ class EnvConfig:
     """How many consecutive depth frames make an observation."""
     actions: ActionTable = field(default_factory=ActionTable)
     """Discrete action table."""
+    command_input: bool = False
+    """A policy of this env also sees the command in force (its contract says so); the env reports the
+    command in info["command"] either way."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     """Reward terms."""
     sim: SimConfig = field(default_factory=SimConfig)
@@ -76,13 +79,13 @@ class EnvConfig:
         cam = self.sim.camera
         return ObservationContract(size=tuple(cam.policy_size), max_depth=cam.max_depth, frames=self.frame_stack,
                                    rate_hz=self.sim.control_hz, actions=self.actions, sensor=self.sensor,
-                                   sensor_params=dict(self.sensor_params))
+                                   sensor_params=dict(self.sensor_params), command=self.command_input)
 
     def with_contract(self, contract: ObservationContract) -> EnvConfig:
-        """This env set up for a policy of `contract`: its frame size, depth range, stack, rate and actions.
-        The sensor stays this env's own (evaluating under another sensor is the transfer test)."""
+        """This env set up for a policy of `contract`: its frame size, depth range, stack, rate, actions and
+        command input. The sensor stays this env's own (evaluating under another sensor is the transfer test)."""
         camera = replace(self.sim.camera, policy_size=tuple(contract.size), max_depth=contract.max_depth)
-        return replace(self, frame_stack=contract.frames, actions=contract.actions,
+        return replace(self, frame_stack=contract.frames, actions=contract.actions, command_input=contract.command,
                        sim=replace(self.sim, control_hz=contract.rate_hz, camera=camera))
 
 
