@@ -42,6 +42,8 @@ def add_commands(sub: argparse._SubParsersAction) -> dict[str, argparse._SubPars
                      help="shard over Ray: 'auto', 'ray://host:10001', or 'local' (same files as without)")
     gen.add_argument("--mesh", action="append", default=[], metavar="FILE",
                      help="a user mesh (OBJ, PLY, STL, GLB) the families may place; repeat for more")
+    gen.add_argument("--persons-yield", action="store_true",
+                     help="persons make way for the robot, as people do (default: they walk into it)")
     gen.set_defaults(func=cmd_generate)
     return {"scenes": ssub}
 
@@ -81,7 +83,7 @@ def cmd_show(args: argparse.Namespace) -> int:
 def cmd_generate(args: argparse.Namespace) -> int:
     if args.count < 1:
         raise GeneratorError("--count must be >= 1")
-    config = GeneratorConfig(meshes=tuple(args.mesh))
+    config = GeneratorConfig(meshes=tuple(args.mesh), persons_yield=args.persons_yield)
     config.check()
     args.out.mkdir(parents=True, exist_ok=True)
     if args.ray_address:

@@ -61,6 +61,9 @@ class GeneratorConfig:
     to a wall ends in a collision whatever the policy does."""
     min_free_area: float = 6.0
     """Area the robot can reach from its start, its footprint inflated (m^2); families may lower it."""
+    persons_yield: bool = False
+    """Generated persons make way for the robot (Person.yields). Off, they keep to their paths and walk
+    into it: in held-out cafes that ends 15 of the map-reading oracle's 17 collisions."""
 
     def check(self) -> None:
         for path in self.meshes:
@@ -385,7 +388,8 @@ def generate_one(family: str, seed: int, index: int, config: GeneratorConfig | N
             name=f"{family}_s{seed}_{index:04d}",
             description=f"Generated {family} scene {index} (seed {seed})",
             floor=Floor(size=(r3(d.size[0] + 0.4), r3(d.size[1] + 0.4))),
-            walls=tuple(d.walls), obstacles=tuple(d.obstacles), persons=tuple(d.persons), robot_start=start,
+            walls=tuple(d.walls), obstacles=tuple(d.obstacles), robot_start=start,
+            persons=tuple(dataclasses.replace(p, yields=config.persons_yield) for p in d.persons),
             generator=f"tracktwin.scenes.generate/{GENERATOR_VERSION} family={family} index={index}", seed=seed),
             config)
         reason = validate(spec, config, min_area)

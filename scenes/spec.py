@@ -223,6 +223,10 @@ class Person:
     """Body height (m)."""
     color: RGB = (0.75, 0.55, 0.45)
     """Base colour of clothes and skin, linear RGB in [0, 1]."""
+    yields: bool = False
+    """The person makes way for the robot as people do: a step that would bring it nearer to the robot than
+    a little personal space waits (waypoints) or turns away (random walk). Off, the person keeps to its path
+    whatever the robot does, and walks into it (the worst case)."""
 
     def validate(self, err) -> None:
         """Raises SceneSpecError naming the field if the person is unusable."""

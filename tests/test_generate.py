@@ -9,10 +9,11 @@ import sys
 import pytest
 import shapely
 import trimesh
+import yaml
 
 from scenes.generate import FAMILIES, GeneratorConfig, GeneratorError, generate_one, reachable_area, validate
 from scenes.geometry import ClearanceMap, obstacle_envelope, robot_footprint, wall_footprint
-from scenes.spec import Chair, Mesh, Table, dump_spec, load_spec
+from scenes.spec import Chair, Mesh, Table, dump_spec, load_spec, spec_from_dict
 
 SEEDS = range(4)
 
@@ -80,6 +81,14 @@ def test_cafe_has_tables_chairs_and_walking_persons():
     assert any(isinstance(o, Table) for o in spec.obstacles) and any(isinstance(o, Chair) for o in spec.obstacles)
     assert 2 <= len(spec.persons) <= 4
     assert all(0.5 <= p.speed <= 1.5 for p in spec.persons)
+
+
+def test_persons_yield_only_when_asked_and_the_scene_is_otherwise_the_same():
+    plain = generate_one("cafe", 0, 2)
+    yielding = generate_one("cafe", 0, 2, GeneratorConfig(persons_yield=True))
+    assert plain.persons and not any(p.yields for p in plain.persons) and all(p.yields for p in yielding.persons)
+    assert dataclasses.replace(yielding, persons=plain.persons) == plain
+    assert spec_from_dict(yaml.safe_load(dump_spec(yielding))) == yielding
 
 
 def test_arena_is_4_by_4_with_two_boxes_and_one_crossing_person():

@@ -48,6 +48,21 @@ def test_a_person_walking_into_the_robot_is_a_collision():
     sim.close()
 
 
+def test_a_yielding_person_keeps_its_personal_space_from_the_robot_and_walks_on_once_it_has_passed():
+    from twin.persons import PERSONAL_SPACE_M
+
+    sim = TwinSim(scene(Person(start=(0.0, -2.5), waypoints=((0.0, 2.5),), speed=1.2, loop=False, yields=True)))
+    for _ in range(20):  # the robot stands in the person's way
+        assert not sim.step(0.0, 0.0).collided
+    assert sim.clearance_distance() >= PERSONAL_SPACE_M - 0.01
+    waiting_at = sim.persons[0].position
+    sim.robot.set_pose(Pose2D(x=3.0, y=0.0))  # out of the way: the person walks on
+    for _ in range(10):
+        sim.step(0.0, 0.0)
+    assert sim.persons[0].position[1] > waiting_at[1] + 1.0
+    sim.close()
+
+
 def test_a_waypoint_path_through_an_obstacle_makes_the_person_wait_not_walk_through():
     box = Box(center=(3.0, 0.0), size=(1.0, 2.0, 1.0))
     sim = TwinSim(scene(Person(start=(1.5, 0.0), waypoints=((4.5, 0.0),), loop=False), obstacles=[box]))

@@ -1,8 +1,9 @@
 """Walking persons: kinematic, human-shaped (torso, head, two swinging legs), moved every physics substep.
 
 A person follows its waypoints (looping if asked) or walks at random, and never steps into a wall or a
-static obstacle: a blocked step makes it wait (waypoints) or pick a new heading (random walk). It does
-not avoid the robot, so a person walking into the robot is a collision like any other.
+static obstacle: a blocked step makes it wait (waypoints) or pick a new heading (random walk). A person
+whose spec `yields` treats the space around the robot the same way; one that does not walks into the robot,
+and that is a collision like any other.
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ STRIDE_PER_HEIGHT = 0.42
 """Step length as a fraction of body height."""
 TURN_EVERY_S = 3.0
 """A random walker picks a new heading about this often."""
+PERSONAL_SPACE_M = 0.5
+"""A yielding person takes no step that brings it nearer than this to the robot's footprint (m)."""
 
 
 class WalkingPerson:
@@ -67,6 +70,7 @@ class WalkingPerson:
         self.heading = self._heading_to_target() if self.spec.motion == "waypoints" else rng.uniform(-math.pi, math.pi)
         self.phase, self.until_turn = 0.0, TURN_EVERY_S
         self.stopped = False
+        self._robot: sg.base.BaseGeometry | None = None
         self._place(teleport=True)
 
     @property
@@ -77,8 +81,10 @@ class WalkingPerson:
         return sg.Point(self.x, self.y).buffer(BODY_RADIUS, quad_segs=8)
 
     # --- motion ---------------------------------------------------------------------------------
-    def advance(self, dt: float) -> None:
-        """Walks for dt seconds and sets the kinematic targets of the body and legs."""
+    def advance(self, dt: float, robot: sg.base.BaseGeometry | None = None) -> None:
+        """Walks for dt seconds and sets the kinematic targets of the body and legs; a yielding person keeps
+        its personal space from `robot` (the robot's footprint now)."""
+        self._robot = robot if self.spec.yields else None
         if not self.stopped:
             if self.spec.motion == "waypoints":
                 self._walk_waypoints(dt)
@@ -95,7 +101,13 @@ class WalkingPerson:
         return points[self.target % len(points)]
 
     def _free(self, x: float, y: float) -> bool:
-        return self.clearance.point_distance(x, y) > BODY_RADIUS + 0.03
+        if self.clearance.point_distance(x, y) <= BODY_RADIUS + 0.03:
+            return False
+        if self._robot is None:
+            return True
+        # A step away from the robot is always allowed, so a person the robot came close to can leave.
+        gap = self._robot.distance(sg.Point(x, y)) - BODY_RADIUS
+        return gap >= PERSONAL_SPACE_M or gap > self._robot.distance(sg.Point(self.x, self.y)) - BODY_RADIUS
 
     def _walk_waypoints(self, dt: float) -> None:
         tx, ty = self._target_point()

@@ -128,10 +128,12 @@ class TwinSim:
         dt = scene.timestep
         start = robot.pose()
         pose, travelled, hit, hit_at = start, 0.0, "", -1
+        g, yielding = robot.geometry, any(p.spec.yields for p in self.persons)
         for i in range(self.config.substeps):
             robot.apply_twist(pose.yaw)
+            footprint = robot_footprint(pose, g.length, g.width) if yielding else None
             for person in self.persons:
-                person.advance(dt)
+                person.advance(dt, footprint)
             scene.step()
             new = robot.pose()
             travelled += float(np.hypot(new.x - pose.x, new.y - pose.y))
