@@ -53,7 +53,7 @@ def load_cells(path: Path) -> dict:
 def policy_label(policy: str, memory_frames: int) -> str:
     """A results row's policy: the depth planner with another memory than its default is named with it."""
     default = PlannerConfig().memory_frames
-    return policy if policy != "planner" or memory_frames == default else f"planner, {memory_frames} frames"
+    return policy if policy != "planner" or memory_frames == default else f"planner ({memory_frames}-frame memory)"
 
 
 def run(a: argparse.Namespace) -> None:
@@ -82,8 +82,8 @@ def run(a: argparse.Namespace) -> None:
 def row_order(row: tuple[str, str, int]) -> tuple:
     """Table order: BASELINES' order, the depth planner's rows from the longest memory down, then family."""
     policy, family, _ = row
-    base, _, memory = policy.partition(", ")
-    frames = int(memory.split()[0]) if memory else PlannerConfig().memory_frames
+    base, _, memory = policy.partition(" (")
+    frames = int(memory.split("-")[0]) if memory else PlannerConfig().memory_frames
     return BASELINES.index(base) if base in BASELINES else len(BASELINES), -frames, family
 
 

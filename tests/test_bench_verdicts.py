@@ -43,3 +43,20 @@ def test_the_baselines_run_stores_each_cell_once_and_its_table_shows_them_per_se
     rows = {line.split("|")[1].strip(): line for line in table.splitlines()[2:]}
     assert rows.keys() == {"random", "oracle"}
     assert f"| {cells['oracle|open_few|clean|1']['success_rate']:.2f} | – | – | – |" in rows["oracle"]
+
+
+def test_the_baselines_run_names_a_depth_planner_with_another_memory_in_a_row_of_its_own(tmp_path):
+    import json
+    import subprocess
+
+    results = tmp_path / "baselines.json"
+    script = Path(__file__).parents[1] / "bench" / "baselines.py"
+    done = subprocess.run([sys.executable, str(script), "--results", str(results), "--episodes", "1", "--quiet",
+                           "--policies", "planner", "--sensors", "clean", "--memory-frames", "2"],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    (key, cell), = json.loads(results.read_text())["cells"].items()
+    assert key == "planner (2-frame memory)|open_few|clean|1" and cell["command"].endswith("--memory-frames 2")
+    bad = subprocess.run([sys.executable, str(script), "--results", str(results), "--memory-frames", "0"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode != 0 and "--memory-frames" in bad.stderr and "Traceback" not in bad.stderr

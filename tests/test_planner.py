@@ -124,3 +124,13 @@ def test_the_depth_planner_warns_when_phantom_points_beside_it_block_every_manoe
         planner(phantom, info)
     assert "driving blind" in caplog.text
     env.close()
+
+
+def test_an_evaluations_planner_config_reaches_the_depth_planner():
+    from policy.evaluate import baseline_policy
+
+    env = TrackedNavEnv(open_floor())
+    env.reset(seed=0)
+    planner = baseline_policy("planner", env, np.random.default_rng(0), PlannerConfig(memory_frames=3))
+    env.close()
+    assert isinstance(planner, DepthPlanner) and planner.config.memory_frames == 3
