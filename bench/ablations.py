@@ -33,6 +33,7 @@ import argparse
 import json
 import os
 import shutil
+import sys
 import time
 from pathlib import Path
 
@@ -381,15 +382,24 @@ def main() -> None:
         print(shift_table(load_results(a.results)))
         return
     a.results.parent.mkdir(parents=True, exist_ok=True)
-    for seed in seeds:
-        for name in names:
-            key = trial_key(name, seed, a.steps, a.family)
-            results = load_results(a.results)
-            if key in results["trials"]:
-                continue
-            trial = run_trial(name, seed, a)
-            store_trial(a.results, key, trial)
-            print(json.dumps(trial), flush=True)
+    # A worker started in the background (`nohup ... &`) inherits an ignored SIGINT; this makes `kill -INT`
+    # stop it at a checkpoint, as Ctrl-C stops `twin train`.
+    from twin import interrupts
+
+    interrupts.install()
+    try:
+        for seed in seeds:
+            for name in names:
+                key = trial_key(name, seed, a.steps, a.family)
+                results = load_results(a.results)
+                if key in results["trials"]:
+                    continue
+                trial = run_trial(name, seed, a)
+                store_trial(a.results, key, trial)
+                print(json.dumps(trial), flush=True)
+    except KeyboardInterrupt as e:
+        print(f"ablations.py: interrupted ({e or 'Ctrl-C'}); the same command resumes the trial", file=sys.stderr)
+        raise SystemExit(130) from None
     print(table(load_results(a.results)))
 
 
