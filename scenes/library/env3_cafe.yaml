@@ -226,6 +226,7 @@ persons:
   speed: 1.0
   height: 1.7
   color: [0.75, 0.55, 0.45]
+  yields: false
 - start: [5.3, -4.0]
   motion: waypoints
   waypoints:
@@ -234,6 +235,7 @@ persons:
   speed: 0.8
   height: 1.7
   color: [0.3, 0.45, 0.35]
+  yields: false
 - start: [0.0, 3.2]
   motion: random_walk
   waypoints: []
@@ -241,6 +243,7 @@ persons:
   speed: 0.7
   height: 1.7
   color: [0.55, 0.3, 0.3]
+  yields: false
 robot_start: {x: -5.0, y: -4.0, yaw: 0.6}
 generator: ''
 seed: null

@@ -45,6 +45,7 @@ persons:
   speed: 1.0
   height: 1.7
   color: [0.75, 0.55, 0.45]
+  yields: false
 robot_start: {x: -1.5, y: 0.0, yaw: 0.0}
 generator: ''
 seed: null
