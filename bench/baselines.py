@@ -28,6 +28,8 @@ from scenes.atomic import update_json_locked
 from scenes.generate import GENERATOR_VERSION
 
 RESULTS = Path(__file__).parent / "results" / "baselines.json"
+DEFAULT_MEMORY = PlannerConfig().memory_frames
+"""The depth planner's own memory (frames): its rows keep the plain name 'planner'."""
 
 
 def cell_key(policy: str, family: str, sensor: str, episodes: int) -> str:
@@ -52,8 +54,8 @@ def load_cells(path: Path) -> dict:
 
 def policy_label(policy: str, memory_frames: int) -> str:
     """A results row's policy: the depth planner with another memory than its default is named with it."""
-    default = PlannerConfig().memory_frames
-    return policy if policy != "planner" or memory_frames == default else f"planner ({memory_frames}-frame memory)"
+    return (policy if policy != "planner" or memory_frames == DEFAULT_MEMORY
+            else f"planner ({memory_frames}-frame memory)")
 
 
 def run(a: argparse.Namespace) -> None:
@@ -61,7 +63,7 @@ def run(a: argparse.Namespace) -> None:
 
     done = load_cells(a.results)
     planner = PlannerConfig(memory_frames=a.memory_frames)
-    memory = "" if a.memory_frames == PlannerConfig().memory_frames else f" --memory-frames {a.memory_frames}"
+    memory = "" if a.memory_frames == DEFAULT_MEMORY else f" --memory-frames {a.memory_frames}"
     for policy in a.policies:
         label = policy_label(policy, a.memory_frames)
         for family in a.families:
@@ -83,7 +85,7 @@ def row_order(row: tuple[str, str, int]) -> tuple:
     """Table order: BASELINES' order, the depth planner's rows from the longest memory down, then family."""
     policy, family, _ = row
     base, _, memory = policy.partition(" (")
-    frames = int(memory.split("-")[0]) if memory else PlannerConfig().memory_frames
+    frames = int(memory.split("-")[0]) if memory else DEFAULT_MEMORY
     return BASELINES.index(base) if base in BASELINES else len(BASELINES), -frames, family
 
 
@@ -116,7 +118,7 @@ def main() -> None:
     p.add_argument("--families", default="open_few", help="scene families (held-out scene seed 1000)")
     p.add_argument("--sensors", default=",".join(SENSOR_SHIFT), help="sensor models")
     p.add_argument("--episodes", type=int, default=EvalConfig().episodes, help="episodes per cell (default 20)")
-    p.add_argument("--memory-frames", type=int, default=PlannerConfig().memory_frames,
+    p.add_argument("--memory-frames", type=int, default=DEFAULT_MEMORY,
                    help="depth frames the depth planner remembers (default %(default)s); another count is a row of "
                         "its own, which shows what a policy's frame stack allows")
     p.add_argument("--results", type=Path, default=RESULTS, help="results file (default bench/results/baselines.json)")

@@ -113,7 +113,7 @@ def load_policy(checkpoint: str | Path, device: torch.device | None = None) -> T
     # The acting weights go into `online`, so the loaded agent needs no average of its own.
     config = dataclasses.replace(agent_config_from_dict(state["agent"]["config"]), average_decay=0.0)
     agent = Agent(config, heads, device=device, frames=contract.frames, image_hw=tuple(contract.size),
-                  command_inputs=2 if contract.command else 0)
+                  command_inputs=contract.command_inputs)
     try:
         load_online_weights(agent.online, online)
     except RuntimeError as e:

@@ -66,7 +66,8 @@ class TrainConfig:
     teacher: str = ""
     """A planner that labels every state the agent visits with its own action, for the agent's imitation
     loss (policy.teacher; 'planner' sees depth only, 'oracle' the map; '' = none, as in the paper). The
-    labels never steer the robot, and the trained policy acts on depth alone."""
+    labels steer the robot only where `teacher_drive` lets the teacher drive, and the trained policy acts on
+    depth alone."""
     teacher_drive: float = 0.0
     """Share of steps at the start in which the teacher's action is taken instead of the agent's, falling
     linearly to 0 at half the budget (DAgger's beta): early replay holds the teacher's driving, later the

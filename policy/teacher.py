@@ -1,10 +1,11 @@
 """A teacher for training: a planner that labels every state the agent visits with the action it would take.
 
-The agent still acts on its own (the labels never steer the robot), so the labelled states are the ones the
-learner reaches, as in DAgger (Ross et al. 2011); with AgentConfig.imitation_weight > 0 it learns a
-large-margin loss towards the labels beside its TD loss (DQfD, Hester et al. 2018). The trained policy acts
-on depth stacks alone: the teacher exists only in training. `planner` (policy.planner.DepthPlanner) sees what
-the robot could know on the real machine; `oracle` (MapPlanner) uses the scene's map, a privileged teacher.
+The agent acts on its own (the labels steer the robot only where TrainConfig.teacher_drive lets the teacher
+drive), so the labelled states are the ones the learner reaches, as in DAgger (Ross et al. 2011); with
+AgentConfig.imitation_weight > 0 it learns a large-margin loss towards the labels beside its TD loss (DQfD,
+Hester et al. 2018). The trained policy acts on depth stacks alone: the teacher exists only in training.
+`planner` (policy.planner.DepthPlanner) sees what the robot could know on the real machine; `oracle`
+(MapPlanner) uses the scene's map, a privileged teacher.
 """
 
 from __future__ import annotations

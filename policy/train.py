@@ -77,7 +77,7 @@ class Trainer:
         self.agent_config = dataclasses.replace(config.agent, network=network)
         obs_shape, n_actions, lanes = self._open_envs()
         self.agent = Agent(self.agent_config, n_actions, seed=config.seed, frames=obs_shape[0],
-                           image_hw=obs_shape[1:], command_inputs=2 if self.contract.command else 0)
+                           image_hw=obs_shape[1:], command_inputs=self.contract.command_inputs)
         self.replay = ParallelReplay(config.replay_capacity, lanes, obs_shape[1:], obs_shape[0],
                                      alpha=config.agent.priority_alpha, commands=self.contract.command)
         self.rng = np.random.default_rng([config.seed, 1])

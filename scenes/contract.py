@@ -128,6 +128,11 @@ class ObservationContract:
     the two and keeps the other, so depth alone does not tell what an action will do (the paper's policy
     does not see it)."""
 
+    @property
+    def command_inputs(self) -> int:
+        """Numbers the policy's network takes besides depth: the 2 of `command_vector`, or 0 without `command`."""
+        return 2 if self.command else 0
+
     def command_vector(self, v: float, w: float) -> np.ndarray:
         """(2,) float32: the command in force as the policy sees it, v and w over the largest |v| and |w| the
         action table sets (1 where it sets none)."""

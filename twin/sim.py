@@ -96,6 +96,7 @@ class TwinSim:
         self.clearance = self.world.clearance
         self.persons = self.world.persons
         self.person_entities = {e.per_scene_id: p.index for p in self.persons for e in p.entities}
+        self._persons_yield = any(p.spec.yields for p in self.persons)  # they need the robot's footprint
         if self.clearance_distance(spec.robot_start) <= 0.0:
             raise SceneSpecError(spec.name, "robot_start", "the robot's footprint overlaps a wall or obstacle")
         self.reset()
@@ -128,10 +129,10 @@ class TwinSim:
         dt = scene.timestep
         start = robot.pose()
         pose, travelled, hit, hit_at = start, 0.0, "", -1
-        g, yielding = robot.geometry, any(p.spec.yields for p in self.persons)
+        g = robot.geometry
         for i in range(self.config.substeps):
             robot.apply_twist(pose.yaw)
-            footprint = robot_footprint(pose, g.length, g.width) if yielding else None
+            footprint = robot_footprint(pose, g.length, g.width) if self._persons_yield else None
             for person in self.persons:
                 person.advance(dt, footprint)
             scene.step()
