@@ -83,6 +83,15 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
     "tau0.01_plain_command": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"}, {"command_input": True}),
     "tau0.01_plain_stack12_command": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"},
                                       {"frame_stack": 12, "command_input": True}),
+    # A safety head learns the planner's per-action verdicts (is there a safe escape after this action?), and
+    # the shield takes only actions it deems safe at even odds; `_head` learns the head but does not shield.
+    "tau0.01_plain_safety1_shield0.5": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "safety_weight": 1.0,
+                                                   "shield": 0.5}, {"teacher": "planner"}),
+    "tau0.01_plain_safety1_shield0.5_command": ("lnd3qn", {"tau": 0.01, "aggregation": "plain",
+                                                           "safety_weight": 1.0, "shield": 0.5},
+                                                {"teacher": "planner", "command_input": True}),
+    "tau0.01_plain_safety1_head": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "safety_weight": 1.0},
+                                   {"teacher": "planner"}),
     # Trains on randomised RealSense depth (and lighting, materials, slip, persons): the sensor-shift runs.
     "tau0.01_plain_realsense_rand": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"},
                                      {"sensor": "realsense", "randomize": True}),

@@ -78,6 +78,14 @@ class AgentConfig:
     imitation_margin: float = 1.0
     """How far (in Q) the teacher's action must lead every other before the imitation loss is 0; about a
     step's reward at full speed."""
+    safety_weight: float = 0.0
+    """Weight of a safety head's loss: beside the Q-values the network learns, per action, whether the teacher
+    (TrainConfig.teacher) finds a safe escape after it, by binary cross-entropy on the teacher's verdicts in
+    the states it labelled. 0 = no safety head, as in the paper."""
+    shield: float = 0.0
+    """With a safety head: the policy, exploring and greedy, takes only actions whose predicted probability of
+    a safe escape is at least this (where none is, the likeliest); 0 = no shield, the head only shapes the
+    features that the Q-values share."""
 
     def __post_init__(self) -> None:
         checks = {"lr": self.lr > 0, "gamma": 0 <= self.gamma <= 1, "tau": 0 < self.tau <= 1,
@@ -89,14 +97,16 @@ class AgentConfig:
                   "priority_beta": 0 <= self.priority_beta <= 1,
                   "priority_beta_updates": self.priority_beta_updates >= 1,
                   "average_decay": 0 <= self.average_decay < 1, "imitation_weight": self.imitation_weight >= 0,
-                  "imitation_margin": self.imitation_margin >= 0}
+                  "imitation_margin": self.imitation_margin >= 0, "safety_weight": self.safety_weight >= 0,
+                  "shield": 0 <= self.shield < 1 and (self.shield == 0 or self.safety_weight > 0)}
         bad = [name for name, ok in checks.items() if not ok]
         if bad:
             raise ValueError(f"AgentConfig.{bad[0]} is out of range: {getattr(self, bad[0])} (lr > 0, gamma and "
                              f"epsilons in [0, 1], tau in (0, 1], batch_size, epsilon_decay_steps and n_step >= 1, "
                              f"grad_clip, target_update_every, augment_shift, priority_alpha and the imitation's "
-                             f"weight and margin >= 0, "
-                             f"reward_scale > 0, priority_beta in [0, 1], priority_beta_updates >= 1, "
+                             f"weight and margin >= 0, safety_weight >= 0, shield in [0, 1) and only with "
+                             f"safety_weight > 0, reward_scale > 0, priority_beta in [0, 1], "
+                             f"priority_beta_updates >= 1, "
                              f"average_decay in [0, 1))")
 
 
@@ -121,6 +131,27 @@ def teacher_agreement(q: torch.Tensor, labels: np.ndarray | None) -> float:
         return float("nan")
     greedy = q.detach().argmax(dim=1).cpu().numpy()
     return float((greedy == labels)[labels >= 0].mean())
+
+
+def safety_accuracy(safety_logits: torch.Tensor, batch: Batch) -> float:
+    """The share of the teacher's per-action verdicts in a batch's labelled states that the safety head gets
+    right at even odds (nan when none is labelled)."""
+    labelled = batch.labels >= 0
+    if not labelled.any():
+        return float("nan")
+    predicted = (safety_logits.detach() >= 0).cpu().numpy()
+    return float((predicted == batch.safe)[labelled].mean())
+
+
+def shielded(q: np.ndarray, safe_probability: np.ndarray, threshold: float) -> np.ndarray:
+    """(N, actions) Q-values whose argmax is the shield's choice: every action with a predicted probability
+    of a safe escape below `threshold` (where all are, every one but the likeliest) is moved below the row's
+    smallest Q-value, keeping their order among themselves."""
+    allowed = safe_probability >= threshold
+    none = ~allowed.any(axis=1)
+    allowed[none] = safe_probability[none] == safe_probability[none].max(axis=1, keepdims=True)
+    spread = q.max(axis=1, keepdims=True) - q.min(axis=1, keepdims=True) + 1.0
+    return np.where(allowed, q, q - spread)
 
 
 def preset(algo: Algo, name: str = "paper", **overrides) -> AgentConfig:
@@ -210,7 +241,8 @@ class Agent:
         if self.device.type == "cpu":
             keep_freed_memory_in_process()
         def network() -> QNetwork:
-            return (QNetwork(n_actions, config.network, frames, image_hw, command_inputs)
+            return (QNetwork(n_actions, config.network, frames, image_hw, command_inputs,
+                             safety_outputs=config.safety_weight > 0)
                     .to(self.device, memory_format=self.memory_format))
 
         self.online, self.target = network(), network()
@@ -227,6 +259,7 @@ class Agent:
         self.updates = 0
         self.last_q_mean = float("nan")
         self.last_teacher_agreement = float("nan")  # share of a batch's labelled states where argmax Q is the label
+        self.last_safety_accuracy = float("nan")  # share of a batch's verdicts the safety head got right
         self.last_td_errors: np.ndarray | None = None
 
     # --- acting -----------------------------------------------------------------------------------
@@ -255,13 +288,17 @@ class Agent:
     @torch.no_grad()
     def q_values(self, obs: np.ndarray, explore: bool = False, commands: np.ndarray | None = None) -> np.ndarray:
         """(N, actions) Q-values of (N, frames, H, W) observations (and their (N, 2) commands in force, for a
-        policy that sees them); noise only when exploring."""
+        policy that sees them); noise only when exploring. With a shield (AgentConfig.shield), the actions it
+        refuses are moved below the others (`shielded`), so the argmax is always the policy's action."""
         noisy = explore and self.config.network.noisy
         net = self.online if explore or self.averaged is None else self.averaged
         net.train(noisy)
         if noisy:
             net.reset_noise(self.noise_gen)
-        return net(self._to_tensor(obs), self._commands(commands)).float().cpu().numpy()
+        if not self.config.shield:
+            return net(self._to_tensor(obs), self._commands(commands)).float().cpu().numpy()
+        q, safety = net(self._to_tensor(obs), self._commands(commands), with_safety=True)
+        return shielded(q.float().cpu().numpy(), torch.sigmoid(safety).cpu().numpy(), self.config.shield)
 
     def act_batch(self, obs: np.ndarray, explore: bool = True, commands: np.ndarray | None = None) -> np.ndarray:
         """Actions for (N, frames, H, W) observations, one per parallel env; explore=False is the
@@ -318,8 +355,10 @@ class Agent:
             window = self.shifted(window)
         # One bfloat16 region for all three passes, so each online weight is cast once. The pass that
         # needs gradients goes first: the casts it caches carry them (see QNetwork.mixed_precision).
+        learns_safety = self.config.safety_weight > 0 and batch.safe is not None
         with self.online.mixed_precision(self.device, len(batch.actions)):
-            q = self.online(window[:, : batch.stack], self._commands(batch.commands))
+            q = self.online(window[:, : batch.stack], self._commands(batch.commands), with_safety=learns_safety)
+            q, safety_logits = q if learns_safety else (q, None)
             y = self.targets(batch, window)
         q_taken = q.gather(1, torch.from_numpy(batch.actions).to(self.device)[:, None]).squeeze(1)
         if batch.weights is None:
@@ -332,6 +371,10 @@ class Agent:
         self.last_teacher_agreement = teacher_agreement(q, batch.labels)
         if self.config.imitation_weight > 0 and batch.labels is not None:
             loss = loss + self.config.imitation_weight * self.imitation_loss(q, batch.labels)
+        self.last_safety_accuracy = float("nan")
+        if safety_logits is not None:
+            loss = loss + self.config.safety_weight * self.safety_loss(safety_logits, batch)
+            self.last_safety_accuracy = safety_accuracy(safety_logits, batch)
         self.last_q_mean = float(q_taken.detach().mean())  # for the learning curves
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -359,6 +402,14 @@ class Agent:
         margins.scatter_(1, target[:, None], 0.0)
         gap = (q + margins).max(dim=1).values - q.gather(1, target[:, None]).squeeze(1)
         return (gap * labelled).mean()
+
+    def safety_loss(self, safety_logits: torch.Tensor, batch: Batch) -> torch.Tensor:
+        """Binary cross-entropy of the safety head against the teacher's verdicts, averaged over actions and
+        the whole batch (unlabelled samples count 0, as in imitation_loss)."""
+        labelled = torch.from_numpy(batch.labels >= 0).to(self.device)
+        target = torch.from_numpy(batch.safe).to(self.device, torch.float32)
+        per_sample = F.binary_cross_entropy_with_logits(safety_logits, target, reduction="none").mean(dim=1)
+        return (per_sample * labelled).mean()
 
     def shifted(self, window: torch.Tensor) -> torch.Tensor:
         """Each sample's frames moved by one random (dy, dx) within +-augment_shift pixels, edges repeated."""

@@ -69,6 +69,10 @@ def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", rand
     p.add_argument("--command-input", action="store_true", help=field_help(*ENV, "command_input"))
     p.add_argument("--imitation-weight", type=number(float, 0, None), default=None,
                    help=field_help(*AGENT, "imitation_weight", "the preset's, 0; try 10 with --teacher"))
+    p.add_argument("--safety-weight", type=number(float, 0, None), default=None,
+                   help=field_help(*AGENT, "safety_weight", "the preset's, 0; try 1 with --teacher"))
+    p.add_argument("--shield", type=number(float, 0, 1), default=None, metavar="PROBABILITY",
+                   help=field_help(*AGENT, "shield", "the preset's, 0; try 0.5 with --safety-weight"))
     p.add_argument("--replay-capacity", type=COUNT, default=50_000, help=field_help(*TRAIN, "replay_capacity"))
     p.add_argument("--validate-every", type=NONNEGATIVE_INT, default=0, metavar="STEPS",
                    help=field_help(*TRAIN, "validate_every"))
@@ -225,7 +229,7 @@ def training_config(args: argparse.Namespace, **where) -> TrainConfig:
         raise FileNotFoundError(f"{args.init_from}: --init-from checkpoint not found")
     overrides = {k: getattr(args, k) for k in ("tau", "lr", "n_step", "target_update_every", "reward_scale",
                                                "augment_shift", "batch_size", "priority_alpha", "average_decay",
-                                               "imitation_weight")
+                                               "imitation_weight", "safety_weight", "shield")
                  if getattr(args, k) is not None}
     if args.aggregation is not None:
         from policy.agent import aggregation_network

@@ -9,9 +9,10 @@ from pathlib import Path
 EPISODE_FIELDS = ["episode", "env_steps", "scene", "reward", "length", "collision", "success", "distance_m",
                   "seconds"]
 """The columns of episodes.csv."""
-LEARNING_FIELDS = ["episode", "env_steps", "updates", "loss", "q_mean", "teacher_agreement"]
-"""The columns of learning.csv: mean loss and mean Q of the taken actions over the updates since the last row,
-and with a teacher the share of labelled samples whose greedy action was the teacher's."""
+LEARNING_FIELDS = ["episode", "env_steps", "updates", "loss", "q_mean", "teacher_agreement", "safety_accuracy"]
+"""The columns of learning.csv: mean loss and mean Q of the taken actions over the updates since the last row;
+with a teacher the share of labelled samples whose greedy action was the teacher's, and with a safety head
+the share of the teacher's per-action verdicts it predicted."""
 
 
 class CsvLog:

@@ -5,7 +5,9 @@ division by max_depth without one). Trunk: conv1 32@10x14/8 -> 16x20, [LN] ReLU,
 conv2 64@4x4/2 -> 8x10, [LN] ReLU, conv3 64@3x3/1 -> 8x10, ReLU, flatten 5120. Gradients flowing back
 into the trunk are scaled by `conv_grad_scale` (1/2). Head: dueling (value 512 -> 1, advantage 512 -> N,
 Q = V + A - mean A, through a LeakyReLU for LND3QN) or a plain 512 -> N head; fully connected layers
-are NoisyLinear (factorised Gaussian) for LND3QN.
+are NoisyLinear (factorised Gaussian) for LND3QN. With `safety_outputs`, a plain head (SAFETY_HIDDEN -> N)
+on the same features gives, per action, the logit of a teacher finding a safe escape after it (the shield's
+head, AgentConfig.safety_weight); its gradients shape the shared trunk too.
 """
 
 from __future__ import annotations
@@ -18,6 +20,9 @@ from torch import nn
 from torch.nn import functional as F
 
 from scenes.contract import D435_MAX_DEPTH_M
+
+SAFETY_HIDDEN = 128
+"""Width of the safety head's hidden layer: it learns one verdict per action, not values."""
 
 
 @dataclass(frozen=True)
@@ -127,10 +132,11 @@ def _same_padding(size: tuple[int, int], kernel: tuple[int, int], stride: int) -
 
 
 class QNetwork(nn.Module):
-    """Depth stack (and, with `command_inputs`, the command in force) in, one Q-value per action out."""
+    """Depth stack (and, with `command_inputs`, the command in force) in, one Q-value per action out (and,
+    with `safety_outputs`, one safety logit per action)."""
 
     def __init__(self, n_actions: int, config: NetworkConfig | None = None, frames: int = 4,
-                 image_hw: tuple[int, int] = (128, 160), command_inputs: int = 0):
+                 image_hw: tuple[int, int] = (128, 160), command_inputs: int = 0, safety_outputs: bool = False):
         super().__init__()
         self.config = cfg = config or NetworkConfig()
         h, w = image_hw
@@ -159,6 +165,9 @@ class QNetwork(nn.Module):
             self.advantage = nn.Sequential(linear(joined, cfg.hidden), nn.ReLU(), linear(cfg.hidden, n_actions))
         else:
             self.q = nn.Sequential(linear(joined, cfg.hidden), nn.ReLU(), linear(cfg.hidden, n_actions))
+        # Not noisy: the shield must give the same verdict whenever it sees the same state.
+        self.safety = (nn.Sequential(nn.Linear(joined, SAFETY_HIDDEN), nn.ReLU(), nn.Linear(SAFETY_HIDDEN, n_actions))
+                       if safety_outputs else None)
         self.n_actions = n_actions
 
     def normalise(self, depth: torch.Tensor) -> torch.Tensor:
@@ -182,16 +191,23 @@ class QNetwork(nn.Module):
         x = F.relu(self.conv3(x))
         return x.flatten(1)
 
-    def forward(self, depth: torch.Tensor, command: torch.Tensor | None = None) -> torch.Tensor:
-        """Q-values of depth stacks in metres ((N, command_inputs) commands too, when the network takes them)."""
-        return self.forward_normalised(self.normalise(depth), command)
+    def forward(self, depth: torch.Tensor, command: torch.Tensor | None = None,
+                with_safety: bool = False) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+        """Q-values of depth stacks in metres ((N, command_inputs) commands too, when the network takes them);
+        with `with_safety`, (Q-values, safety logits)."""
+        return self.forward_normalised(self.normalise(depth), command, with_safety)
 
-    def forward_normalised(self, x: torch.Tensor, command: torch.Tensor | None = None) -> torch.Tensor:
-        """Q-values of an input that `normalise` made."""
+    def forward_normalised(self, x: torch.Tensor, command: torch.Tensor | None = None,
+                           with_safety: bool = False) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+        """Q-values (and, with `with_safety`, safety logits) of an input that `normalise` made."""
         if (command is None) != (self.command_inputs == 0):
             raise ValueError(f"this Q-network takes {self.command_inputs} command inputs, "
                              f"given {'none' if command is None else command.shape[-1]}")
+        if with_safety and self.safety is None:
+            raise ValueError("this Q-network has no safety head")
         streams = [self.value, self.advantage] if self.config.dueling else [self.q]
+        if with_safety:
+            streams = [*streams, self.safety]
         with self.mixed_precision(x.device, len(x)):
             features = grad_scale(self.trunk(x), self.config.conv_grad_scale)
             if command is not None:
@@ -200,11 +216,14 @@ class QNetwork(nn.Module):
         # Output layers in float32: Q-values near 100 need finer steps than bfloat16's 0.4 %.
         with torch.autocast(x.device.type, enabled=False):
             outputs = [stream[-1](h.float()) for stream, h in zip(streams, hidden, strict=True)]
+        safety = outputs.pop() if with_safety else None
         if not self.config.dueling:
-            return outputs[0]
-        v, a = outputs
-        q = v + a - a.mean(dim=1, keepdim=True)
-        return F.leaky_relu(q) if self.config.leaky_aggregation else q
+            q = outputs[0]
+        else:
+            v, a = outputs
+            q = v + a - a.mean(dim=1, keepdim=True)
+            q = F.leaky_relu(q) if self.config.leaky_aggregation else q
+        return (q, safety) if with_safety else q
 
     def noisy_layers(self) -> list[NoisyLinear]:
         return [m for m in self.modules() if isinstance(m, NoisyLinear)]

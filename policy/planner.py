@@ -101,6 +101,8 @@ class _RolloutPlanner:
         self._times = np.arange(1, round(cfg.horizon_s / cfg.rollout_dt) + 1) * cfg.rollout_dt
         self._plans = self._manoeuvres()
         self._rollout_key = (actions, tuple(footprint), control_dt, cfg)
+        self.safe_actions = np.zeros(len(actions), bool)
+        """After a call: which actions kept an escape to the horizon (a teacher's per-action verdict)."""
 
     def __call__(self, observation: np.ndarray, info: dict) -> int:
         v, w = info["command"]
@@ -117,6 +119,7 @@ class _RolloutPlanner:
         if not survival.any():
             self._boxed_in(info)
         cfg, best, best_key = self.config, 0, None
+        self.safe_actions = np.zeros(len(self.actions), bool)
         for index in range(len(self.actions)):
             # An action is as good as its best manoeuvre: the longest, then the one farthest from obstacles.
             escape = max(zip(survival[index], clearance[index], strict=True))
@@ -125,6 +128,7 @@ class _RolloutPlanner:
             # Manoeuvre 0 holds the action itself.
             key = (escape[0] >= horizon - 1e-9, escape[0], min(survival[index, 0], cfg.hold_s)
                    + cfg.reward_weight * reward + cfg.clearance_weight * min(escape[1], cfg.clearance_cap_m))
+            self.safe_actions[index] = key[0]
             if best_key is None or key > best_key:
                 best, best_key = index, key
         return best

@@ -20,12 +20,13 @@ entries (0.73 against 0.55 ms uniform, measured on 2 busy cores), against about 
 sum tree is needed.
 
 With a teacher (TrainConfig.teacher), each frame also stores the teacher's action in the state that frame
-ends, and batches carry it as `labels` (the agent's imitation loss).
+ends, and batches carry it as `labels` (the agent's imitation loss); a replay made with `safe_actions` also
+stores the teacher's per-action safety verdicts there, as `safe` (the agent's safety head).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -95,6 +96,9 @@ class Batch:
     where the replay stores none."""
     next_commands: np.ndarray | None = None
     """(B, 2) float32 the command in force in the state the return bootstraps from."""
+    safe: np.ndarray | None = None
+    """(B, actions) bool: per action, whether the teacher found a safe escape after it in each sample's state
+    (meaningful where `labels` >= 0); None where the replay stores no verdicts."""
 
     @property
     def stack(self) -> int:
@@ -118,7 +122,7 @@ class FrameReplay:
     """Circular, frame-deduplicated replay buffer."""
 
     def __init__(self, capacity: int = 50_000, frame_shape: tuple[int, int] = (128, 160), frames: int = 4,
-                 ram_fraction: float = 0.8, alpha: float = 0.0, commands: bool = False):
+                 ram_fraction: float = 0.8, alpha: float = 0.0, commands: bool = False, safe_actions: int = 0):
         check_fits_in_ram(capacity, frame_shape, ram_fraction)
         if alpha < 0:
             raise ValueError(f"priority alpha must be >= 0, got {alpha}")
@@ -135,6 +139,7 @@ class FrameReplay:
         self._episode_start = np.zeros(capacity, np.int64)  # absolute index of the episode's first frame
         self._label = np.full(capacity, NO_LABEL, np.int64)  # the teacher's action in the state ending at frame k
         self._command = np.zeros((capacity, 2), np.float32) if commands else None  # in force in that state
+        self._safe = np.zeros((capacity, safe_actions), bool) if safe_actions else None  # the teacher's verdicts there
         self._labelled = False
         self.total = 0  # absolute index of the next entry
         self._current_start = -1
@@ -147,12 +152,15 @@ class FrameReplay:
     def to_mm(frame_m: np.ndarray) -> np.ndarray:
         return depth_to_mm(np.asarray(frame_m))
 
-    def _write(self, frame_m: np.ndarray, label: int, command: np.ndarray | None) -> int:
+    def _write(self, frame_m: np.ndarray, label: int, command: np.ndarray | None, safe: np.ndarray | None) -> int:
         k = self.total % self.capacity
         if self._command is not None:
             if command is None:
                 raise ValueError("this replay stores the command in force with each frame; none was given")
             self._command[k] = command
+        if self._safe is not None:
+            # A state without a label has no verdicts either (none is learnt from it).
+            self._safe[k] = False if safe is None or label == NO_LABEL else safe
         self._label[k] = label
         self._labelled |= label != NO_LABEL
         # uint16 frames are millimetres already (sent compact by the Ray actors); floats are metres.
@@ -164,22 +172,24 @@ class FrameReplay:
         self.total += 1
         return k
 
-    def add_first(self, frame_m: np.ndarray, label: int = NO_LABEL, command: np.ndarray | None = None) -> None:
+    def add_first(self, frame_m: np.ndarray, label: int = NO_LABEL, command: np.ndarray | None = None,
+                  safe: np.ndarray | None = None) -> None:
         """The first frame of an episode (after reset or autoreset); `label` is a teacher's action in the
-        state it ends (NO_LABEL: none), `command` the command in force there (a replay made with commands)."""
+        state it ends (NO_LABEL: none), `command` the command in force there (a replay made with commands),
+        `safe` the teacher's per-action verdicts there (a replay made with safe_actions)."""
         self._current_start = self.total
-        self._write(frame_m, label, command)
+        self._write(frame_m, label, command, safe)
 
     def add(self, action: int, reward: float, terminated: bool, next_frame_m: np.ndarray,
-            label: int = NO_LABEL, command: np.ndarray | None = None) -> None:
-        """One step from the last written frame, `label` the teacher's action and `command` the command in
-        force in the state it leads to. A truncated step is added like any other (it bootstraps); only
-        `terminated` stops the bootstrap."""
+            label: int = NO_LABEL, command: np.ndarray | None = None, safe: np.ndarray | None = None) -> None:
+        """One step from the last written frame, `label` the teacher's action, `command` the command in
+        force and `safe` the teacher's per-action verdicts in the state it leads to. A truncated step is added
+        like any other (it bootstraps); only `terminated` stops the bootstrap."""
         if self._current_start < 0:
             raise RuntimeError("FrameReplay.add before add_first: start each episode with its first frame")
         prev = (self.total - 1) % self.capacity
         self._action[prev], self._reward[prev], self._terminal[prev] = action, reward, terminated
-        self._write(next_frame_m, label, command)
+        self._write(next_frame_m, label, command, safe)
         self._has_next[prev] = True
         if self._priority is not None:
             self._priority[prev] = self._max_priority ** self.alpha
@@ -232,11 +242,12 @@ class FrameReplay:
         idx = np.maximum(absolute[:, None] + offsets[None, :], starts[:, None])
         window = self._frame[idx % self.capacity]
         labels = self._label[slots] if self._labelled else None
+        safe = self._safe[slots] if self._safe is not None and self._labelled else None
         # The commands in force at each window frame; a state's is its newest frame's.
         commands = None if self._command is None else self._command[idx % self.capacity]
         if n_step == 1:
             return Batch(window=window, actions=self._action[slots], rewards=self._reward[slots],
-                         terminals=self._terminal[slots].astype(np.float32), labels=labels,
+                         terminals=self._terminal[slots].astype(np.float32), labels=labels, safe=safe,
                          **self._commands_of(commands, np.ones(len(slots), np.int64)))
         # Transition k of the return exists while its entry still holds this episode's next step; it stops
         # after a termination.
@@ -255,7 +266,7 @@ class FrameReplay:
         discounts = np.where(terminal, 0.0, gamma ** steps).astype(np.float32)
         return Batch(window=window, actions=self._action[slots], rewards=rewards,
                      terminals=terminal.astype(np.float32), discounts=discounts, next_offset=steps.astype(np.int64),
-                     frames=self.frames, labels=labels, **self._commands_of(commands, steps))
+                     frames=self.frames, labels=labels, safe=safe, **self._commands_of(commands, steps))
 
     def _commands_of(self, window_commands: np.ndarray | None, next_offset: np.ndarray) -> dict:
         """Batch's commands and next_commands from the (B, frames + n, 2) commands of the window's frames."""
@@ -272,10 +283,10 @@ class ParallelReplay:
     Capacity is shared equally."""
 
     def __init__(self, capacity: int, lanes: int, frame_shape: tuple[int, int] = (128, 160), frames: int = 4,
-                 alpha: float = 0.0, commands: bool = False):
+                 alpha: float = 0.0, commands: bool = False, safe_actions: int = 0):
         check_fits_in_ram(capacity, frame_shape)
-        self.lanes = [FrameReplay(capacity // lanes, frame_shape, frames, alpha=alpha, commands=commands)
-                      for _ in range(lanes)]
+        self.lanes = [FrameReplay(capacity // lanes, frame_shape, frames, alpha=alpha, commands=commands,
+                                  safe_actions=safe_actions) for _ in range(lanes)]
         self.prioritised = alpha > 0
 
     def __len__(self) -> int:
@@ -314,15 +325,17 @@ class ParallelReplay:
 
 
 def concatenate(parts: list[Batch]) -> Batch:
-    """One batch of several (from replay lanes)."""
+    """One batch of several (from replay lanes): every array field joined."""
     def cat(name: str):
         values = [getattr(b, name) for b in parts]
-        if name == "labels" and any(v is not None for v in values):  # a lane without labels yet has none
-            values = [np.full(len(b.actions), NO_LABEL, np.int64) if v is None else v for b, v in zip(parts, values,
-                                                                                                       strict=True)]
+        if name in _UNLABELLED and any(v is not None for v in values):  # a lane without labels yet has none
+            with_shape = next(v for v in values if v is not None)
+            values = [np.full((len(b.actions), *with_shape.shape[1:]), _UNLABELLED[name], with_shape.dtype)
+                      if v is None else v for b, v in zip(parts, values, strict=True)]
         return None if values[0] is None else np.concatenate(values)
 
-    return Batch(window=cat("window"), actions=cat("actions"), rewards=cat("rewards"), terminals=cat("terminals"),
-                 discounts=cat("discounts"), next_offset=cat("next_offset"), frames=parts[0].frames,
-                 weights=cat("weights"), probs=cat("probs"), slots=cat("slots"), lanes=cat("lanes"),
-                 labels=cat("labels"))
+    return Batch(frames=parts[0].frames, **{f.name: cat(f.name) for f in fields(Batch) if f.name != "frames"})
+
+
+_UNLABELLED = {"labels": NO_LABEL, "safe": False}
+"""What a lane that holds no teacher's labels yet contributes to those fields of a joined batch."""

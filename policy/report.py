@@ -210,12 +210,15 @@ def report(run_dirs: list[Path], out: Path, evaluation=None) -> Path:
             axes[0].plot(steps, [float(r["loss"]) for r in run.learning], label=f"{run.algo} ({run.name})", lw=1)
             axes[1].plot(steps, [float(r["q_mean"]) for r in run.learning], lw=1)
             if taught:
-                axes[2].plot(steps, [float(r.get("teacher_agreement") or "nan") for r in run.learning], lw=1)
+                line, = axes[2].plot(steps, [float(r.get("teacher_agreement") or "nan") for r in run.learning], lw=1)
+                axes[2].plot(steps, [float(r.get("safety_accuracy") or "nan") for r in run.learning], lw=1, ls="--",
+                             color=line.get_color())
     panels = [(axes[0], "loss (TD, plus imitation with a teacher)", "loss"),
               (axes[1], "Q of the actions taken", "mean Q")]
     if taught:
         axes[2].set_ylim(-0.02, 1.02)
-        panels.append((axes[2], "greedy action = the teacher's", "share of labelled samples"))
+        panels.append((axes[2], "agreement with the teacher: greedy action (solid),\nsafety verdicts (dashed)",
+                       "share of labelled samples"))
     for ax, title, ylabel in panels:
         ax.set_title(title)
         ax.set_xlabel("env steps")

@@ -45,7 +45,7 @@ from policy.env_setup import load_scenes
 from policy.episode_log import LEARNING_FIELDS, CsvLog
 from policy.provenance import library_versions
 from policy.replay import NO_LABEL, ParallelReplay
-from policy.teacher import LABEL_KEY, WithTeacher
+from policy.teacher import LABEL_KEY, SAFE_KEY, WithTeacher
 from policy.validation import Validator
 from scenes.atomic import write_json_atomic
 from twin import interrupts
@@ -79,13 +79,15 @@ class Trainer:
         self.agent = Agent(self.agent_config, n_actions, seed=config.seed, frames=obs_shape[0],
                            image_hw=obs_shape[1:], command_inputs=self.contract.command_inputs)
         self.replay = ParallelReplay(config.replay_capacity, lanes, obs_shape[1:], obs_shape[0],
-                                     alpha=config.agent.priority_alpha, commands=self.contract.command)
+                                     alpha=config.agent.priority_alpha, commands=self.contract.command,
+                                     safe_actions=n_actions if config.agent.safety_weight > 0 else 0)
         self.rng = np.random.default_rng([config.seed, 1])
         self.episode = 0
         self.env_steps = 0
         self.losses: list[float] = []
         self.q_means: list[float] = []
         self.agreements: list[float] = []  # with the teacher, per update (nan without one)
+        self.safety_accuracies: list[float] = []  # of the safety head against the teacher, per update (nan: none)
         if config.init_from:
             self._init_from(Path(config.init_from))
 
@@ -158,6 +160,7 @@ class Trainer:
                 self.replay.update_priorities(batch, self.agent.last_td_errors)
             self.q_means.append(self.agent.last_q_mean)
             self.agreements.append(self.agent.last_teacher_agreement)
+            self.safety_accuracies.append(self.agent.last_safety_accuracy)
             updates_done += 1
             if after_update is not None:
                 after_update(updates_done)
@@ -169,7 +172,7 @@ class Trainer:
         obs, info = self.envs.reset(seed=seeds_for(c.seed * 100_003 + self.episode, n))
         commands = self._commands(info)
         for i in range(n):
-            self.replay.lanes[i].add_first(obs[i, -1], _label(info, i), _row(commands, i))
+            self.replay.lanes[i].add_first(obs[i, -1], command=_row(commands, i), **_teacher(info, i))
         reward, length, distance = np.zeros(n), np.zeros(n, int), np.zeros(n)
         started = np.full(n, time.perf_counter())
         resetting = np.zeros(n, bool)  # the next step of this env is Gymnasium's autoreset step
@@ -186,12 +189,12 @@ class Trainer:
             commands = self._commands(info)
             for i in range(n):
                 if resetting[i]:  # obs[i] is a new episode's first frame, not the result of actions[i]
-                    self.replay.lanes[i].add_first(obs[i, -1], _label(info, i), _row(commands, i))
+                    self.replay.lanes[i].add_first(obs[i, -1], command=_row(commands, i), **_teacher(info, i))
                     resetting[i] = False
                     reward[i], length[i], distance[i], started[i] = 0.0, 0, 0.0, time.perf_counter()
                     continue
                 self.replay.lanes[i].add(int(actions[i]), float(rewards[i]), bool(terminated[i]), obs[i, -1],
-                                         _label(info, i), _row(commands, i))
+                                         command=_row(commands, i), **_teacher(info, i))
                 self.env_steps += 1
                 reward[i] += rewards[i]
                 length[i] += 1
@@ -266,7 +269,8 @@ class Trainer:
                                         "updates": self.agent.updates,
                                         "loss": round(float(np.mean(self.losses[logged_updates:])), 6),
                                         "q_mean": round(float(np.mean(self.q_means[logged_updates:])), 6),
-                                        **_agreement(self.agreements[logged_updates:])})
+                                        **_mean_seen("teacher_agreement", self.agreements[logged_updates:]),
+                                        **_mean_seen("safety_accuracy", self.safety_accuracies[logged_updates:])})
                         logged_updates = len(self.losses)
                     recent = ([*recent, row])[-20:]
                     for key in ("reward", "length", "success", "distance_m"):
@@ -301,17 +305,20 @@ class Trainer:
         return ckpt
 
 
-def _agreement(values: list[float]) -> dict:
-    """learning.csv's teacher_agreement over some updates: blank where no update saw a label."""
+def _mean_seen(column: str, values: list[float]) -> dict:
+    """learning.csv's `column` (teacher_agreement, safety_accuracy) over some updates: blank where no update
+    saw a label."""
     seen = [v for v in values if not np.isnan(v)]
-    return {"teacher_agreement": round(float(np.mean(seen)), 4)} if seen else {}
+    return {column: round(float(np.mean(seen)), 4)} if seen else {}
 
 
 def _row(values: np.ndarray | None, i: int) -> np.ndarray | None:
     return None if values is None else values[i]
 
 
-def _label(info: dict, i: int) -> int:
-    """The teacher's action in env i's newest observation (NO_LABEL without a teacher)."""
-    labels = info.get(LABEL_KEY)
-    return NO_LABEL if labels is None else int(labels[i])
+def _teacher(info: dict, i: int) -> dict:
+    """FrameReplay's `label` (the teacher's action, NO_LABEL without a teacher) and `safe` (its per-action safety
+    verdicts, None) for env i's newest observation."""
+    labels, safe = info.get(LABEL_KEY), info.get(SAFE_KEY)
+    return {"label": NO_LABEL if labels is None else int(labels[i]),
+            "safe": None if safe is None else np.asarray(safe[i], bool)}
