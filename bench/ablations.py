@@ -24,6 +24,7 @@ older rows' checkpoints again on today's held-out scenes (their first figures st
 Usage: python bench/ablations.py [--steps 15000] [--seeds 0,1,2] [--variants a,b] [--threads 1] [--extend]
        python bench/ablations.py --reevaluate
        python bench/ablations.py --sensor-shift --variants a,b --seeds 0
+       python bench/ablations.py --unshielded --variants a,b --seeds 0
        python bench/ablations.py --table
 """
 
@@ -214,6 +215,20 @@ def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
     return row
 
 
+def trials_lacking(results: dict, field: str, names: list[str], seeds: list[int], a: argparse.Namespace):
+    """(key, row, run folder) of each finished trial of the variants `names` at `seeds` and --steps, on
+    today's held-out scenes, whose row has no `field` yet and whose checkpoint is still there."""
+    for key, trial in results["trials"].items():
+        if (trial["variant"] not in names or trial["seed"] not in seeds or trial["steps"] != a.steps
+                or field in trial or generator_of(trial) != GENERATOR_VERSION):
+            continue
+        run_dir = trial_dir(a.out, trial["variant"], trial["seed"], trial["steps"])
+        if not (run_dir / "checkpoint.pt").exists():
+            print(f"{key}: no checkpoint in {run_dir}; skipped", flush=True)
+            continue
+        yield key, trial, run_dir
+
+
 def sensor_shift(results: dict, names: list[str], seeds: list[int], a: argparse.Namespace) -> int:
     """Evaluates each finished trial of the variants `names` at `seeds` and --steps (its chosen checkpoint, on
     the held-out scenes) under every sensor model, unless its row has them already; returns how many it did."""
@@ -221,18 +236,31 @@ def sensor_shift(results: dict, names: list[str], seeds: list[int], a: argparse.
     from policy.validation import chosen_checkpoint
 
     done = 0
-    for key, trial in results["trials"].items():
-        if (trial["variant"] not in names or trial["seed"] not in seeds or trial["steps"] != a.steps
-                or "sensor_shift" in trial or generator_of(trial) != GENERATOR_VERSION):
-            continue
-        run_dir = trial_dir(a.out, trial["variant"], trial["seed"], trial["steps"])
-        if not (run_dir / "checkpoint.pt").exists():
-            print(f"{key}: no checkpoint in {run_dir}; skipped", flush=True)
-            continue
+    for key, trial, run_dir in trials_lacking(results, "sensor_shift", names, seeds, a):
         rows = evaluate_grid(chosen_checkpoint(run_dir), [(trial["family"], s) for s in SENSOR_SHIFT],
                              int(trial.get("eval_episodes", 20)), progress=a.progress)
         store_trial(a.results, key, {**trial, "sensor_shift": rows})
         print(json.dumps({"sensor_shift": key, "rows": rows}), flush=True)
+        done += 1
+    return done
+
+
+def unshielded(results: dict, names: list[str], seeds: list[int], a: argparse.Namespace) -> int:
+    """Evaluates each finished shielded trial of the variants `names` at `seeds` and --steps again with its
+    shield off (the same weights, on the same held-out episodes), unless its row has that already; returns
+    how many it did."""
+    from policy.evaluate import EvalConfig, evaluate, headline
+    from policy.validation import chosen_checkpoint
+
+    done = 0
+    for key, trial, run_dir in trials_lacking(results, "unshielded", names, seeds, a):
+        if not trial["agent"].get("shield"):
+            continue
+        config = EvalConfig(scenes=trial["family"], scene_seed=1000, episodes=int(trial.get("eval_episodes", 20)),
+                            shield=0.0)
+        row = headline(evaluate(chosen_checkpoint(run_dir), config, progress=a.progress))
+        store_trial(a.results, key, {**trial, "unshielded": row})
+        print(json.dumps({"unshielded": key, **row}), flush=True)
         done += 1
     return done
 
@@ -339,6 +367,13 @@ def table(results: dict) -> str:
         seeds = {algo: len(groups[(COMPARISON[algo], steps)]) for algo in means}
         rows.append(f"\nThe four algorithms at tau 0.01, {steps} steps "
                     f"({', '.join(f'{a} {n} seed(s)' for a, n in seeds.items())}): {paper_ordering(means)}")
+    for (name, steps), trials in groups.items():
+        paired = [t for t in trials if "unshielded" in t]
+        if paired:
+            shielded_mean = np.mean([t["success_rate"] for t in paired])
+            rows.append(f"\n{name}, {steps} steps, the same weights with the shield off ({len(paired)} seed(s)): "
+                        f"success {np.mean([t['unshielded']['success_rate'] for t in paired]):.2f} against "
+                        f"{shielded_mean:.2f} shielded")
     if stale:
         rows.append(f"\n{stale} trial(s) evaluated on scenes of an older generator are left out: "
                     f"run with --reevaluate.")
@@ -363,6 +398,9 @@ def main() -> None:
     p.add_argument("--sensor-shift", action="store_true",
                    help="evaluate the finished trials of --variants / --seeds / --steps under every sensor model "
                         "(clean, realsense, stereo, kinect) on the held-out scenes, then stop")
+    p.add_argument("--unshielded", action="store_true",
+                   help="evaluate the finished shielded trials of --variants / --seeds / --steps again with the "
+                        "shield off (the same weights and episodes), then stop")
     p.add_argument("--table", action="store_true", help="print the results table and stop")
     p.add_argument("--quiet", dest="progress", action="store_false", help="no progress bars")
     a = p.parse_args()
@@ -389,6 +427,10 @@ def main() -> None:
     if a.sensor_shift:
         print(f"{sensor_shift(load_results(a.results), names, seeds, a)} trial(s) evaluated under every sensor model")
         print(shift_table(load_results(a.results)))
+        return
+    if a.unshielded:
+        print(f"{unshielded(load_results(a.results), names, seeds, a)} trial(s) evaluated without their shield")
+        print(table(load_results(a.results)))
         return
     a.results.parent.mkdir(parents=True, exist_ok=True)
     # A worker started in the background (`nohup ... &`) inherits an ignored SIGINT; this makes `kill -INT`

@@ -99,9 +99,10 @@ def resolve_policy(arg: str | Path) -> Path:
     raise CheckpointError(f"{arg}: neither a checkpoint file nor a shipped policy (shipped: {names})")
 
 
-def load_policy(checkpoint: str | Path, device: torch.device | None = None) -> TrainedPolicy:
+def load_policy(checkpoint: str | Path, device: torch.device | None = None,
+                shield: float | None = None) -> TrainedPolicy:
     """The policy of a checkpoint (or a shipped policy's name), built for its contract (frames, size, actions),
-    ready to act."""
+    ready to act; `shield` replaces the shield it was trained with (AgentConfig.shield; None keeps it)."""
     path = resolve_policy(checkpoint)
     state = read_checkpoint(path)
     contract = contract_of(state, path)
@@ -112,6 +113,11 @@ def load_policy(checkpoint: str | Path, device: torch.device | None = None) -> T
                               f"{len(contract.actions)}")
     # The acting weights go into `online`, so the loaded agent needs no average of its own.
     config = dataclasses.replace(agent_config_from_dict(state["agent"]["config"]), average_decay=0.0)
+    if shield is not None:
+        if shield > 0 and config.safety_weight == 0:
+            raise CheckpointError(f"{path}: a shield needs a safety head, and this policy was trained without "
+                                  f"one (twin train --teacher planner --safety-weight W)")
+        config = dataclasses.replace(config, shield=shield)
     agent = Agent(config, heads, device=device, frames=contract.frames, image_hw=tuple(contract.size),
                   command_inputs=contract.command_inputs)
     try:

@@ -150,6 +150,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--episodes", type=COUNT, default=20, help="episodes (default 20)")
     add_env_setup_options(e)
     e.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+    e.add_argument("--shield", type=number(float, 0, 1), default=None, metavar="PROBABILITY",
+                   help="act with this shield instead of the policy's own (0: none; needs a policy trained with "
+                        "--safety-weight; default its own)")
     e.add_argument("--video", action="store_true", help="also write OUT/episode.webm (default off)")
     e.add_argument("--out", type=Path, default=Path("out/eval"), help="output folder (default out/eval)")
     e.set_defaults(func=cmd_eval)
@@ -272,7 +275,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     env = EnvSetup(max_steps=args.max_steps, sensor=args.sensor, randomize=args.randomize,
                    sensor_profile=args.sensor_profile)
     config = EvalConfig(scenes=args.scenes, scene_seed=args.scene_seed, episodes=args.episodes, env=env,
-                        seed=args.seed)
+                        seed=args.seed, shield=args.shield)
     args.out.mkdir(parents=True, exist_ok=True)
     summary = evaluate(args.checkpoint, config, video_path=args.out / "episode.webm" if args.video else None)
     write_summary(summary, args.out / "eval.json")

@@ -49,10 +49,15 @@ class EvalConfig:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     """How the planner baselines look ahead and see (memory_frames: the depth frames the depth planner
     remembers); a trained policy ignores it."""
+    shield: float | None = None
+    """The shield (AgentConfig.shield) a policy with a safety head acts with here; None = the checkpoint's own,
+    0 = none, so the same weights can be measured with and without it."""
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
             raise ValueError(f"EvalConfig.episodes must be >= 1, got {self.episodes}")
+        if self.shield is not None and not 0 <= self.shield < 1:
+            raise ValueError(f"EvalConfig.shield must be in [0, 1), got {self.shield}")
 
 
 BASELINES = ("random", "wander", *PLANNERS)
@@ -67,7 +72,7 @@ def evaluate(checkpoint: str | Path | None, config: EvalConfig, progress: bool =
     baseline = "random" if checkpoint is None else str(checkpoint)
     if baseline in BASELINES:
         return {"checkpoint": baseline, **evaluate_agent(None, None, config, progress, video_path, baseline)}
-    policy = load_policy(checkpoint)
+    policy = load_policy(checkpoint, shield=config.shield)
     return {"checkpoint": str(checkpoint), **evaluate_agent(policy.agent, policy.contract, config, progress,
                                                             video_path)}
 

@@ -60,3 +60,18 @@ def test_the_baselines_run_names_a_depth_planner_with_another_memory_in_a_row_of
     bad = subprocess.run([sys.executable, str(script), "--results", str(results), "--memory-frames", "0"],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode != 0 and "--memory-frames" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_the_ablation_table_pairs_a_shielded_variant_with_its_own_weights_unshielded():
+    from ablations import table
+
+    from scenes.generate import GENERATOR_VERSION
+
+    def row(seed: int, shielded: float, unshielded: float | None) -> dict:
+        r = {"variant": "v_shield", "seed": seed, "steps": 100, "success_rate": shielded, "collisions_per_100m": 1.0,
+             "mean_distance_before_end_m": 10.0, "reward_mean": 5.0, "train_minutes": 1.0,
+             "scene_generator": GENERATOR_VERSION, "agent": {"shield": 0.5}}
+        return r if unshielded is None else {**r, "unshielded": {"success_rate": unshielded}}
+
+    text = table({"trials": {"a": row(0, 0.8, 0.4), "b": row(1, 0.6, 0.2), "c": row(2, 0.7, None)}})
+    assert "v_shield, 100 steps, the same weights with the shield off (2 seed(s)): success 0.30 against 0.70" in text

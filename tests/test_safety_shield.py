@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from policy.agent import Agent, AgentConfig, preset, shielded
-from policy.checkpoint import load_policy
+from policy.checkpoint import CheckpointError, load_policy
 from policy.config import make_config
 from policy.env_setup import load_scenes
 from policy.episode_log import read_log
@@ -143,6 +143,7 @@ def test_a_shielded_run_logs_its_heads_accuracy_and_its_checkpoint_acts_shielded
         assert allowed[has_allowed, chosen[has_allowed]].all()
         raw = q.numpy().argmax(axis=1)
         assert np.array_equal(chosen[allowed[np.arange(32), raw]], raw[allowed[np.arange(32), raw]])
+        assert np.array_equal(load_policy(path, shield=0.0).agent.act_batch(obs, explore=False), raw)
 
 
 def test_a_safety_head_without_a_teacher_or_a_shield_without_a_head_is_refused_with_a_clear_error():
@@ -150,6 +151,8 @@ def test_a_safety_head_without_a_teacher_or_a_shield_without_a_head_is_refused_w
         make_config(algo="lnd3qn", agent_overrides={"safety_weight": 1.0})
     with pytest.raises(ValueError, match="shield"):
         dataclasses.replace(AgentConfig(), shield=0.5)
+    with pytest.raises(CheckpointError, match="needs a safety head"):
+        load_policy("lnd3qn_open_randomised", shield=0.5)
     done = subprocess.run([sys.executable, "-m", "twin.cli", "train", "--safety-weight", "1", "--steps", "10"],
                           capture_output=True, text=True)
     assert done.returncode != 0 and "needs a teacher" in done.stderr and "Traceback" not in done.stderr
