@@ -41,7 +41,7 @@ from pathlib import Path
 from learning import paper_ordering  # bench/learning.py, beside this script
 
 from scenes.atomic import update_json_locked
-from scenes.generate import GENERATOR_VERSION
+from scenes.generate import generator_version
 
 RESULTS = Path(__file__).parent / "results" / "ablations.json"
 DEFAULT_STEPS = 15_000
@@ -205,13 +205,13 @@ def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
     row = {"variant": name, "seed": seed, "command": command, "algo": algo, "agent": agent, "train": training,
            "steps": a.steps, "family": a.family, "eval_episodes": a.eval_episodes,
            "train_minutes": round(minutes, 1), **headline(summary), **selection(summary),
-           "scene_generator": GENERATOR_VERSION, "train_scene_generator": GENERATOR_VERSION}
+           "scene_generator": generator_version(a.family), "train_scene_generator": generator_version(a.family)}
     if base:
         row["continued_from"] = trial_key(name, seed, base["steps"], a.family)
         row["train_minutes"] = round(minutes + base["train_minutes"], 1)
         trained_on = generator_of(base, "train_scene_generator")
-        if trained_on != GENERATOR_VERSION:
-            row["train_scene_generator"] = f"{trained_on} then {GENERATOR_VERSION}"
+        if trained_on != generator_version(a.family):
+            row["train_scene_generator"] = f"{trained_on} then {generator_version(a.family)}"
     return row
 
 
@@ -220,7 +220,7 @@ def trials_lacking(results: dict, field: str, names: list[str], seeds: list[int]
     today's held-out scenes, whose row has no `field` yet and whose checkpoint is still there."""
     for key, trial in results["trials"].items():
         if (trial["variant"] not in names or trial["seed"] not in seeds or trial["steps"] != a.steps
-                or field in trial or generator_of(trial) != GENERATOR_VERSION):
+                or field in trial or not on_todays_scenes(trial)):
             continue
         run_dir = trial_dir(a.out, trial["variant"], trial["seed"], trial["steps"])
         if not (run_dir / "checkpoint.pt").exists():
@@ -270,7 +270,7 @@ def shift_table(results: dict) -> str:
     of clean success kept under active stereo and Kinect (the issue asks >= 90 %)."""
     from policy.evaluate import SENSOR_SHIFT
 
-    trials = [t for t in results["trials"].values() if "sensor_shift" in t and generator_of(t) == GENERATOR_VERSION]
+    trials = [t for t in results["trials"].values() if "sensor_shift" in t and on_todays_scenes(t)]
     if not trials:
         return ""
     rows = ["| variant | seed | steps | trained on | " + " | ".join(SENSOR_SHIFT) + " | stereo kept | kinect kept |",
@@ -303,6 +303,11 @@ def generator_of(trial: dict, key: str = "scene_generator") -> str:
     return str(trial.get(key, "1.0"))
 
 
+def on_todays_scenes(trial: dict) -> bool:
+    """Whether a row's held-out scenes came from the generator version its family has today."""
+    return generator_of(trial) == generator_version(trial["family"])
+
+
 def reevaluate(results: dict, a: argparse.Namespace) -> int:
     """Evaluates again (as many episodes as before), on today's held-out scenes, every finished trial
     whose held-out scenes came from an older scene generator; its earlier figures move to
@@ -311,7 +316,7 @@ def reevaluate(results: dict, a: argparse.Namespace) -> int:
 
     redone = 0
     for key, trial in results["trials"].items():
-        if generator_of(trial) == GENERATOR_VERSION:
+        if on_todays_scenes(trial):
             continue
         run_dir = trial_dir(a.out, trial["variant"], trial["seed"], trial["steps"])
         if not (run_dir / "checkpoint.pt").exists():
@@ -322,7 +327,7 @@ def reevaluate(results: dict, a: argparse.Namespace) -> int:
         before = {"scene_generator": generator_of(trial), **headline(trial)}
         row = {**trial, "train_scene_generator": generator_of(trial, "train_scene_generator"),
                "evaluated_before": [*trial.get("evaluated_before", []), before],
-               **headline(summary), **selection(summary), "scene_generator": GENERATOR_VERSION}
+               **headline(summary), **selection(summary), "scene_generator": generator_version(trial["family"])}
         store_trial(a.results, key, row)
         print(json.dumps({"reevaluated": key, **row}), flush=True)
         redone += 1
@@ -343,7 +348,7 @@ def table(results: dict) -> str:
             "last checkpoint's success |", "|---|---|---|---|---|---|---|---|---|"]
     groups: dict[tuple[str, int], list[dict]] = {}
     for trial in results["trials"].values():
-        if generator_of(trial) == GENERATOR_VERSION:  # held-out figures compare only on the same scenes
+        if on_todays_scenes(trial):  # held-out figures compare only on the same scenes
             groups.setdefault((trial["variant"], trial["steps"]), []).append(trial)
     stale = len(results["trials"]) - sum(len(g) for g in groups.values())
     order = {name: i for i, name in enumerate(VARIANTS)}

@@ -25,7 +25,7 @@ from pathlib import Path
 from policy.evaluate import BASELINES, SENSOR_SHIFT, EvalConfig, evaluate_grid
 from policy.planner import PlannerConfig
 from scenes.atomic import update_json_locked
-from scenes.generate import GENERATOR_VERSION
+from scenes.generate import generator_version
 
 RESULTS = Path(__file__).parent / "results" / "baselines.json"
 DEFAULT_MEMORY = PlannerConfig().memory_frames
@@ -69,14 +69,17 @@ def run(a: argparse.Namespace) -> None:
         for family in a.families:
             for sensor in ["clean"] if policy == "oracle" else a.sensors:  # the oracle reads no depth
                 key = cell_key(label, family, sensor, a.episodes)
-                if key in done:
+                before = done.get(key)
+                if before is not None and current(before):
                     continue
                 start = time.perf_counter()
                 row = evaluate_grid(policy, [(family, sensor)], a.episodes, progress=not a.quiet, planner=planner)[0]
                 row.update(policy=label, minutes=round((time.perf_counter() - start) / 60, 1),
-                           scene_generator=GENERATOR_VERSION,
+                           scene_generator=generator_version(family),
                            command=f"python bench/baselines.py --policies {policy} --families {family} "
                                    f"--sensors {sensor} --episodes {a.episodes}{memory}")
+                if before is not None:  # measured on an older generator's scenes: kept beside today's
+                    row["measured_before"] = [*before.pop("measured_before", []), before]
                 store_cell(a.results, key, row)
                 print(json.dumps(row), flush=True)
 
@@ -89,8 +92,15 @@ def row_order(row: tuple[str, str, int]) -> tuple:
     return BASELINES.index(base) if base in BASELINES else len(BASELINES), -frames, family
 
 
+def current(cell: dict) -> bool:
+    """Whether a cell was measured on the scenes its family's generator makes today (cells that predate the
+    field were generator 1.0's)."""
+    return cell.get("scene_generator", "1.0") == generator_version(cell["scenes"])
+
+
 def table(results: Path) -> str:
-    cells = load_cells(results)
+    everything = load_cells(results)
+    cells = {key: cell for key, cell in everything.items() if current(cell)}
     rows = sorted({(c["policy"], c["scenes"], c["episodes"]) for c in cells.values()},
                   key=row_order)
     lines = ["| policy | scenes | episodes | " + " | ".join(SENSOR_SHIFT) + " | m per episode (clean) |",
@@ -101,6 +111,9 @@ def table(results: Path) -> str:
         shown = [f"{found[s]['success_rate']:.2f}" if s in found else "–" for s in SENSOR_SHIFT]
         distance = f"{found['clean']['mean_distance_before_end_m']:.1f}" if "clean" in found else "–"
         lines.append(f"| {policy} | {family} | {episodes} | " + " | ".join(shown) + f" | {distance} |")
+    stale = len(everything) - len(cells)
+    if stale:
+        lines.append(f"\n{stale} cell(s) measured on scenes of an older generator are left out: run them again.")
     return "\n".join(lines)
 
 

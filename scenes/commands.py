@@ -42,8 +42,9 @@ def add_commands(sub: argparse._SubParsersAction) -> dict[str, argparse._SubPars
                      help="shard over Ray: 'auto', 'ray://host:10001', or 'local' (same files as without)")
     gen.add_argument("--mesh", action="append", default=[], metavar="FILE",
                      help="a user mesh (OBJ, PLY, STL, GLB) the families may place; repeat for more")
-    gen.add_argument("--persons-yield", action="store_true",
-                     help="persons make way for the robot, as people do (default: they walk into it)")
+    gen.add_argument("--persons-yield", action=argparse.BooleanOptionalAction, default=None,
+                     help="persons make way for the robot, as people do, or (--no-persons-yield) keep to their "
+                          "paths and walk into it (default: as the family has it; cafe's yield)")
     gen.set_defaults(func=cmd_generate)
     return {"scenes": ssub}
 

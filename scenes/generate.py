@@ -35,6 +35,14 @@ from scenes.spec import (
 )
 
 GENERATOR_VERSION = "1.1"  # 1.1: start headings face free floor (min_start_free_ahead)
+FAMILY_VERSIONS = {"cafe": "1.2"}  # 1.2: the persons make way for the robot (YIELDING_FAMILIES)
+"""Families whose scenes changed after GENERATOR_VERSION, by their own version: the others' scenes, and every
+figure measured on them, stay as they were."""
+YIELDING_FAMILIES = frozenset({"cafe"})
+"""Families whose persons make way for the robot unless GeneratorConfig.persons_yield says otherwise. People in
+a cafe step aside for a robot, and this one cannot stop (its slowest command is 0.4 m/s): with persons that walk
+into it, even the map-reading oracle reached 15 % on held-out cafes, 15 of its 17 collisions with persons.
+The arena keeps its person's scripted crossing, as the real scenario (d) it mirrors was recorded."""
 ROBOT_SIZE = (0.43, 0.37)  # footprint used for validity checks (the URDF's)
 ROBOT_RADIUS = math.hypot(*ROBOT_SIZE) / 2
 
@@ -61,9 +69,10 @@ class GeneratorConfig:
     to a wall ends in a collision whatever the policy does."""
     min_free_area: float = 6.0
     """Area the robot can reach from its start, its footprint inflated (m^2); families may lower it."""
-    persons_yield: bool = False
-    """Generated persons make way for the robot (Person.yields). Off, they keep to their paths and walk
-    into it: in held-out cafes that ends 15 of the map-reading oracle's 17 collisions."""
+    persons_yield: bool | None = None
+    """Generated persons make way for the robot (Person.yields); None = as the family has it (YIELDING_FAMILIES).
+    Off, they keep to their paths and walk into it: in held-out cafes that ended 15 of the map-reading oracle's
+    17 collisions."""
 
     def check(self) -> None:
         for path in self.meshes:
@@ -366,6 +375,12 @@ def validate(spec: SceneSpec, config: GeneratorConfig, min_free_area: float) -> 
 
 # --- entry points -------------------------------------------------------------------------------------
 
+def generator_version(family: str) -> str:
+    """The version of the generator that `family`'s scenes come from (FAMILY_VERSIONS, else GENERATOR_VERSION):
+    held-out figures compare only between equal versions."""
+    return FAMILY_VERSIONS.get(family, GENERATOR_VERSION)
+
+
 def generate_one(family: str, seed: int, index: int, config: GeneratorConfig | None = None) -> SceneSpec:
     """Scene `index` of family `family` for `seed`; redraws until valid."""
     if family not in FAMILIES:
@@ -374,6 +389,7 @@ def generate_one(family: str, seed: int, index: int, config: GeneratorConfig | N
     config.check()
     rng = np.random.default_rng([seed, index])
     min_area = MIN_FREE_AREA.get(family, config.min_free_area)
+    yields = family in YIELDING_FAMILIES if config.persons_yield is None else config.persons_yield
     reason = ""
     for _ in range(config.max_attempts):
         d = FAMILIES[family](rng, config)
@@ -389,8 +405,9 @@ def generate_one(family: str, seed: int, index: int, config: GeneratorConfig | N
             description=f"Generated {family} scene {index} (seed {seed})",
             floor=Floor(size=(r3(d.size[0] + 0.4), r3(d.size[1] + 0.4))),
             walls=tuple(d.walls), obstacles=tuple(d.obstacles), robot_start=start,
-            persons=tuple(dataclasses.replace(p, yields=config.persons_yield) for p in d.persons),
-            generator=f"tracktwin.scenes.generate/{GENERATOR_VERSION} family={family} index={index}", seed=seed),
+            persons=tuple(dataclasses.replace(p, yields=yields) for p in d.persons),
+            generator=f"tracktwin.scenes.generate/{generator_version(family)} family={family} index={index}",
+            seed=seed),
             config)
         reason = validate(spec, config, min_area)
         if not reason:

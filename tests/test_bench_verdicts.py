@@ -65,13 +65,31 @@ def test_the_baselines_run_names_a_depth_planner_with_another_memory_in_a_row_of
 def test_the_ablation_table_pairs_a_shielded_variant_with_its_own_weights_unshielded():
     from ablations import table
 
-    from scenes.generate import GENERATOR_VERSION
-
     def row(seed: int, shielded: float, unshielded: float | None) -> dict:
         r = {"variant": "v_shield", "seed": seed, "steps": 100, "success_rate": shielded, "collisions_per_100m": 1.0,
              "mean_distance_before_end_m": 10.0, "reward_mean": 5.0, "train_minutes": 1.0,
-             "scene_generator": GENERATOR_VERSION, "agent": {"shield": 0.5}}
+             "family": "open_few", "scene_generator": "1.1", "agent": {"shield": 0.5}}
         return r if unshielded is None else {**r, "unshielded": {"success_rate": unshielded}}
 
     text = table({"trials": {"a": row(0, 0.8, 0.4), "b": row(1, 0.6, 0.2), "c": row(2, 0.7, None)}})
     assert "v_shield, 100 steps, the same weights with the shield off (2 seed(s)): success 0.30 against 0.70" in text
+
+
+def test_a_baseline_cell_measured_on_an_older_generators_scenes_is_left_out_then_measured_again_and_kept(tmp_path):
+    import json
+    import subprocess
+
+    results = tmp_path / "baselines.json"
+    old = {"scenes": "cafe", "sensor": "clean", "episodes": 1, "success_rate": 0.0, "policy": "random",
+           "mean_distance_before_end_m": 1.0, "scene_generator": "1.1"}
+    results.write_text(json.dumps({"cells": {"random|cafe|clean|1": old}}))
+    script = Path(__file__).parents[1] / "bench" / "baselines.py"
+    table = subprocess.run([sys.executable, str(script), "--results", str(results), "--table"],
+                           capture_output=True, text=True, timeout=120).stdout
+    assert "random" not in table and "1 cell(s) measured on scenes of an older generator are left out" in table
+    done = subprocess.run([sys.executable, str(script), "--results", str(results), "--episodes", "1", "--quiet",
+                           "--policies", "random", "--families", "cafe", "--sensors", "clean"],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    cell = json.loads(results.read_text())["cells"]["random|cafe|clean|1"]
+    assert cell["scene_generator"] == "1.2" and cell["measured_before"] == [old]

@@ -11,7 +11,16 @@ import shapely
 import trimesh
 import yaml
 
-from scenes.generate import FAMILIES, GeneratorConfig, GeneratorError, generate_one, reachable_area, validate
+from scenes.generate import (
+    FAMILIES,
+    GENERATOR_VERSION,
+    GeneratorConfig,
+    GeneratorError,
+    generate_one,
+    generator_version,
+    reachable_area,
+    validate,
+)
 from scenes.geometry import ClearanceMap, obstacle_envelope, robot_footprint, wall_footprint
 from scenes.spec import Chair, Mesh, Table, dump_spec, load_spec, spec_from_dict
 
@@ -34,7 +43,8 @@ def test_same_family_seed_and_index_give_identical_bytes_and_record_provenance(f
     a, b = dump_spec(generate_one(family, 5, 2)), dump_spec(generate_one(family, 5, 2))
     assert a == b
     spec = generate_one(family, 5, 2)
-    assert spec.seed == 5 and f"family={family}" in spec.generator and "/1.1" in spec.generator
+    assert spec.seed == 5 and f"family={family}" in spec.generator
+    assert f"generate/{generator_version(family)} " in spec.generator
 
 
 def straight_run_before_contact(spec, reach: float = 3.0, step: float = 0.02) -> float:
@@ -83,12 +93,22 @@ def test_cafe_has_tables_chairs_and_walking_persons():
     assert all(0.5 <= p.speed <= 1.5 for p in spec.persons)
 
 
-def test_persons_yield_only_when_asked_and_the_scene_is_otherwise_the_same():
-    plain = generate_one("cafe", 0, 2)
-    yielding = generate_one("cafe", 0, 2, GeneratorConfig(persons_yield=True))
+def test_persons_yield_as_their_family_has_it_unless_told_and_the_scene_is_otherwise_the_same():
+    plain = generate_one("cafe", 0, 2, GeneratorConfig(persons_yield=False))
+    yielding = generate_one("cafe", 0, 2)
     assert plain.persons and not any(p.yields for p in plain.persons) and all(p.yields for p in yielding.persons)
     assert dataclasses.replace(yielding, persons=plain.persons) == plain
     assert spec_from_dict(yaml.safe_load(dump_spec(yielding))) == yielding
+    arena = generate_one("arena", 0, 3)  # the real scenario (d) it mirrors: the person crosses regardless
+    assert not any(p.yields for p in arena.persons)
+    assert all(p.yields for p in generate_one("arena", 0, 3, GeneratorConfig(persons_yield=True)).persons)
+
+
+def test_a_family_whose_scenes_changed_names_its_own_generator_version_and_the_others_keep_theirs():
+    assert generator_version("cafe") == "1.2" and generate_one("cafe", 0, 0).generator.startswith(
+        "tracktwin.scenes.generate/1.2 family=cafe")
+    assert generator_version("open_few") == GENERATOR_VERSION == "1.1"
+    assert generate_one("open_few", 0, 0).generator.startswith("tracktwin.scenes.generate/1.1 family=open_few")
 
 
 def test_arena_is_4_by_4_with_two_boxes_and_one_crossing_person():
