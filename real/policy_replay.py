@@ -136,12 +136,13 @@ def draw_strip(decisions: list[FrameDecision], seen: list[np.ndarray], actions: 
 
 
 def evaluate_recording(checkpoint: str | Path, recording: str | Path, out: Path, depth_topic: str | None = None,
-                       every_frame: bool | None = None, strip_frames: int = 12, reading=None) -> dict:
-    """Replays the recording through the policy; writes OUT/decisions.jsonl, OUT/summary.json, OUT/strip.png
-    and returns the summary."""
+                       every_frame: bool | None = None, strip_frames: int = 12, reading=None,
+                       shield: float | None = None) -> dict:
+    """Replays the recording through the policy (with `shield` instead of its own, if given); writes
+    OUT/decisions.jsonl, OUT/summary.json, OUT/strip.png and returns the summary."""
     from policy.checkpoint import load_policy
 
-    policy = load_policy(checkpoint)
+    policy = load_policy(checkpoint, shield=shield)
     frames = list(recorded_depth(recording, depth_topic, reading))
     if not frames:
         raise ValueError(f"{recording}: holds no depth frames")

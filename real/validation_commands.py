@@ -95,7 +95,7 @@ def _eval_or_replay(evaluate_in_scenes, args: argparse.Namespace) -> int:
     if args.checkpoint in BASELINES:
         raise ValueError(f"--recording needs a trained policy, not the baseline {args.checkpoint!r}")
     summary = evaluate_recording(args.checkpoint, args.recording, args.out, args.depth_topic,
-                                 strip_frames=args.strip_frames, reading=depth_reading(args))
+                                 strip_frames=args.strip_frames, reading=depth_reading(args), shield=args.shield)
     print(json.dumps(summary, indent=2))
     return 0
 
