@@ -93,6 +93,9 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
                                                 {"teacher": "planner", "command_input": True}),
     "tau0.01_plain_safety1_head": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "safety_weight": 1.0},
                                    {"teacher": "planner"}),
+    # A collision costs 100 instead of the paper's 10: with -10, crashing at full speed after 60 steps earns more
+    # than surviving all 500 at the slow speed, so the reward does not ask for what success measures.
+    "tau0.01_plain_crash100": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"}, {"collision_reward": -100.0}),
     # Trains on randomised RealSense depth (and lighting, materials, slip, persons): the sensor-shift runs.
     "tau0.01_plain_realsense_rand": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"},
                                      {"sensor": "realsense", "randomize": True}),

@@ -67,6 +67,8 @@ def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", rand
                    help=field_help(*TRAIN, "teacher_drive", "0; needs --teacher"))
     p.add_argument("--frame-stack", type=COUNT, default=4, help=field_help(*ENV, "frame_stack", "4, the paper's"))
     p.add_argument("--command-input", action="store_true", help=field_help(*ENV, "command_input"))
+    p.add_argument("--collision-reward", type=number(float, None, 0), default=-10.0,
+                   help=field_help(*ENV, "collision_reward", "-10, the paper's"))
     p.add_argument("--imitation-weight", type=number(float, 0, None), default=None,
                    help=field_help(*AGENT, "imitation_weight", "the preset's, 0; try 10 with --teacher"))
     p.add_argument("--safety-weight", type=number(float, 0, None), default=None,
@@ -245,7 +247,8 @@ def training_config(args: argparse.Namespace, **where) -> TrainConfig:
                        max_steps=args.max_steps, validate_every=args.validate_every,
                        validate_episodes=args.validate_episodes, teacher=args.teacher,
                        teacher_drive=args.teacher_drive, frame_stack=args.frame_stack,
-                       command_input=args.command_input, agent_overrides=overrides,
+                       command_input=args.command_input, collision_reward=args.collision_reward,
+                       agent_overrides=overrides,
                        **where)
 
 

@@ -15,7 +15,7 @@ from scenes.catalog import builtin_names, resolve_scene
 from scenes.contract import D435_MAX_DEPTH_M, ActionTable, ObservationContract
 from scenes.generate import FAMILIES, generate_one
 from scenes.spec import SceneSpec, SceneSpecError, load_spec
-from twin.env import EnvConfig, sensor_setup
+from twin.env import EnvConfig, RewardConfig, sensor_setup
 from twin.sim import SimConfig
 
 
@@ -42,11 +42,15 @@ class EnvSetup:
     """How an action becomes a (v, w) command."""
     command_input: bool = False
     """The policy also sees the command in force (ObservationContract.command); off is the paper's."""
+    collision_reward: float = RewardConfig.collision
+    """Reward on the colliding step (the paper's -10, about two steps at full speed: a run at full speed that
+    crashes after 60 steps earns more than one at the slow speed that survives all 500)."""
 
     def env_config(self) -> EnvConfig:
         """The TrackedNav env config of this set-up."""
         sensor, params, randomization = sensor_setup(self.sensor, self.sensor_profile, self.randomize)
-        base = EnvConfig(max_steps=self.max_steps, sensor=sensor, sensor_params=params, randomization=randomization)
+        base = EnvConfig(max_steps=self.max_steps, sensor=sensor, sensor_params=params, randomization=randomization,
+                         reward=RewardConfig(collision=self.collision_reward))
         return base.with_contract(self.contract(sensor, params))
 
     def contract(self, sensor: str | None = None, sensor_params: dict | None = None) -> ObservationContract:
@@ -68,6 +72,8 @@ class EnvSetup:
         SimConfig(control_hz=self.control_hz)  # checks the rate
         if not self.max_depth > 0:
             raise ValueError(f"max_depth must be > 0, got {self.max_depth}")
+        if not self.collision_reward <= 0:
+            raise ValueError(f"collision_reward must be <= 0, got {self.collision_reward}")
 
 
 ENV_SETUP_FIELDS = tuple(f.name for f in fields(EnvSetup))
