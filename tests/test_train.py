@@ -368,3 +368,17 @@ def test_a_log_written_by_an_older_version_keeps_its_columns_when_a_resumed_run_
     assert path.read_text().splitlines() == ["episode,env_steps,updates,loss,q_mean", "1,10,5,0.5,1.0",
                                              "2,20,15,0.4,1.5"]
 
+
+
+def test_the_collision_reward_set_for_training_is_what_the_replay_learns_from(tmp_path):
+    config = make_config(algo="lnd3qn", steps=150, collision_reward=-100.0,
+                         **{**SMALL, "learning_starts": 1000})  # no learning: only what the env gave
+    trainer = Trainer(config, tmp_path, progress=False)
+    trainer.train()
+    lane = trainer.replay.lanes[0]
+    stored = lane._has_next[:lane.total]
+    crashed = stored & lane._terminal[:lane.total]
+    assert crashed.any() and np.all(lane._reward[:lane.total][crashed] == -100.0)
+    assert np.all(lane._reward[:lane.total][stored & ~lane._terminal[:lane.total]] > -100.0)
+    with pytest.raises(ValueError, match="collision_reward must be <= 0"):
+        make_config(algo="lnd3qn", collision_reward=5.0)
