@@ -369,7 +369,6 @@ def test_a_log_written_by_an_older_version_keeps_its_columns_when_a_resumed_run_
                                              "2,20,15,0.4,1.5"]
 
 
-
 def test_the_collision_reward_set_for_training_is_what_the_replay_learns_from(tmp_path):
     config = make_config(algo="lnd3qn", steps=150, collision_reward=-100.0,
                          **{**SMALL, "learning_starts": 1000})  # no learning: only what the env gave
