@@ -41,7 +41,7 @@ from pathlib import Path
 from learning import paper_ordering  # bench/learning.py, beside this script
 
 from scenes.atomic import update_json_locked
-from scenes.generate import generator_version
+from scenes.generate import UNRECORDED_VERSION, generator_version, on_current_scenes
 
 RESULTS = Path(__file__).parent / "results" / "ablations.json"
 DEFAULT_STEPS = 15_000
@@ -135,14 +135,22 @@ def shorter_trial(results: dict, name: str, seed: int, steps: int, family: str) 
     return max(rows, key=lambda t: t["steps"], default=None)
 
 
+def held_out(family: str, episodes: int, **options):
+    """The EvalConfig of a trial's held-out evaluation: `episodes` on the family's scenes of scene seed 1000
+    (`options`: other EvalConfig fields)."""
+    from policy.evaluate import EvalConfig
+
+    return EvalConfig(scenes=family, scene_seed=1000, episodes=episodes, **options)
+
+
 def evaluate_held_out(run_dir: Path, family: str, episodes: int, progress: bool) -> dict:
     """The run's policy on the family's held-out scenes (scene seed 1000); writes run_dir/eval.json. A run
     that validated is judged by its best validated checkpoint (best.pt); its last one is evaluated too, under
     `last_checkpoint`, so each such row shows what the choice was worth."""
-    from policy.evaluate import EvalConfig, evaluate, headline, write_summary
+    from policy.evaluate import evaluate, headline, write_summary
     from policy.validation import BEST, chosen_checkpoint
 
-    config = EvalConfig(scenes=family, scene_seed=1000, episodes=episodes)
+    config = held_out(family, episodes)
     last = evaluate(run_dir / "checkpoint.pt", config, progress=progress)
     summary = last
     if chosen_checkpoint(run_dir).name == BEST:
@@ -205,16 +213,17 @@ def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
     summary = evaluate_held_out(run_dir, a.family, a.eval_episodes, a.progress)
     command = (f"python bench/ablations.py --variants {name} --seeds {seed} --steps {a.steps} --family {a.family} "
                f"--eval-episodes {a.eval_episodes}" + (" --extend" if base else ""))
+    version = generator_version(a.family)
     row = {"variant": name, "seed": seed, "command": command, "algo": algo, "agent": agent, "train": training,
            "steps": a.steps, "family": a.family, "eval_episodes": a.eval_episodes,
            "train_minutes": round(minutes, 1), **headline(summary), **selection(summary),
-           "scene_generator": generator_version(a.family), "train_scene_generator": generator_version(a.family)}
+           "scene_generator": version, "train_scene_generator": version}
     if base:
         row["continued_from"] = trial_key(name, seed, base["steps"], a.family)
         row["train_minutes"] = round(minutes + base["train_minutes"], 1)
         trained_on = generator_of(base, "train_scene_generator")
-        if trained_on != generator_version(a.family):
-            row["train_scene_generator"] = f"{trained_on} then {generator_version(a.family)}"
+        if trained_on != version:
+            row["train_scene_generator"] = f"{trained_on} then {version}"
     return row
 
 
@@ -252,15 +261,14 @@ def unshielded(results: dict, names: list[str], seeds: list[int], a: argparse.Na
     """Evaluates each finished shielded trial of the variants `names` at `seeds` and --steps again with its
     shield off (the same weights, on the same held-out episodes), unless its row has that already; returns
     how many it did."""
-    from policy.evaluate import EvalConfig, evaluate, headline
+    from policy.evaluate import evaluate, headline
     from policy.validation import chosen_checkpoint
 
     done = 0
     for key, trial, run_dir in trials_lacking(results, "unshielded", names, seeds, a):
         if not trial["agent"].get("shield"):
             continue
-        config = EvalConfig(scenes=trial["family"], scene_seed=1000, episodes=int(trial.get("eval_episodes", 20)),
-                            shield=0.0)
+        config = held_out(trial["family"], int(trial.get("eval_episodes", 20)), shield=0.0)
         row = headline(evaluate(chosen_checkpoint(run_dir), config, progress=a.progress))
         store_trial(a.results, key, {**trial, "unshielded": row})
         print(json.dumps({"unshielded": key, **row}), flush=True)
@@ -303,12 +311,12 @@ def selection(summary: dict) -> dict:
 def generator_of(trial: dict, key: str = "scene_generator") -> str:
     """The scene generator version a row's held-out (or training) scenes came from; rows written before
     the field existed are generator 1.0's."""
-    return str(trial.get(key, "1.0"))
+    return str(trial.get(key, UNRECORDED_VERSION))
 
 
 def on_todays_scenes(trial: dict) -> bool:
     """Whether a row's held-out scenes came from the generator version its family has today."""
-    return generator_of(trial) == generator_version(trial["family"])
+    return on_current_scenes(trial["family"], trial.get("scene_generator"))
 
 
 def reevaluate(results: dict, a: argparse.Namespace) -> int:

@@ -25,7 +25,7 @@ from pathlib import Path
 from policy.evaluate import BASELINES, SENSOR_SHIFT, EvalConfig, evaluate_grid
 from policy.planner import PlannerConfig
 from scenes.atomic import update_json_locked
-from scenes.generate import generator_version
+from scenes.generate import generator_version, on_current_scenes
 
 RESULTS = Path(__file__).parent / "results" / "baselines.json"
 DEFAULT_MEMORY = PlannerConfig().memory_frames
@@ -70,7 +70,7 @@ def run(a: argparse.Namespace) -> None:
             for sensor in ["clean"] if policy == "oracle" else a.sensors:  # the oracle reads no depth
                 key = cell_key(label, family, sensor, a.episodes)
                 before = done.get(key)
-                if before is not None and current(before):
+                if before is not None and on_current_scenes(family, before.get("scene_generator")):
                     continue
                 start = time.perf_counter()
                 row = evaluate_grid(policy, [(family, sensor)], a.episodes, progress=not a.quiet, planner=planner)[0]
@@ -92,15 +92,10 @@ def row_order(row: tuple[str, str, int]) -> tuple:
     return BASELINES.index(base) if base in BASELINES else len(BASELINES), -frames, family
 
 
-def current(cell: dict) -> bool:
-    """Whether a cell was measured on the scenes its family's generator makes today (cells that predate the
-    field were generator 1.0's)."""
-    return cell.get("scene_generator", "1.0") == generator_version(cell["scenes"])
-
-
 def table(results: Path) -> str:
     everything = load_cells(results)
-    cells = {key: cell for key, cell in everything.items() if current(cell)}
+    cells = {key: cell for key, cell in everything.items()
+             if on_current_scenes(cell["scenes"], cell.get("scene_generator"))}
     rows = sorted({(c["policy"], c["scenes"], c["episodes"]) for c in cells.values()},
                   key=row_order)
     lines = ["| policy | scenes | episodes | " + " | ".join(SENSOR_SHIFT) + " | m per episode (clean) |",

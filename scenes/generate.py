@@ -381,6 +381,16 @@ def generator_version(family: str) -> str:
     return FAMILY_VERSIONS.get(family, GENERATOR_VERSION)
 
 
+UNRECORDED_VERSION = "1.0"
+"""The generator version of results that recorded none: they predate the field."""
+
+
+def on_current_scenes(family: str, recorded: str | None) -> bool:
+    """Whether a result measured on `family`'s scenes of generator version `recorded` (None: not recorded)
+    compares with one measured on today's."""
+    return (recorded or UNRECORDED_VERSION) == generator_version(family)
+
+
 def generate_one(family: str, seed: int, index: int, config: GeneratorConfig | None = None) -> SceneSpec:
     """Scene `index` of family `family` for `seed`; redraws until valid."""
     if family not in FAMILIES:
