@@ -286,16 +286,18 @@ class Agent:
         return None if commands is None else torch.from_numpy(np.asarray(commands, np.float32)).to(self.device)
 
     @torch.no_grad()
-    def q_values(self, obs: np.ndarray, explore: bool = False, commands: np.ndarray | None = None) -> np.ndarray:
+    def q_values(self, obs: np.ndarray, explore: bool = False, commands: np.ndarray | None = None,
+                 shielded_values: bool = True) -> np.ndarray:
         """(N, actions) Q-values of (N, frames, H, W) observations (and their (N, 2) commands in force, for a
         policy that sees them); noise only when exploring. With a shield (AgentConfig.shield), the actions it
-        refuses are moved below the others (`shielded`), so the argmax is always the policy's action."""
+        refuses are moved below the others (`shielded`), so the argmax is always the policy's action;
+        `shielded_values=False` gives the network's own Q-values instead."""
         noisy = explore and self.config.network.noisy
         net = self.online if explore or self.averaged is None else self.averaged
         net.train(noisy)
         if noisy:
             net.reset_noise(self.noise_gen)
-        if not self.config.shield:
+        if not (self.config.shield and shielded_values):
             return net(self._to_tensor(obs), self._commands(commands)).float().cpu().numpy()
         q, safety = net(self._to_tensor(obs), self._commands(commands), with_safety=True)
         return shielded(q.float().cpu().numpy(), torch.sigmoid(safety).cpu().numpy(), self.config.shield)

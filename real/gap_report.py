@@ -156,7 +156,8 @@ def assess_unpaired(label: str, frames: list[np.ndarray], source: str) -> Record
 
 def policy_agreement(policy, real: list[np.ndarray], twin: list[np.ndarray], batch: int = 32) -> dict:
     """How often the policy (a policy.checkpoint.TrainedPolicy) picks the same action on the real and on
-    the twin frame stack, and the gap in Q-values, over every window of its contract's consecutive frames,
+    the twin frame stack (a shielded policy's actions, shield included), and the gap in the network's own
+    Q-values, over every window of its contract's consecutive frames,
     each frame preprocessed as in training. A policy that sees the command in force is asked under every
     command its action table can put in force (the same one on both sides), since depth decides only
     together with it."""
@@ -169,16 +170,21 @@ def policy_agreement(policy, real: list[np.ndarray], twin: list[np.ndarray], bat
     windows = np.arange(len(real) - frames + 1)
     commands = ([contract.command_vector(v, w) for v, w in contract.actions.reachable_commands()]
                 if contract.command else [None])
-    q_real, q_twin = [], []
+    # The Q gaps compare the network's own Q-values; the agreement compares the actions the policy takes, which
+    # a shield (AgentConfig.shield) may choose otherwise than the Q-values' argmax.
+    q_real, q_twin, act_real, act_twin = [], [], [], []
     for command in commands:
         for start in range(0, len(windows), batch):
             w = windows[start:start + batch]
             given = None if command is None else np.repeat(command[None], len(w), axis=0)
-            q_real.append(agent.q_values(np.stack([r[i:i + frames] for i in w]), commands=given))
-            q_twin.append(agent.q_values(np.stack([t[i:i + frames] for i in w]), commands=given))
+            for stacks, q, acted in ((np.stack([r[i:i + frames] for i in w]), q_real, act_real),
+                                     (np.stack([t[i:i + frames] for i in w]), q_twin, act_twin)):
+                q.append(agent.q_values(stacks, commands=given, shielded_values=False))
+                acted.append(agent.act_batch(stacks, explore=False, commands=given) if agent.config.shield
+                             else q[-1].argmax(1))
     qr, qt = np.concatenate(q_real), np.concatenate(q_twin)
     return {"windows": len(windows), "commands": len(commands),
-            "action_agreement": float((qr.argmax(1) == qt.argmax(1)).mean()),
+            "action_agreement": float((np.concatenate(act_real) == np.concatenate(act_twin)).mean()),
             "q_gap_mean_abs": float(np.abs(qr - qt).mean()),
             "max_q_gap_mean_abs": float(np.abs(qr.max(1) - qt.max(1)).mean())}
 

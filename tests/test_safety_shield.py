@@ -21,6 +21,7 @@ from policy.replay import NO_LABEL, Batch, FrameReplay, ParallelReplay
 from policy.shipped import export_policy
 from policy.teacher import LABEL_KEY, SAFE_KEY, TeacherLabels
 from policy.train import Trainer
+from real.gap_report import policy_agreement
 from twin.multi_scene import MultiSceneEnv
 
 N_ACTIONS = 7
@@ -144,6 +145,16 @@ def test_a_shielded_run_logs_its_heads_accuracy_and_its_checkpoint_acts_shielded
         raw = q.numpy().argmax(axis=1)
         assert np.array_equal(chosen[allowed[np.arange(32), raw]], raw[allowed[np.arange(32), raw]])
         assert np.array_equal(load_policy(path, shield=0.0).agent.act_batch(obs, explore=False), raw)
+    # The gap report compares the actions the shielded policy takes, but the network's own Q-values.
+    policy = load_policy(checkpoint)
+    real, twin = [list(obs[:, 0] * s) for s in (1.0, 0.7)]
+    agreement = policy_agreement(policy, real, twin)
+    seen = [[policy.contract.preprocess(f) for f in frames] for frames in (real, twin)]
+    stacks = [np.stack([frames[i:i + 4] for i in range(len(frames) - 3)]) for frames in seen]
+    q_raw = [policy.agent.q_values(s, shielded_values=False) for s in stacks]
+    acted = [policy.agent.act_batch(s, explore=False) for s in stacks]
+    assert agreement["q_gap_mean_abs"] == pytest.approx(float(np.abs(q_raw[0] - q_raw[1]).mean()), rel=1e-5)
+    assert agreement["action_agreement"] == pytest.approx(float((acted[0] == acted[1]).mean()))
 
 
 def test_a_safety_head_without_a_teacher_or_a_shield_without_a_head_is_refused_with_a_clear_error():
