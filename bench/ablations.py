@@ -56,6 +56,8 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
     "dqn_tau0.01": ("dqn", {"tau": 0.01}, {}),
     "tau0.01_plain_lr3e-4": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "lr": 3e-4}, {}),
     "tau0.01_plain_every2": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"}, {"train_every": 2}),
+    # Two updates per env step: every2 (half an update per step) fell to 0.10, so the replay ratio may limit.
+    "tau0.01_plain_upd2": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"}, {"updates_per_step": 2}),
     "tau0.01_plain_batch64": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "batch_size": 64}, {}),
     "tau0.01_plain_nstep3": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "n_step": 3}, {}),
     "tau0.01_plain_shift4": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "augment_shift": 4}, {}),

@@ -43,6 +43,7 @@ def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", rand
     p.add_argument("--learning-starts", type=NONNEGATIVE_INT, default=1000,
                    help=field_help(*TRAIN, "learning_starts"))
     p.add_argument("--train-every", type=COUNT, default=1, help=field_help(*TRAIN, "train_every"))
+    p.add_argument("--updates-per-step", type=COUNT, default=1, help=field_help(*TRAIN, "updates_per_step"))
     p.add_argument("--tau", type=number(float, 0, 1, strict_low=True), default=None,
                    help="soft target update factor in (0, 1] (default: the preset's, 0.01 recommended, 0.001 "
                         "paper)")
@@ -242,7 +243,8 @@ def training_config(args: argparse.Namespace, **where) -> TrainConfig:
         overrides["network"] = aggregation_network(args.algo, args.aggregation)
     return make_config(algo=args.algo, preset=args.preset, seed=args.seed, init_from=args.init_from,
                        sensor=args.sensor, randomize=args.randomize, sensor_profile=args.sensor_profile,
-                       learning_starts=args.learning_starts, train_every=args.train_every, envs=args.envs,
+                       learning_starts=args.learning_starts, train_every=args.train_every,
+                       updates_per_step=args.updates_per_step, envs=args.envs,
                        actors=args.actors, ray_address=args.ray_address, replay_capacity=args.replay_capacity,
                        max_steps=args.max_steps, validate_every=args.validate_every,
                        validate_episodes=args.validate_episodes, teacher=args.teacher,

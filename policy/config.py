@@ -35,6 +35,9 @@ class TrainConfig:
     """Environment steps collected before learning begins."""
     train_every: int = 1
     """One learning step every this many environment steps."""
+    updates_per_step: int = 1
+    """Learning steps taken each time `train_every` comes round: above 1, each transition is learnt from more
+    often (a replay ratio of updates_per_step / train_every)."""
     replay_capacity: int = 50_000
     """Replay size in frames."""
     checkpoint_every: int = 20
@@ -82,7 +85,7 @@ class TrainConfig:
                      "collect_chunk", "episodes", "steps", "actors", "validate_every"):
             if getattr(self, name) < 0:
                 raise ValueError(f"TrainConfig.{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("envs", "train_every", "validate_episodes"):
+        for name in ("envs", "train_every", "updates_per_step", "validate_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)}")
         if self.teacher and self.teacher not in PLANNERS:

@@ -70,7 +70,8 @@ def load_run(run_dir: Path) -> Run:
 
 CONFIG_COLUMNS = {"scenes": ("scenes",), "budget": ("steps",), "seed": ("seed",), "sensor": ("env", "sensor"),
                   "randomize": ("env", "randomize"), "learning_starts": ("learning_starts",),
-                  "train_every": ("train_every",), "lr": ("agent", "lr"), "tau": ("agent", "tau"),
+                  "train_every": ("train_every",),
+                  "updates_per_step": ("updates_per_step",), "lr": ("agent", "lr"), "tau": ("agent", "tau"),
                   "batch": ("agent", "batch_size"), "gamma": ("agent", "gamma"), "envs": ("envs",),
                   "init_from": ("init_from",)}
 """What the config table shows of each run's config.json."""

@@ -145,9 +145,10 @@ class Trainer:
         return self.episode >= c.episodes if c.episodes > 0 else self.env_steps >= c.steps
 
     def updates_due(self) -> int:
-        """Learning steps the schedule asks for by now: one per `train_every` env steps after learning_starts."""
+        """Learning steps the schedule asks for by now: `updates_per_step` per `train_every` env steps after
+        learning_starts."""
         c = self.config
-        return max(0, self.env_steps - c.learning_starts) // c.train_every
+        return max(0, self.env_steps - c.learning_starts) // c.train_every * c.updates_per_step
 
     def learn(self, updates_done: int, after_update=None) -> int:
         """Takes the learning steps due since `updates_done` (however many envs stepped); returns the new

@@ -347,6 +347,15 @@ def test_the_overlapped_loop_learns_at_the_same_updates_per_step(tmp_path):
     assert [int(r["episode"]) for r in rows(tmp_path)] == list(range(1, len(rows(tmp_path)) + 1))
 
 
+def test_updates_per_step_takes_that_many_learning_steps_per_env_step(tmp_path):
+    trainer = Trainer(make_config(algo="d3qn", steps=80, updates_per_step=3,
+                                  **{**SMALL, "learning_starts": 20, "max_steps": 25}), tmp_path, progress=False)
+    trainer.train()
+    assert trainer.env_steps == 80 and len(trainer.losses) == 3 * 60 == trainer.agent.updates
+    with pytest.raises(ValueError, match="updates_per_step"):
+        make_config(algo="d3qn", updates_per_step=0)
+
+
 def test_prioritised_replay_learns_the_priorities_of_what_it_samples(tmp_path):
     trainer = Trainer(make_config(algo="lnd3qn", steps=80, agent_overrides={"priority_alpha": 0.6},
                                   **{**SMALL, "learning_starts": 20, "max_steps": 25}), tmp_path, progress=False)
