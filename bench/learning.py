@@ -168,6 +168,8 @@ def tables(results: dict) -> str:
                        f"{mean_sd([r['mean_distance_before_end_m'] for r in rows], '.1f')} |")
         out.append("")
         out += acceptance(by, part)
+    if not out:
+        return "no finished units yet: every acceptance line is unmeasured (run without --table to measure them)"
     return "\n".join(out)
 
 

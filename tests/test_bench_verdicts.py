@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "bench"))
-from learning import paper_ordering
+from learning import paper_ordering, tables
 
 
 def test_the_papers_ordering_reproduces_only_when_each_algorithm_strictly_beats_the_next():
@@ -18,6 +18,10 @@ def test_the_papers_ordering_reproduces_only_when_each_algorithm_strictly_beats_
     assert "lnd3qn (50%) = d3qn (50%) > dqn (10%)" in tie and tie.endswith("does not reproduce here.")
     assert paper_ordering({"lnd3qn": 0.2, "d3qn": 0.35}).startswith("Ordering by mean success: d3qn (35%) > lnd3qn")
     assert "does not reproduce" in paper_ordering({"lnd3qn": 0.9})  # one algorithm orders nothing
+
+
+def test_the_learning_table_without_results_says_that_nothing_is_measured_yet():
+    assert tables({"units": {}}).startswith("no finished units yet")
 
 
 def test_the_baselines_run_stores_each_cell_once_and_its_table_shows_them_per_sensor(tmp_path):
