@@ -179,9 +179,9 @@ def policy_agreement(policy, real: list[np.ndarray], twin: list[np.ndarray], bat
             given = None if command is None else np.repeat(command[None], len(w), axis=0)
             for stacks, q, acted in ((np.stack([r[i:i + frames] for i in w]), q_real, act_real),
                                      (np.stack([t[i:i + frames] for i in w]), q_twin, act_twin)):
-                q.append(agent.q_values(stacks, commands=given, shielded_values=False))
-                acted.append(agent.act_batch(stacks, explore=False, commands=given) if agent.config.shield
-                             else q[-1].argmax(1))
+                actions, values = agent.greedy_decisions(stacks, commands=given)
+                q.append(values)
+                acted.append(actions)
     qr, qt = np.concatenate(q_real), np.concatenate(q_twin)
     return {"windows": len(windows), "commands": len(commands),
             "action_agreement": float((np.concatenate(act_real) == np.concatenate(act_twin)).mean()),

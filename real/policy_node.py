@@ -51,7 +51,7 @@ class Decision:
     action: int | None
     """Chosen action, None when stopped."""
     q_values: list[float] | None
-    """The network's Q-values."""
+    """The network's own Q-values (a shield, if any, does not shift them; `action` is the shielded choice)."""
     v: float
     """Commanded linear velocity (m/s)."""
     w: float
@@ -76,17 +76,18 @@ class StackedPolicy:
         self.v, self.w = self.actions.initial_v, self.actions.initial_w
 
     def decide(self, frame: np.ndarray) -> tuple[int, np.ndarray]:
-        """(action, Q-values) for the newest preprocessed frame; updates (v, w)."""
+        """(action, the network's own Q-values) for the newest preprocessed frame; updates (v, w). The action is
+        the policy's, its shield included, so it need not be the Q-values' argmax."""
         if not self.stack:
             self.stack.extend([frame] * self.contract.frames)
         else:
             self.stack.append(frame)
         # A policy that sees the command in force gets the one its last decision left (the running command).
         command = self.contract.command_vector(self.v, self.w)[None] if self.contract.command else None
-        q = self.agent.q_values(np.stack(self.stack)[None], explore=False, commands=command)[0]
-        action = int(q.argmax())
+        actions, q = self.agent.greedy_decisions(np.stack(self.stack)[None], commands=command)
+        action = int(actions[0])
         self.v, self.w = self.actions.apply(action, self.v, self.w)
-        return action, q
+        return action, q[0]
 
 
 class PolicyNode:

@@ -22,6 +22,7 @@ from policy.shipped import export_policy
 from policy.teacher import LABEL_KEY, SAFE_KEY, TeacherLabels
 from policy.train import Trainer
 from real.gap_report import policy_agreement
+from real.policy_node import StackedPolicy
 from twin.multi_scene import MultiSceneEnv
 
 N_ACTIONS = 7
@@ -121,7 +122,7 @@ def test_updates_with_the_safety_loss_learn_the_verdicts_and_leave_a_network_wit
         QNetwork(N_ACTIONS)(torch.zeros(1, 4, 128, 160), with_safety=True)
 
 
-def test_a_shielded_run_logs_its_heads_accuracy_and_its_checkpoint_acts_shielded_once_shipped(tmp_path):
+def test_a_shielded_run_logs_its_heads_accuracy_and_its_checkpoint_and_every_consumer_act_shielded(tmp_path):
     config = make_config(algo="lnd3qn", scenes="real_a_two_boxes_wall", steps=160, learning_starts=40,
                          replay_capacity=500, max_steps=60, teacher="planner",
                          agent_overrides={"safety_weight": 1.0, "shield": 0.5})
@@ -155,6 +156,13 @@ def test_a_shielded_run_logs_its_heads_accuracy_and_its_checkpoint_acts_shielded
     acted = [policy.agent.act_batch(s, explore=False) for s in stacks]
     assert agreement["q_gap_mean_abs"] == pytest.approx(float(np.abs(q_raw[0] - q_raw[1]).mean()), rel=1e-5)
     assert agreement["action_agreement"] == pytest.approx(float((acted[0] == acted[1]).mean()))
+    # So do the ROS policy node's and `twin eval --recording`'s decisions: the shielded action, the own Q-values.
+    stacked = StackedPolicy(policy)
+    for i, f in enumerate(seen[0]):
+        action, q = stacked.decide(f)
+        window = np.stack([seen[0][max(0, j)] for j in range(i - 3, i + 1)])[None]
+        assert action == policy.agent.act_batch(window, explore=False)[0]
+        assert np.allclose(q, policy.agent.q_values(window, shielded_values=False)[0], rtol=1e-5, atol=1e-4)
 
 
 def test_a_safety_head_without_a_teacher_or_a_shield_without_a_head_is_refused_with_a_clear_error():
