@@ -392,6 +392,13 @@ def table(results: dict) -> str:
             rows.append(f"\n{name}, {steps} steps, the same weights with the shield off ({len(paired)} seed(s)): "
                         f"success {np.mean([t['unshielded']['success_rate'] for t in paired]):.2f} against "
                         f"{shielded_mean:.2f} shielded")
+    seeds_run = {name: len(groups.get((name, DEFAULT_STEPS), [])) for name in VARIANTS}
+    unmeasured = [name for name, n in seeds_run.items() if n == 0]
+    short = [f"{name} ({n})" for name, n in seeds_run.items() if 0 < n < 3]
+    if unmeasured:
+        rows.append(f"\nNot measured yet at {DEFAULT_STEPS} steps: {', '.join(unmeasured)}.")
+    if short:
+        rows.append(f"\nFewer than 3 seeds at {DEFAULT_STEPS} steps (a screen, not a verdict): {', '.join(short)}.")
     if stale:
         rows.append(f"\n{stale} trial(s) evaluated on scenes of an older generator are left out: "
                     f"run with --reevaluate.")

@@ -79,6 +79,22 @@ def test_the_ablation_table_pairs_a_shielded_variant_with_its_own_weights_unshie
     assert "v_shield, 100 steps, the same weights with the shield off (2 seed(s)): success 0.30 against 0.70" in text
 
 
+def test_the_ablation_table_names_the_variants_not_measured_yet_and_those_short_of_three_seeds():
+    from ablations import DEFAULT_STEPS, VARIANTS, table
+
+    def row(variant: str, seed: int) -> dict:
+        return {"variant": variant, "seed": seed, "steps": DEFAULT_STEPS, "success_rate": 0.5,
+                "collisions_per_100m": 1.0, "mean_distance_before_end_m": 10.0, "reward_mean": 5.0,
+                "train_minutes": 1.0, "family": "open_few", "scene_generator": "1.1"}
+
+    text = table({"trials": {"a": row("paper", 0), "b": row("tau0.01", 0), "c": row("tau0.01", 1),
+                             "d": row("tau0.01", 2)}})
+    line = next(line for line in text.splitlines() if line.startswith("Not measured yet"))
+    unmeasured = line.split(": ", 1)[1].rstrip(".").split(", ")
+    assert unmeasured == [name for name in VARIANTS if name not in ("paper", "tau0.01")]
+    assert "Fewer than 3 seeds at 15000 steps (a screen, not a verdict): paper (1)." in text
+
+
 def test_a_baseline_cell_measured_on_an_older_generators_scenes_is_left_out_then_measured_again_and_kept(tmp_path):
     import json
     import subprocess
