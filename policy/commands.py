@@ -139,7 +139,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     e = sub.add_parser(
         "eval", help="evaluate a checkpoint on held-out scenes, with any sensor model",
         description="Deterministic evaluation (noise off, no epsilon). Reports success rate, mean and SD "
-                    "reward, collisions per 100 m and mean speed; writes OUT/eval.json and, with --video, "
+                    "reward, collisions per 100 m, mean speed and what the collisions hit (walls, obstacles, persons); "
+                    "writes OUT/eval.json and, with --video, "
                     "OUT/episode.webm (VP9) of the first episode. The observation (frame stack, rate, depth range, "
                     "actions) is the checkpoint's; use a different --sensor (e.g. stereo) for the zero-shot "
                     "transfer test.")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -149,8 +150,15 @@ def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, co
         "collisions_per_100m": float(100.0 * sum(e["collision"] for e in episodes) / max(distance, 1e-9)),
         "mean_distance_before_end_m": float(distance / len(episodes)),
         "mean_speed_mps": float(distance / max(sum(e["length"] for e in episodes) * control_dt, 1e-9)),
+        "collisions_by_kind": collisions_by_kind(episodes),
         "per_episode": episodes,
     }
+
+
+def collisions_by_kind(episodes: list[dict]) -> dict[str, int]:
+    """How many episodes ended on each kind of thing (walls, obstacles, persons, ...): where a policy fails."""
+    kinds = Counter(e["hit"].split("[")[0] or "unnamed" for e in episodes if e["collision"])
+    return dict(sorted(kinds.items()))
 
 
 def repeated_episodes(episodes: list[dict]) -> int:

@@ -200,6 +200,11 @@ def test_eval_reports_success_reward_collision_rate_and_speed(tmp_path):
     assert a["collisions_per_100m"] == pytest.approx(100 * collisions / distance)
     random = evaluate(None, config, progress=False)
     assert random["checkpoint"] == "random" and random["episodes"] == 3
+    assert random["collisions_by_kind"]  # the random policy hits something in these 3 episodes
+    for summary in (a, random):  # each collision is counted once, under the kind of thing it hit
+        hits = [e["hit"] for e in summary["per_episode"] if e["collision"]]
+        assert sum(summary["collisions_by_kind"].values()) == len(hits)
+        assert all(h.split("[")[0] in summary["collisions_by_kind"] for h in hits)
 
 
 def test_more_episodes_than_a_familys_scenes_drive_more_scenes_and_exact_repeats_are_counted_and_warned(caplog):
