@@ -285,31 +285,30 @@ class Agent:
         """(N, 2) commands in force (ObservationContract.command_vector) on the device; None if not given."""
         return None if commands is None else torch.from_numpy(np.asarray(commands, np.float32)).to(self.device)
 
-    def q_values(self, obs: np.ndarray, explore: bool = False, commands: np.ndarray | None = None,
-                 shielded_values: bool = True) -> np.ndarray:
+    def q_values(self, obs: np.ndarray, explore: bool = False, commands: np.ndarray | None = None) -> np.ndarray:
         """(N, actions) Q-values of (N, frames, H, W) observations (and their (N, 2) commands in force, for a
         policy that sees them); noise only when exploring. With a shield (AgentConfig.shield), the actions it
-        refuses are moved below the others (`shielded`), so the argmax is always the policy's action;
-        `shielded_values=False` gives the network's own Q-values instead."""
-        q, safe = self._forward(obs, explore, commands, with_safety=shielded_values)
+        refuses are moved below the others (`shielded`), so the argmax is always the policy's action
+        (`greedy_decisions` gives the network's own Q-values beside it)."""
+        q, safe = self._forward(obs, explore, commands)
         return q if safe is None else shielded(q, safe, self.config.shield)
 
     def greedy_decisions(self, obs: np.ndarray, commands: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(actions (N,), Q-values (N, actions)) of the deterministic policy from one forward pass: the actions
         it takes (its shield included) beside the network's own Q-values, which a shield does not shift."""
-        q, safe = self._forward(obs, False, commands, with_safety=True)
+        q, safe = self._forward(obs, False, commands)
         return (q if safe is None else shielded(q, safe, self.config.shield)).argmax(axis=1), q
 
     @torch.no_grad()
-    def _forward(self, obs: np.ndarray, explore: bool, commands: np.ndarray | None,
-                 with_safety: bool) -> tuple[np.ndarray, np.ndarray | None]:
-        """The network's Q-values and, where a shield is on and asked for, its safety head's probabilities."""
+    def _forward(self, obs: np.ndarray, explore: bool,
+                 commands: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+        """The network's Q-values and, where a shield is on, its safety head's probabilities."""
         noisy = explore and self.config.network.noisy
         net = self.online if explore or self.averaged is None else self.averaged
         net.train(noisy)
         if noisy:
             net.reset_noise(self.noise_gen)
-        if not (self.config.shield and with_safety):
+        if not self.config.shield:
             return net(self._to_tensor(obs), self._commands(commands)).float().cpu().numpy(), None
         q, safety = net(self._to_tensor(obs), self._commands(commands), with_safety=True)
         return q.float().cpu().numpy(), torch.sigmoid(safety).float().cpu().numpy()

@@ -37,6 +37,13 @@ def verdicts(k: int) -> np.ndarray:
     return np.array([(k >> a) & 1 for a in range(N_ACTIONS)], bool)
 
 
+def own_q_values(agent: Agent, stacks: np.ndarray) -> np.ndarray:
+    """The network's Q-values read straight from it, past the agent and its shield."""
+    agent.online.eval()
+    with torch.no_grad():
+        return agent.online(torch.from_numpy(np.asarray(stacks, np.float32))).float().numpy()
+
+
 def test_the_shield_moves_refused_actions_below_every_allowed_one_keeping_their_order():
     q = np.array([[5.0, 1.0, 3.0, 4.0]])
     safe = np.array([[0.2, 0.9, 0.6, 0.1]])
@@ -152,7 +159,7 @@ def test_a_shielded_run_logs_its_heads_accuracy_and_its_checkpoint_and_every_con
     agreement = policy_agreement(policy, real, twin)
     seen = [[policy.contract.preprocess(f) for f in frames] for frames in (real, twin)]
     stacks = [np.stack([frames[i:i + 4] for i in range(len(frames) - 3)]) for frames in seen]
-    q_raw = [policy.agent.q_values(s, shielded_values=False) for s in stacks]
+    q_raw = [own_q_values(policy.agent, s) for s in stacks]
     acted = [policy.agent.act_batch(s, explore=False) for s in stacks]
     assert agreement["q_gap_mean_abs"] == pytest.approx(float(np.abs(q_raw[0] - q_raw[1]).mean()), rel=1e-5)
     assert agreement["action_agreement"] == pytest.approx(float((acted[0] == acted[1]).mean()))
@@ -162,7 +169,7 @@ def test_a_shielded_run_logs_its_heads_accuracy_and_its_checkpoint_and_every_con
         action, q = stacked.decide(f)
         window = np.stack([seen[0][max(0, j)] for j in range(i - 3, i + 1)])[None]
         assert action == policy.agent.act_batch(window, explore=False)[0]
-        assert np.allclose(q, policy.agent.q_values(window, shielded_values=False)[0], rtol=1e-5, atol=1e-4)
+        assert np.allclose(q, own_q_values(policy.agent, window)[0], rtol=1e-5, atol=1e-4)
 
 
 def test_a_safety_head_without_a_teacher_or_a_shield_without_a_head_is_refused_with_a_clear_error():
