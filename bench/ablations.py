@@ -98,6 +98,9 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
     # A collision costs 100 instead of the paper's 10: with -10, crashing at full speed after 60 steps earns more
     # than surviving all 500 at the slow speed, so the reward does not ask for what success measures.
     "tau0.01_plain_crash100": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"}, {"collision_reward": -100.0}),
+    # A charge per step near walls and obstacles (2 at contact, none beyond 0.75 m, about the slowest turning
+    # radius): 60 of 80 held-out crashes were into walls, often after turning too late.
+    "tau0.01_plain_near2": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"}, {"clearance_penalty": 2.0}),
     # Trains on randomised RealSense depth (and lighting, materials, slip, persons): the sensor-shift runs.
     "tau0.01_plain_realsense_rand": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"},
                                      {"sensor": "realsense", "randomize": True}),

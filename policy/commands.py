@@ -70,6 +70,10 @@ def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", rand
     p.add_argument("--command-input", action="store_true", help=field_help(*ENV, "command_input"))
     p.add_argument("--collision-reward", type=number(float, None, 0), default=-10.0,
                    help=field_help(*ENV, "collision_reward", "-10, the paper's"))
+    p.add_argument("--clearance-penalty", type=number(float, 0, None), default=0.0,
+                   help=field_help(*ENV, "clearance_penalty", "0, the paper's"))
+    p.add_argument("--clearance-margin", type=number(float, 0, None, strict_low=True), default=0.75, metavar="M",
+                   help=field_help(*ENV, "clearance_margin", "0.75"))
     p.add_argument("--imitation-weight", type=number(float, 0, None), default=None,
                    help=field_help(*AGENT, "imitation_weight", "the preset's, 0; try 10 with --teacher"))
     p.add_argument("--safety-weight", type=number(float, 0, None), default=None,
@@ -251,6 +255,7 @@ def training_config(args: argparse.Namespace, **where) -> TrainConfig:
                        validate_episodes=args.validate_episodes, teacher=args.teacher,
                        teacher_drive=args.teacher_drive, frame_stack=args.frame_stack,
                        command_input=args.command_input, collision_reward=args.collision_reward,
+                       clearance_penalty=args.clearance_penalty, clearance_margin=args.clearance_margin,
                        agent_overrides=overrides,
                        **where)
 

@@ -45,12 +45,18 @@ class EnvSetup:
     collision_reward: float = RewardConfig.collision
     """Reward on the colliding step (the paper's -10, about two steps at full speed: a run at full speed that
     crashes after 60 steps earns more than one at the slow speed that survives all 500)."""
+    clearance_penalty: float = RewardConfig.clearance_penalty
+    """Reward charged per step at zero clearance, linearly less out to clearance_margin; 0 charges nothing."""
+    clearance_margin: float = RewardConfig.clearance_margin
+    """Clearance (m) at which the clearance penalty ends."""
 
     def env_config(self) -> EnvConfig:
         """The TrackedNav env config of this set-up."""
         sensor, params, randomization = sensor_setup(self.sensor, self.sensor_profile, self.randomize)
         base = EnvConfig(max_steps=self.max_steps, sensor=sensor, sensor_params=params, randomization=randomization,
-                         reward=RewardConfig(collision=self.collision_reward))
+                         reward=RewardConfig(collision=self.collision_reward,
+                                             clearance_penalty=self.clearance_penalty,
+                                             clearance_margin=self.clearance_margin))
         return base.with_contract(self.contract(sensor, params))
 
     def contract(self, sensor: str | None = None, sensor_params: dict | None = None) -> ObservationContract:
@@ -74,6 +80,7 @@ class EnvSetup:
             raise ValueError(f"max_depth must be > 0, got {self.max_depth}")
         if not self.collision_reward <= 0:
             raise ValueError(f"collision_reward must be <= 0, got {self.collision_reward}")
+        RewardConfig(clearance_penalty=self.clearance_penalty, clearance_margin=self.clearance_margin)  # checks them
 
 
 ENV_SETUP_FIELDS = tuple(f.name for f in fields(EnvSetup))

@@ -57,6 +57,26 @@ def test_step_reward_is_the_papers_formula(env):
     assert reward == pytest.approx(3 * v * v * math.cos(3 * v * w) - 0.1)
 
 
+def test_clearance_penalty_charges_steps_near_a_wall_by_the_sims_clearance():
+    reward = RewardConfig(clearance_penalty=2.0, clearance_margin=0.75)
+    e = TrackedNavEnv(open_floor(walls=[wall_ahead(1.2)]), EnvConfig(reward=reward))
+    e.reset(seed=0)
+    charged = []
+    for _ in range(20):
+        _, r, terminated, _, info = e.step(TURN_LEFT)  # 0.4 m/s, turning: towards the wall, then along it
+        if terminated:
+            break
+        v, w = info["command"]
+        paper = 3 * v * v * math.cos(3 * v * w) - 0.1
+        near = max(0.0, 1 - info["closest_obstacle_distance"] / 0.75)
+        assert r == pytest.approx(paper - 2.0 * near)
+        charged.append(near > 0)
+    e.close()
+    assert any(charged) and not all(charged)  # far from the wall at first, then within the margin
+    with pytest.raises(ValueError, match="clearance_margin must be > 0"):
+        RewardConfig(clearance_penalty=1.0, clearance_margin=0.0)
+
+
 def test_collision_gives_minus_10_and_terminates():
     e = TrackedNavEnv(open_floor(walls=[wall_ahead(1.0)]))
     e.reset(seed=0)

@@ -3,7 +3,8 @@
 Observation: float32 array (4, 128, 160), depth in metres along the optical axis, clipped to
 [0, max_depth]; 0 means invalid (no return, or closer than min_depth). Index 3 is the newest frame.
 Actions: Discrete(7) from scenes.contract (two set v, five set w). Reward: the paper's
-c1 * v^2 * cos(c2 * v * w) - c3 per step, -10 on collision, which also ends the episode.
+c1 * v^2 * cos(c2 * v * w) - c3 per step, -10 on collision, which also ends the episode. An optional
+clearance penalty (off by default, not the paper's) charges each step spent near walls, obstacles or persons.
 Episodes are truncated after max_steps; an episode that reaches it without collision is a success.
 """
 
@@ -39,9 +40,22 @@ class RewardConfig:
     """Per-step cost."""
     collision: float = -10.0
     """Reward on the colliding step (the episode ends)."""
+    clearance_penalty: float = 0.0
+    """Charge per step at zero clearance, falling linearly to 0 at clearance_margin; 0 = the paper's reward.
+    It tells the learner a wall is near steps before the crash does."""
+    clearance_margin: float = 0.75
+    """Clearance (m, footprint to the nearest wall, obstacle or person) beyond which nothing is charged."""
 
-    def step_reward(self, v: float, w: float) -> float:
-        return float(self.c1 * v * v * np.cos(self.c2 * v * w) - self.c3)
+    def step_reward(self, v: float, w: float, clearance: float = float("inf")) -> float:
+        """The reward of a step without collision, at command (v, w), `clearance` metres from everything."""
+        near = max(0.0, 1.0 - clearance / self.clearance_margin)
+        return float(self.c1 * v * v * np.cos(self.c2 * v * w) - self.c3 - self.clearance_penalty * near)
+
+    def __post_init__(self) -> None:
+        if self.clearance_penalty < 0:
+            raise ValueError(f"clearance_penalty must be >= 0, got {self.clearance_penalty}")
+        if not self.clearance_margin > 0:
+            raise ValueError(f"clearance_margin must be > 0, got {self.clearance_margin}")
 
 
 @dataclass(frozen=True)
@@ -181,8 +195,9 @@ class TrackedNavEnv(gym.Env):
         self._path.append((outcome.pose.x, outcome.pose.y))
         terminated = outcome.collided
         truncated = not terminated and self._steps >= self.config.max_steps
-        reward = self.config.reward.collision if terminated else self.config.reward.step_reward(self._v, self._w)
         info = self._info(outcome.pose, outcome.collided, outcome.collided_with, success=truncated)
+        reward = self.config.reward.collision if terminated else self.config.reward.step_reward(
+            self._v, self._w, info["closest_obstacle_distance"])
         info["distance"] = outcome.distance
         if interval:
             info["randomization"] = interval
