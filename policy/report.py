@@ -72,7 +72,9 @@ CONFIG_COLUMNS = {"scenes": ("scenes",), "budget": ("steps",), "seed": ("seed",)
                   "randomize": ("env", "randomize"), "learning_starts": ("learning_starts",),
                   "train_every": ("train_every",),
                   "updates_per_step": ("updates_per_step",), "lr": ("agent", "lr"), "tau": ("agent", "tau"),
-                  "batch": ("agent", "batch_size"), "gamma": ("agent", "gamma"), "envs": ("envs",),
+                  "batch": ("agent", "batch_size"), "gamma": ("agent", "gamma"),
+                  "crash reward": ("env", "collision_reward"), "clearance penalty": ("env", "clearance_penalty"),
+                  "envs": ("envs",),
                   "init_from": ("init_from",)}
 """What the config table shows of each run's config.json."""
 

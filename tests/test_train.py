@@ -328,13 +328,16 @@ def test_the_report_draws_learning_curves_shows_each_config_and_compares_with_th
         assert cv2.imread(str(tmp_path / "rep" / name)).std() > 5, name
 
 
-def test_n_step_hard_target_copies_reward_scale_augmentation_and_priorities_train_end_to_end(tmp_path):
+def test_n_step_target_copies_reward_scale_augmentation_priorities_and_clearance_penalty_train_end_to_end(tmp_path):
     out = subprocess.run([sys.executable, "-m", "twin.cli", "train", "--scenes", "real_a_two_boxes_wall", "--steps",
                           "90", "--learning-starts", "30", "--max-steps", "25", "--n-step", "3",
                           "--target-update-every", "10", "--reward-scale", "0.1", "--augment-shift", "4",
-                          "--batch-size", "8", "--priority-alpha", "0.6", "--out", str(tmp_path)],
+                          "--batch-size", "8", "--priority-alpha", "0.6", "--clearance-penalty", "2",
+                          "--clearance-margin", "0.5", "--out", str(tmp_path)],
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
+    env = json.loads((tmp_path / "config.json").read_text())["env"]
+    assert (env["clearance_penalty"], env["clearance_margin"]) == (2.0, 0.5)
     from policy.checkpoint import read_checkpoint
 
     agent = read_checkpoint(tmp_path / "checkpoint.pt")["agent"]
