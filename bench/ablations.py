@@ -35,10 +35,9 @@ import json
 import os
 import shutil
 import sys
-import time
 from pathlib import Path
 
-from learning import paper_ordering  # bench/learning.py, beside this script
+from learning import PARTLY_TIMED, paper_ordering, train_minutes_cell  # bench/learning.py, beside this
 
 from scenes.atomic import update_json_locked
 from scenes.generate import UNRECORDED_VERSION, generator_version, on_current_scenes
@@ -204,28 +203,34 @@ def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
     it on the held-out scenes."""
     from policy.config import make_config
     from policy.evaluate import headline
-    from policy.run import finish_run
+    from policy.run import finish_run, training_minutes
 
     algo, agent, training = VARIANTS[name]
     run_dir = trial_dir(a.out, name, seed, a.steps)
     base = start_from_shorter(name, seed, a, run_dir) if a.extend else None
-    t = time.perf_counter()
     config = make_config(algo=algo, preset="paper", scenes=a.family, steps=a.steps, seed=seed,
                          learning_starts=2000, replay_capacity=30_000, checkpoint_every=25,
                          agent_overrides=agent_overrides(algo, agent), **training)
     finish_run(config, run_dir, progress=a.progress)
-    minutes = (time.perf_counter() - t) / 60
+    minutes, timed_from = training_minutes(run_dir)  # every session of the trial, resumes included
+    if minutes is None:  # finished before runs kept a clock
+        timed_from = a.steps
     summary = evaluate_held_out(run_dir, a.family, a.eval_episodes, a.progress)
     command = (f"python bench/ablations.py --variants {name} --seeds {seed} --steps {a.steps} --family {a.family} "
                f"--eval-episodes {a.eval_episodes}" + (" --extend" if base else ""))
     version = generator_version(a.family)
     row = {"variant": name, "seed": seed, "command": command, "algo": algo, "agent": agent, "train": training,
            "steps": a.steps, "family": a.family, "eval_episodes": a.eval_episodes,
-           "train_minutes": round(minutes, 1), **headline(summary), **selection(summary),
+           "train_minutes": minutes, **headline(summary), **selection(summary),
            "scene_generator": version, "train_scene_generator": version}
     if base:
         row["continued_from"] = trial_key(name, seed, base["steps"], a.family)
-        row["train_minutes"] = round(minutes + base["train_minutes"], 1)
+        if timed_from > 0 and minutes is not None and base.get("train_minutes") is not None:
+            # the shorter trial predates the clock: its own row holds its minutes
+            row["train_minutes"] = round(minutes + base["train_minutes"], 1)
+            timed_from = base.get(PARTLY_TIMED, 0)
+    if timed_from > 0:
+        row[PARTLY_TIMED] = timed_from
         trained_on = generator_of(base, "train_scene_generator")
         if trained_on != version:
             row["train_scene_generator"] = f"{trained_on} then {version}"
@@ -379,7 +384,7 @@ def table(results: dict) -> str:
         rows.append(f"| {name} | {steps}{extended} | {len(trials)} | {cell('success_rate')} | "
                     f"{cell('collisions_per_100m', '.1f')} | "
                     f"{cell('mean_distance_before_end_m', '.1f')} | {cell('reward_mean', '.0f')} | "
-                    f"{cell('train_minutes', '.1f')} | {last_success(trials)} |")
+                    f"{train_minutes_cell(trials)} | {last_success(trials)} |")
     for steps in sorted({s for name, s in groups if name in COMPARISON.values()}):
         means = {algo: float(np.mean([t["success_rate"] for t in groups[(name, steps)]]))
                  for algo, name in COMPARISON.items() if (name, steps) in groups}

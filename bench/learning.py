@@ -26,7 +26,6 @@ import argparse
 import itertools
 import json
 import os
-import time
 from pathlib import Path
 
 RESULTS = Path(__file__).parent / "results" / "learning.json"
@@ -34,6 +33,9 @@ ALGOS = ("lnd3qn", "d3qn", "ddqn", "dqn")
 FAMILIES = ("open_many", "office", "cafe")
 STAGE_EPISODES = (1500, 150, 150)
 ACCEPT = {"open_many": 0.9, "office": 0.7, "cafe": 0.7}
+PARTLY_TIMED = "train_minutes_from_step"
+"""A result row's field: its train minutes cover only the env steps from this one on (it was resumed from a
+checkpoint that kept no clock)."""
 """Held-out success each family must reach (the issue's acceptance)."""
 
 
@@ -54,10 +56,8 @@ def comparison_unit(algo: str, seed: int, a: argparse.Namespace) -> dict:
 
     config = make_config(algo=algo, preset="paper", scenes=FAMILIES[0], episodes=episodes(STAGE_EPISODES[0], a.scale),
                          seed=seed, max_steps=a.max_steps, replay_capacity=a.replay_capacity)
-    t = time.perf_counter()
     ckpt = finish_run(config, a.out / "comparison" / f"{algo}_s{seed}", a.progress)
-    minutes = (time.perf_counter() - t) / 60
-    return {"train_minutes": round(minutes, 1), "run": str(ckpt.parent),
+    return {**timing([ckpt.parent]), "run": str(ckpt.parent),
             "evaluation": evaluate_rows(ckpt, [(FAMILIES[0], "clean")], a)}
 
 
@@ -70,25 +70,25 @@ def curriculum_unit(randomised: bool, seed: int, a: argparse.Namespace) -> dict:
     train = make_config(algo="lnd3qn", preset="recommended", seed=seed, max_steps=a.max_steps,
                         replay_capacity=a.replay_capacity, randomize=randomised,
                         sensor="realsense" if randomised else "clean")
-    t = time.perf_counter()
     out = a.out / ("curriculum" if randomised else "clean") / f"s{seed}"
     summary = run_curriculum(CurriculumConfig(stages=stages, train=train, eval_episodes=0), out, a.progress)
-    minutes = (time.perf_counter() - t) / 60
     final = Path(summary["stages"][-1]["checkpoint"])
     grid = [(FAMILIES[0], s) for s in SENSOR_SHIFT] + [(f, "realsense") for f in FAMILIES[1:]]
-    stage1 = out / f"1_{FAMILIES[0]}" / "episodes.csv"
-    return {"train_minutes": round(minutes, 1), "stage1_minutes": _logged_minutes(stage1), "run": str(out),
+    runs = [Path(stage["run"]) for stage in summary["stages"]]
+    return {**timing(runs), "stage1_minutes": timing(runs[:1])["train_minutes"], "run": str(out),
             "checkpoint": str(final), "evaluation": evaluate_rows(final, grid, a)}
 
 
-def _logged_minutes(episodes_csv: Path) -> float | None:
-    """Wall-clock of a run from its episode log (the sum of its episodes' seconds)."""
-    import csv
+def timing(run_dirs: list[Path]) -> dict:
+    """train_minutes of finished runs together, over every session of each (resumes included); None, and
+    `partly_timed` naming the runs, where a run's clock starts after its first step or is missing."""
+    from policy.run import training_minutes
 
-    if not episodes_csv.exists():
-        return None
-    with open(episodes_csv, newline="") as f:
-        return round(sum(float(r["seconds"]) for r in csv.DictReader(f)) / 60, 1)
+    timed = {str(d): training_minutes(d) for d in run_dirs}
+    partial = [d for d, (minutes, from_step) in timed.items() if minutes is None or from_step > 0]
+    if partial:  # the sum would pass for the whole
+        return {"train_minutes": None, "partly_timed": partial}
+    return {"train_minutes": round(sum(minutes for minutes, _ in timed.values()), 1)}
 
 
 def load_results(path: Path) -> dict:
@@ -107,6 +107,16 @@ def units(a: argparse.Namespace) -> list[tuple[str, object]]:
         if "clean" in a.parts:
             todo.append((f"curriculum/clean/s{seed}", lambda seed=seed: curriculum_unit(False, seed, a)))
     return todo
+
+
+def train_minutes_cell(rows: list[dict]) -> str:
+    """Mean (and SD) train minutes of the rows timed from their first step. Rows resumed from a checkpoint that
+    kept no clock are left out and counted, so a partial time never passes for a whole one."""
+    timed = [r["train_minutes"] for r in rows if r.get("train_minutes") is not None and PARTLY_TIMED not in r]
+    if not timed:
+        return "– (not timed in full)"
+    text = mean_sd(timed, ".1f")
+    return text if len(timed) == len(rows) else f"{text} ({len(timed)} of {len(rows)} timed in full)"
 
 
 def mean_sd(values: list[float], fmt: str) -> str:
@@ -149,7 +159,7 @@ def tables(results: dict) -> str:
                        f"{mean_sd([r['collisions_per_100m'] for r in rows], '.1f')} | "
                        f"{mean_sd([r['mean_distance_before_end_m'] for r in rows], '.1f')} | "
                        f"{mean_sd([r['reward_mean'] for r in rows], '.0f')} | "
-                       f"{mean_sd([r['train_minutes'] for r in rows], '.0f')} |")
+                       f"{train_minutes_cell(rows)} |")
         means = {algo: sum(r["success_rate"] for r in by[("comparison", algo, FAMILIES[0], "clean")]) /
                  len(by[("comparison", algo, FAMILIES[0], "clean")]) for algo in comparison}
         out += ["", paper_ordering(means), ""]

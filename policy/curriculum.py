@@ -103,7 +103,7 @@ def run_curriculum(config: CurriculumConfig, out: Path, progress: bool = True) -
     OUT/curriculum.json and OUT/report/; returns the curriculum summary."""
     from policy.evaluate import EvalConfig, evaluate, headline, write_summary
     from policy.report import report
-    from policy.run import finish_run
+    from policy.run import finish_run, training_minutes
     from policy.validation import chosen_checkpoint
 
     out = Path(out)
@@ -120,6 +120,9 @@ def run_curriculum(config: CurriculumConfig, out: Path, progress: bool = True) -
         row = {"stage": i + 1, "scenes": stage.scenes, "episodes": stage.episodes, "run": str(run_dir),
                "checkpoint": str(ckpt), "init_from": init_from or None,
                **({"last_checkpoint": str(last)} if ckpt != last else {})}
+        row["train_minutes"], timed_from = training_minutes(run_dir)
+        if timed_from:
+            row["train_minutes_from_step"] = timed_from
         if config.eval_episodes:
             evaluation = run_dir / "eval.json"
             if not evaluation.exists():

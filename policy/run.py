@@ -89,5 +89,15 @@ def finish_run(config: TrainConfig, run_dir: Path, progress: bool = True) -> Pat
         ckpt = resume(run_dir, progress=progress, episodes=config.episodes, steps=config.steps)
     else:
         ckpt = train(config, run_dir, progress=progress)
-    write_json_atomic(run_dir / DONE, {"checkpoint": str(ckpt), "budget": list(wanted)})
+    clock = {k: v for k, v in read_checkpoint(ckpt).items() if k in ("train_seconds", "timed_from_step")}
+    write_json_atomic(run_dir / DONE, {"checkpoint": str(ckpt), "budget": list(wanted), **clock})
     return ckpt
+
+
+def training_minutes(run_dir: Path) -> tuple[float | None, int]:
+    """(minutes a finished run trained, over all its sessions; the env step its timing starts at: 0 when it
+    covers the whole run). None when its done marker predates the clock."""
+    marker = json.loads((Path(run_dir) / DONE).read_text())
+    if "train_seconds" not in marker:
+        return None, 0
+    return round(marker["train_seconds"] / 60, 1), int(marker.get("timed_from_step", 0))

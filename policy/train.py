@@ -84,6 +84,7 @@ class Trainer:
         self.rng = np.random.default_rng([config.seed, 1])
         self.episode = 0
         self.env_steps = 0
+        self.clock = TrainingClock()
         self.losses: list[float] = []
         self.q_means: list[float] = []
         self.agreements: list[float] = []  # with the teacher, per update (nan without one)
@@ -128,12 +129,13 @@ class Trainer:
     def state(self) -> dict:
         return {"agent": self.agent.state_dict(), "episode": self.episode, "env_steps": self.env_steps,
                 "rng": self.rng.bit_generator.state, "config": dataclasses.asdict(self.config),
-                "contract": self.contract.to_dict()}
+                "contract": self.contract.to_dict(), **self.clock.state()}
 
     def restore(self, state: dict) -> None:
         self.agent.load_state_dict(state["agent"])
         self.episode, self.env_steps = int(state["episode"]), int(state["env_steps"])
         self.rng.bit_generator.state = state["rng"]
+        self.clock = TrainingClock.restored(state, self.env_steps)
 
     def write_metadata(self) -> None:
         write_json_atomic(self.run_dir / "config.json", dataclasses.asdict(self.config))
@@ -259,6 +261,7 @@ class Trainer:
         ckpt = self.run_dir / "checkpoint.pt"
         validator = Validator(self.config, self.contract, self.run_dir)
         t_start, steps_start, shown = time.perf_counter(), self.env_steps, self.env_steps
+        self.clock.start()
         try:
             with CsvLog(self.run_dir / "episodes.csv") as episode_log, \
                     CsvLog(self.run_dir / "learning.csv", LEARNING_FIELDS) as learning:
@@ -304,6 +307,32 @@ class Trainer:
             log.warning("no learning updates were made: learning_starts (%d) was never passed in %d env steps; the "
                         "checkpoint holds the initial weights", self.config.learning_starts, self.env_steps)
         return ckpt
+
+
+class TrainingClock:
+    """Wall-clock seconds a run has trained, carried in its checkpoint so a resumed run counts its earlier
+    sessions too. A checkpoint written before the clock existed starts it at the step it resumes from
+    (`timed_from_step`), so a partial figure is never taken for the whole. A run killed without Ctrl-C loses
+    only the time since its last checkpoint."""
+
+    def __init__(self, seconds: float = 0.0, timed_from_step: int = 0):
+        self.before, self.timed_from_step = seconds, timed_from_step
+        self.started: float | None = None
+
+    @classmethod
+    def restored(cls, state: dict, env_steps: int) -> TrainingClock:
+        if "train_seconds" not in state:
+            return cls(0.0, env_steps)
+        return cls(float(state["train_seconds"]), int(state.get("timed_from_step", 0)))
+
+    def start(self) -> None:
+        self.started = time.perf_counter()
+
+    def seconds(self) -> float:
+        return self.before + (time.perf_counter() - self.started if self.started is not None else 0.0)
+
+    def state(self) -> dict:
+        return {"train_seconds": round(self.seconds(), 3), "timed_from_step": self.timed_from_step}
 
 
 def _mean_seen(column: str, values: list[float]) -> dict:

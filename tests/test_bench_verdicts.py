@@ -95,6 +95,20 @@ def test_the_ablation_table_names_the_variants_not_measured_yet_and_those_short_
     assert "Fewer than 3 seeds at 15000 steps (a screen, not a verdict): paper (1)." in text
 
 
+def test_the_ablation_table_leaves_partly_timed_trials_out_of_the_train_minutes_and_says_so():
+    from ablations import PARTLY_TIMED, table
+
+    def row(seed: int, minutes: float, **extra) -> dict:
+        return {"variant": "tau0.01", "seed": seed, "steps": 100, "success_rate": 0.5, "collisions_per_100m": 1.0,
+                "mean_distance_before_end_m": 10.0, "reward_mean": 5.0, "train_minutes": minutes,
+                "family": "open_few", "scene_generator": "1.1", **extra}
+
+    mixed = table({"trials": {"a": row(0, 40.0), "b": row(1, 50.0), "c": row(2, 8.0, **{PARTLY_TIMED: 12910})}})
+    assert "| 45.0 ± 5.0 (2 of 3 timed in full) |" in mixed
+    untimed = table({"trials": {"a": row(0, 8.0, **{PARTLY_TIMED: 12910})}})
+    assert "| – (not timed in full) |" in untimed
+
+
 def test_a_baseline_cell_measured_on_an_older_generators_scenes_is_left_out_then_measured_again_and_kept(tmp_path):
     import json
     import subprocess

@@ -39,6 +39,7 @@ def test_stages_run_in_order_each_starting_from_the_weights_the_last_one_ended_w
     # Each stage is evaluated on held-out scenes of its family, and the report draws every stage.
     stages = json.loads((tmp_path / "curriculum.json").read_text())["stages"]
     assert all(0 <= s["held_out"]["success_rate"] <= 1 for s in stages)
+    assert all(s["train_minutes"] is not None and "train_minutes_from_step" not in s for s in stages)  # each timed
     assert json.loads((second / "eval.json").read_text())["config"]["scene_seed"] == 1000
     assert (tmp_path / "report" / "report.html").exists()
 

@@ -76,6 +76,39 @@ def test_a_finished_folder_asked_for_more_steps_goes_on_and_asked_for_fewer_is_r
         finish_run(make_config(algo="d3qn", steps=80, **SMALL), tmp_path, progress=False)
 
 
+def test_a_resumed_run_counts_the_training_time_of_every_session(tmp_path):
+    import time
+
+    from policy.run import training_minutes
+
+    walls = []
+    for steps in (80, 160):
+        t = time.perf_counter()
+        finish_run(make_config(algo="d3qn", steps=steps, **SMALL), tmp_path, progress=False)
+        walls.append(time.perf_counter() - t)
+        state = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
+        assert state["timed_from_step"] == 0
+        if steps == 80:
+            first = state["train_seconds"]
+    total = state["train_seconds"]
+    assert 0 < first <= walls[0] and first < total <= first + walls[1]
+    minutes, timed_from = training_minutes(tmp_path)
+    assert minutes == round(total / 60, 1) and timed_from == 0
+
+
+def test_a_run_resumed_from_a_checkpoint_without_a_clock_times_only_the_steps_after_it(tmp_path):
+    from policy.checkpoint import save_checkpoint
+    from policy.run import training_minutes
+
+    finish_run(make_config(algo="d3qn", steps=80, **SMALL), tmp_path, progress=False)
+    state = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
+    for key in ("train_seconds", "timed_from_step"):  # as written before runs kept a clock
+        del state[key]
+    save_checkpoint(tmp_path / "checkpoint.pt", state)
+    finish_run(make_config(algo="d3qn", steps=160, **SMALL), tmp_path, progress=False)
+    assert training_minutes(tmp_path)[1] == state["env_steps"] > 0
+
+
 def test_validation_keeps_the_best_greedy_policy_and_leaves_the_learning_unchanged(tmp_path):
     from policy.evaluate import EvalConfig, evaluate
     from policy.validation import score
