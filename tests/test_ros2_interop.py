@@ -322,7 +322,8 @@ def test_a_stock_node_that_restarts_gets_the_stream_again(tmp_path):
     d = domain()
     sim = twin("sim-robot", SCENE, "--domain-id", d, "--duration", 18, "--sensor", "clean", "--resolution",
                "424x240")
-    first = Peer("listen", d, tmp_path / "first.json", "--seconds", 9).result()  # the twin starts meanwhile
+    # The twin starts meanwhile; however long that takes on a busy machine, the node hears 3 s of it, then leaves.
+    first = Peer("listen", d, tmp_path / "first.json", "--seconds", 60, "--depth-seconds", 3).result()
     second = Peer("listen", d, tmp_path / "second.json", "--seconds", 5).result()
     code, _, err = finish(sim)
     assert code == 0, err

@@ -54,9 +54,10 @@ def listen(a, node, executor) -> dict:
     sensor = qos_profile_sensor_data if a.qos == "sensor" else QoSProfile(depth=10)
     out = {"depth": [], "camera_info": [], "odom": [], "twin_depth": [], "twin_error": [], "commands_sent": 0}
 
-    last_depth = [0.0]
+    first_depth, last_depth = [0.0], [0.0]
 
     def on_depth(m: Image):
+        first_depth[0] = first_depth[0] or time.monotonic()
         last_depth[0] = time.monotonic()
         out["depth"].append({"stamp_ns": stamp_ns(m.header), "t": time.time_ns(), "width": m.width,
                              "height": m.height, "encoding": m.encoding, "frame_id": m.header.frame_id})
@@ -95,10 +96,14 @@ def listen(a, node, executor) -> dict:
         pub.publish(cmd)
         out["commands_sent"] += 1
 
-    def publisher_went_quiet() -> bool:
-        return a.until_quiet is not None and bool(out["depth"]) and time.monotonic() - last_depth[0] > a.until_quiet
+    def listened_enough() -> bool:
+        if not out["depth"]:
+            return False
+        now = time.monotonic()
+        return ((a.until_quiet is not None and now - last_depth[0] > a.until_quiet)
+                or (a.depth_seconds is not None and now - first_depth[0] > a.depth_seconds))
 
-    spin_for(node, executor, a.seconds, tick, publisher_went_quiet)
+    spin_for(node, executor, a.seconds, tick, listened_enough)
     return out
 
 
@@ -208,6 +213,8 @@ def main() -> None:
     p.add_argument("--seconds", type=float, default=10.0)
     p.add_argument("--until-quiet", type=float, default=None,
                    help="listen: stop this many seconds after the last depth frame (--seconds stays the limit)")
+    p.add_argument("--depth-seconds", type=float, default=None,
+                   help="listen: stop this many seconds after the first depth frame (--seconds stays the limit)")
     p.add_argument("--qos", choices=("sensor", "default"), default="sensor", help="listen: the sensor streams' QoS")
     p.add_argument("--cmd-v", type=float, default=None, help="listen: publish /cmd_vel with this v once depth comes")
     p.add_argument("--cmd-seconds", type=float, default=3.0)
