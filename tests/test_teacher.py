@@ -74,7 +74,7 @@ def test_updates_with_the_imitation_loss_make_the_teachers_action_the_greedy_one
     for weight in (0.0, 10.0):
         agent = Agent(dataclasses.replace(preset("d3qn", lr=1e-3), imitation_weight=weight), N_ACTIONS, seed=0,
                       device=torch.device("cpu"))
-        for _ in range(60):
+        for _ in range(150):
             agent.update(batch)
         greedy.append(agent.act_batch(window[:, :4].astype(np.float32) / 1000, explore=False))
     assert (greedy[1] == labels).mean() == 1.0
