@@ -31,6 +31,7 @@ Usage: python bench/ablations.py [--steps 15000] [--seeds 0,1,2] [--variants a,b
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import shutil
@@ -103,6 +104,9 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
     # Trains on randomised RealSense depth (and lighting, materials, slip, persons): the sensor-shift runs.
     "tau0.01_plain_realsense_rand": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"},
                                      {"sensor": "realsense", "randomize": True}),
+    # Learning in float32 throughout: the update's trunk and hidden layers run in bfloat16 (3 significant
+    # digits) for speed, and the greedy policy fails even on its own training scenes about half the time.
+    "tau0.01_plain_fp32": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "bfloat16": False}, {}),
 }
 
 
@@ -110,12 +114,21 @@ COMPARISON = {"lnd3qn": "tau0.01", "d3qn": "d3qn_tau0.01", "ddqn": "ddqn_tau0.01
 """The paper's four algorithms at the same tau (0.01) and budget: algorithm -> its variant."""
 
 
-def agent_overrides(algo: str, overrides: dict) -> dict:
-    out = dict(overrides)
-    if "aggregation" in out:
-        from policy.agent import aggregation_network
+NETWORK_FIELDS = ("bfloat16",)
+"""Variant keys that are NetworkConfig fields rather than AgentConfig ones."""
 
-        out["network"] = aggregation_network(algo, out.pop("aggregation"))
+
+def agent_overrides(algo: str, overrides: dict) -> dict:
+    """A variant's agent overrides as make_config takes them: 'aggregation' and NETWORK_FIELDS become the
+    algorithm's network with those changes."""
+    from policy.agent import aggregation_network, preset
+
+    out = dict(overrides)
+    network_changes = {k: out.pop(k) for k in NETWORK_FIELDS if k in out}
+    if "aggregation" in out or network_changes:
+        network = (aggregation_network(algo, out.pop("aggregation")) if "aggregation" in out
+                   else preset(algo).network)
+        out["network"] = dataclasses.replace(network, **network_changes)
     return out
 
 

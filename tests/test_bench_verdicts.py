@@ -127,3 +127,16 @@ def test_a_baseline_cell_measured_on_an_older_generators_scenes_is_left_out_then
     assert done.returncode == 0, done.stderr
     cell = json.loads(results.read_text())["cells"]["random|cafe|clean|1"]
     assert cell["scene_generator"] == "1.2" and cell["measured_before"] == [old]
+
+
+def test_every_ablation_variant_builds_an_agent_and_a_network_field_changes_only_the_network():
+    from ablations import VARIANTS, agent_overrides
+
+    from policy.agent import preset
+
+    for algo, agent, _ in VARIANTS.values():
+        preset(algo, **agent_overrides(algo, agent))  # an unknown key would raise here
+    fp32 = preset("lnd3qn", **agent_overrides("lnd3qn", VARIANTS["tau0.01_plain_fp32"][1]))
+    mixed = preset("lnd3qn", **agent_overrides("lnd3qn", VARIANTS["tau0.01_plain"][1]))
+    assert not fp32.network.bfloat16 and mixed.network.bfloat16
+    assert not fp32.network.leaky_aggregation and fp32.tau == mixed.tau == 0.01
