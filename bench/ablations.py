@@ -107,6 +107,9 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
     # Learning in float32 throughout: the update's trunk and hidden layers run in bfloat16 (3 significant
     # digits) for speed, and the greedy policy fails even on its own training scenes about half the time.
     "tau0.01_plain_fp32": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "bfloat16": False}, {}),
+    # Noisy layers start at a quarter of the default sigma (0.4): exploring, the policy succeeds in 10-20 % of its
+    # last training episodes against about 50 % greedy, so replay holds few of the states a long drive reaches.
+    "tau0.01_plain_sigma0.1": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "sigma0": 0.1}, {}),
 }
 
 
@@ -114,7 +117,7 @@ COMPARISON = {"lnd3qn": "tau0.01", "d3qn": "d3qn_tau0.01", "ddqn": "ddqn_tau0.01
 """The paper's four algorithms at the same tau (0.01) and budget: algorithm -> its variant."""
 
 
-NETWORK_FIELDS = ("bfloat16",)
+NETWORK_FIELDS = ("bfloat16", "sigma0")
 """Variant keys that are NetworkConfig fields rather than AgentConfig ones."""
 
 
