@@ -25,6 +25,7 @@ Usage: python bench/ablations.py [--steps 15000] [--seeds 0,1,2] [--variants a,b
        python bench/ablations.py --reevaluate
        python bench/ablations.py --sensor-shift --variants a,b --seeds 0
        python bench/ablations.py --unshielded --variants a,b --seeds 0
+       python bench/ablations.py --training-scenes --variants a,b --seeds 0
        python bench/ablations.py --table
 """
 
@@ -283,23 +284,41 @@ def sensor_shift(results: dict, names: list[str], seeds: list[int], a: argparse.
     return done
 
 
-def unshielded(results: dict, names: list[str], seeds: list[int], a: argparse.Namespace) -> int:
-    """Evaluates each finished shielded trial of the variants `names` at `seeds` and --steps again with its
-    shield off (the same weights, on the same held-out episodes), unless its row has that already; returns
-    how many it did."""
+def evaluate_again(results: dict, field: str, names: list[str], seeds: list[int], a: argparse.Namespace,
+                   config_of) -> int:
+    """Evaluates each finished trial of the variants `names` at `seeds` and --steps (its chosen checkpoint)
+    again under `config_of(trial, run_dir)` (an EvalConfig; None skips the trial), unless its row has `field`
+    already, and stores the figures under `field`; returns how many it did."""
     from policy.evaluate import evaluate, headline
     from policy.validation import chosen_checkpoint
 
     done = 0
-    for key, trial, run_dir in trials_lacking(results, "unshielded", names, seeds, a):
-        if not trial["agent"].get("shield"):
+    for key, trial, run_dir in trials_lacking(results, field, names, seeds, a):
+        config = config_of(trial, run_dir)
+        if config is None:
             continue
-        config = held_out(trial["family"], int(trial.get("eval_episodes", 20)), shield=0.0)
         row = headline(evaluate(chosen_checkpoint(run_dir), config, progress=a.progress))
-        store_trial(a.results, key, {**trial, "unshielded": row})
-        print(json.dumps({"unshielded": key, **row}), flush=True)
+        store_trial(a.results, key, {**trial, field: row})
+        print(json.dumps({field: key, **row}), flush=True)
         done += 1
     return done
+
+
+def unshielded_config(trial: dict, run_dir: Path):
+    """A shielded trial's held-out evaluation with its shield off (the same weights and episodes)."""
+    if not trial["agent"].get("shield"):
+        return None
+    return held_out(trial["family"], int(trial.get("eval_episodes", 20)), shield=0.0)
+
+
+def training_scenes_config(trial: dict, run_dir: Path):
+    """The trial's evaluation on the scenes it trained on (its run's scene seed and count), as many episodes
+    as held out: a policy that fails there too is not failing to generalise."""
+    from policy.evaluate import EvalConfig
+
+    trained = json.loads((run_dir / "config.json").read_text())
+    return EvalConfig(scenes=trial["family"], scene_seed=int(trained["seed"]),
+                      family_count=int(trained["family_count"]), episodes=int(trial.get("eval_episodes", 20)))
 
 
 def shift_table(results: dict) -> str:
@@ -409,13 +428,14 @@ def table(results: dict) -> str:
         seeds = {algo: len(groups[(COMPARISON[algo], steps)]) for algo in means}
         rows.append(f"\nThe four algorithms at tau 0.01, {steps} steps "
                     f"({', '.join(f'{a} {n} seed(s)' for a, n in seeds.items())}): {paper_ordering(means)}")
-    for (name, steps), trials in groups.items():
-        paired = [t for t in trials if "unshielded" in t]
-        if paired:
-            shielded_mean = np.mean([t["success_rate"] for t in paired])
-            rows.append(f"\n{name}, {steps} steps, the same weights with the shield off ({len(paired)} seed(s)): "
-                        f"success {np.mean([t['unshielded']['success_rate'] for t in paired]):.2f} against "
-                        f"{shielded_mean:.2f} shielded")
+    for field, evaluated, against in (("unshielded", "the same weights with the shield off", "shielded"),
+                                      ("training_scenes", "on its own training scenes", "held out")):
+        for (name, steps), trials in groups.items():
+            paired = [t for t in trials if field in t]
+            if paired:
+                rows.append(f"\n{name}, {steps} steps, {evaluated} ({len(paired)} seed(s)): success "
+                            f"{np.mean([t[field]['success_rate'] for t in paired]):.2f} against "
+                            f"{np.mean([t['success_rate'] for t in paired]):.2f} {against}")
     seeds_run = {name: len(groups.get((name, DEFAULT_STEPS), [])) for name in VARIANTS}
     unmeasured = [name for name, n in seeds_run.items() if n == 0]
     short = [f"{name} ({n})" for name, n in seeds_run.items() if 0 < n < 3]
@@ -450,6 +470,9 @@ def main() -> None:
     p.add_argument("--unshielded", action="store_true",
                    help="evaluate the finished shielded trials of --variants / --seeds / --steps again with the "
                         "shield off (the same weights and episodes), then stop")
+    p.add_argument("--training-scenes", action="store_true",
+                   help="evaluate the finished trials of --variants / --seeds / --steps on the scenes they trained "
+                        "on (as many episodes as held out): failing to learn, or failing to generalise? Then stop")
     p.add_argument("--table", action="store_true", help="print the results table and stop")
     p.add_argument("--quiet", dest="progress", action="store_false", help="no progress bars")
     a = p.parse_args()
@@ -477,8 +500,10 @@ def main() -> None:
         print(f"{sensor_shift(load_results(a.results), names, seeds, a)} trial(s) evaluated under every sensor model")
         print(shift_table(load_results(a.results)))
         return
-    if a.unshielded:
-        print(f"{unshielded(load_results(a.results), names, seeds, a)} trial(s) evaluated without their shield")
+    if a.unshielded or a.training_scenes:
+        field, config_of, what = (("unshielded", unshielded_config, "without their shield") if a.unshielded else
+                                  ("training_scenes", training_scenes_config, "on their training scenes"))
+        print(f"{evaluate_again(load_results(a.results), field, names, seeds, a, config_of)} trial(s) evaluated {what}")
         print(table(load_results(a.results)))
         return
     a.results.parent.mkdir(parents=True, exist_ok=True)

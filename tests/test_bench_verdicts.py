@@ -79,6 +79,20 @@ def test_the_ablation_table_pairs_a_shielded_variant_with_its_own_weights_unshie
     assert "v_shield, 100 steps, the same weights with the shield off (2 seed(s)): success 0.30 against 0.70" in text
 
 
+def test_the_ablation_table_sets_success_on_the_training_scenes_beside_the_same_trials_held_out_success():
+    from ablations import table
+
+    def row(seed: int, held_out: float, own: float | None) -> dict:
+        r = {"variant": "v", "seed": seed, "steps": 100, "success_rate": held_out, "collisions_per_100m": 1.0,
+             "mean_distance_before_end_m": 10.0, "reward_mean": 5.0, "train_minutes": 1.0,
+             "family": "open_few", "scene_generator": "1.1", "agent": {}}
+        return r if own is None else {**r, "training_scenes": {"success_rate": own}}
+
+    text = table({"trials": {"a": row(0, 0.2, 0.6), "b": row(1, 0.4, 0.5), "c": row(2, 0.9, None)}})
+    assert "v, 100 steps, on its own training scenes (2 seed(s)): success 0.55 against 0.30 held out" in text
+    assert "shield off" not in text
+
+
 def test_the_ablation_table_names_the_variants_not_measured_yet_and_those_short_of_three_seeds():
     from ablations import DEFAULT_STEPS, VARIANTS, table
 
