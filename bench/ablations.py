@@ -111,6 +111,11 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
     # Noisy layers start at a quarter of the default sigma (0.4): exploring, the policy succeeds in 10-20 % of its
     # last training episodes against about 50 % greedy, so replay holds few of the states a long drive reaches.
     "tau0.01_plain_sigma0.1": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "sigma0": 0.1}, {}),
+    # A faster target: tau 0.001 -> 0.01 was the largest lift measured, and at 15,000 steps the mean Q is still
+    # rising linearly (values have not propagated); gamma 0.998 makes the discounted horizon the episode's 500
+    # steps, so a crash costs what it costs success (at 0.99 a fast, risky drive out-earns a slow, safe one).
+    "tau0.05_plain": ("lnd3qn", {"tau": 0.05, "aggregation": "plain"}, {}),
+    "tau0.05_plain_gamma0.998": ("lnd3qn", {"tau": 0.05, "aggregation": "plain", "gamma": 0.998}, {}),
 }
 
 

@@ -48,6 +48,8 @@ def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", rand
                    help="soft target update factor in (0, 1] (default: the preset's, 0.01 recommended, 0.001 "
                         "paper)")
     p.add_argument("--lr", type=POSITIVE, default=None, help="Adam learning rate (default: the preset's, 1e-4)")
+    p.add_argument("--gamma", type=number(float, 0, 1, strict_low=True, strict_high=True), default=None,
+                   help="discount in (0, 1) (default: the preset's, 0.99 as in the paper)")
     p.add_argument("--aggregation", choices=["leaky", "plain"], default=None,
                    help="dueling aggregation: Q = LeakyReLU(V + A - mean A) or V + A - mean A (default: the "
                         "preset's: plain when recommended; paper: leaky for lnd3qn, plain for d3qn)")
@@ -238,7 +240,7 @@ def training_config(args: argparse.Namespace, **where) -> TrainConfig:
 
     if args.init_from and not Path(args.init_from).is_file():
         raise FileNotFoundError(f"{args.init_from}: --init-from checkpoint not found")
-    overrides = {k: getattr(args, k) for k in ("tau", "lr", "n_step", "target_update_every", "reward_scale",
+    overrides = {k: getattr(args, k) for k in ("tau", "lr", "gamma", "n_step", "target_update_every", "reward_scale",
                                                "augment_shift", "batch_size", "priority_alpha", "average_decay",
                                                "imitation_weight", "safety_weight", "shield")
                  if getattr(args, k) is not None}

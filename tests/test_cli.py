@@ -81,6 +81,7 @@ def test_every_option_with_a_default_says_it_in_its_help(path):
 
 @pytest.mark.parametrize("argv", [
     ["train", "--steps", "-5"], ["train", "--episodes", "-1"], ["train", "--tau", "-1"], ["train", "--lr", "0"],
+    ["train", "--gamma", "1"], ["train", "--gamma", "0"],
     ["eval", "random", "--episodes", "0"], ["sim-robot", "env1_open", "--duration", "-1"],
     ["record", "out/x", "--duration", "-1"], ["drive", "env1_open", "--steps", "-5"],
     ["drive", "env1_open", "--sensor", "sonar"], ["sim-robot", "env1_open", "--sensor", "sonar"],

@@ -445,6 +445,8 @@ def test_twin_train_defaults_to_the_recommended_preset_and_paper_is_one_option_a
         args = build_parser().parse_args(["train", *flags])
         config = training_config(args, scenes="open_few", steps=100)
         assert config.agent.tau == tau and config.preset == (flags[1] if flags else "recommended")
+    args = build_parser().parse_args(["train", "--gamma", "0.998"])
+    assert training_config(args, scenes="open_few", steps=100).agent.gamma == 0.998
 
 
 def test_the_averaged_weights_follow_the_online_ones_by_the_decay_and_only_the_greedy_policy_acts_with_them():

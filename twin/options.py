@@ -46,8 +46,10 @@ def field_help(module: str, cls: str, name: str, default: object = None) -> str:
     return f"{doc.rstrip('.')} (default {shown})"
 
 
-def number(kind: type, low: float | None = None, high: float | None = None, strict_low: bool = False):
-    """An argparse type: `kind` within [low, high] (or (low, high] with strict_low); a clear message if not."""
+def number(kind: type, low: float | None = None, high: float | None = None, strict_low: bool = False,
+           strict_high: bool = False):
+    """An argparse type: `kind` within [low, high] (either end open with strict_low / strict_high); a clear
+    message if not."""
     def parse(text: str):
         try:
             value = kind(text)
@@ -56,8 +58,8 @@ def number(kind: type, low: float | None = None, high: float | None = None, stri
                                              f"{text!r}") from None
         if low is not None and (value <= low if strict_low else value < low):
             raise argparse.ArgumentTypeError(f"must be {'>' if strict_low else '>='} {low:g}, got {text}")
-        if high is not None and value > high:
-            raise argparse.ArgumentTypeError(f"must be <= {high:g}, got {text}")
+        if high is not None and (value >= high if strict_high else value > high):
+            raise argparse.ArgumentTypeError(f"must be {'<' if strict_high else '<='} {high:g}, got {text}")
         return value
 
     parse.__name__ = kind.__name__  # argparse names the type in its messages
