@@ -108,8 +108,8 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
     # Learning in float32 throughout: the update's trunk and hidden layers run in bfloat16 (3 significant
     # digits) for speed, and the greedy policy fails even on its own training scenes about half the time.
     "tau0.01_plain_fp32": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "bfloat16": False}, {}),
-    # Noisy layers start at a quarter of the default sigma (0.4): exploring, the policy succeeds in 10-20 % of its
-    # last training episodes against about 50 % greedy, so replay holds few of the states a long drive reaches.
+    # Noisy layers start at a quarter of the default sigma (0.4): does less exploration noise help a learner
+    # that drives its own training scenes no better than held-out ones?
     "tau0.01_plain_sigma0.1": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "sigma0": 0.1}, {}),
     # A faster target: tau 0.001 -> 0.01 was the largest lift measured, and at 15,000 steps the mean Q is still
     # rising linearly (values have not propagated); gamma 0.998 makes the discounted horizon the episode's 500
