@@ -129,7 +129,8 @@ def test_twin_record_over_rclpy_records_the_dds_twin(tmp_path):
 
     d = domain()
     bag = tmp_path / "bag"
-    rec = twin("record", bag, "--transport", "rclpy", "--domain-id", d, "--duration", 10)
+    # The recording ends when the twin leaves: a fixed window missed a twin that was slow to start under load.
+    rec = twin("record", bag, "--transport", "rclpy", "--domain-id", d, "--duration", 60)
     code, _, err = finish(twin("sim-robot", SCENE, "--domain-id", d, "--duration", 6, "--sensor", "clean",
                                "--resolution", "424x240"))
     assert code == 0, err
@@ -354,9 +355,10 @@ def test_drive_policy_waiting_on_a_silent_topic_names_it_and_what_it_hears(tmp_p
     torch.save({"agent": Agent(preset("lnd3qn"), 7, seed=0, device=torch.device("cpu")).state_dict()}, ckpt)
     path, _ = _frames(tmp_path, n=2)
     d = domain()
-    camera = Peer("camera", d, tmp_path / "sent.json", "--frames", path, "--hz", 5, "--seconds", 9,
+    # Two silence reports (at 5 and 10 s): on a loaded machine discovery can miss the first.
+    camera = Peer("camera", d, tmp_path / "sent.json", "--frames", path, "--hz", 5, "--seconds", 14,
                   "--depth-topic", "/camera/depth/image_raw", "--no-wait")
-    code, _, err = finish(twin("drive-policy", ckpt, "--domain-id", d, "--duration", 7, "--log",
+    code, _, err = finish(twin("drive-policy", ckpt, "--domain-id", d, "--duration", 12, "--log",
                                tmp_path / "log.jsonl"))
     camera.result()
     assert code == 0, err
