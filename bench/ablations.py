@@ -302,7 +302,8 @@ def evaluate_again(results: dict, field: str, names: list[str], seeds: list[int]
         config = config_of(trial, run_dir)
         if config is None:
             continue
-        row = headline(evaluate(chosen_checkpoint(run_dir), config, progress=a.progress))
+        row = {**headline(evaluate(chosen_checkpoint(run_dir), config, progress=a.progress)),
+               "episodes": config.episodes}
         store_trial(a.results, key, {**trial, field: row})
         print(json.dumps({field: key, **row}), flush=True)
         done += 1
@@ -318,12 +319,14 @@ def unshielded_config(trial: dict, run_dir: Path):
 
 def training_scenes_config(trial: dict, run_dir: Path):
     """The trial's evaluation on the scenes it trained on (its run's scene seed and count), as many episodes
-    as held out: a policy that fails there too is not failing to generalise."""
+    as held out but no more than it has training scenes (evaluation would generate further, unseen ones): a
+    policy that fails there too is not failing to generalise."""
     from policy.evaluate import EvalConfig
 
     trained = json.loads((run_dir / "config.json").read_text())
-    return EvalConfig(scenes=trial["family"], scene_seed=int(trained["seed"]),
-                      family_count=int(trained["family_count"]), episodes=int(trial.get("eval_episodes", 20)))
+    count = int(trained["family_count"])
+    return EvalConfig(scenes=trial["family"], scene_seed=int(trained["seed"]), family_count=count,
+                      episodes=min(int(trial.get("eval_episodes", 20)), count))
 
 
 def shift_table(results: dict) -> str:

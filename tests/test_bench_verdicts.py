@@ -154,3 +154,15 @@ def test_every_ablation_variant_builds_an_agent_and_a_network_field_changes_only
     mixed = preset("lnd3qn", **agent_overrides("lnd3qn", VARIANTS["tau0.01_plain"][1]))
     assert not fp32.network.bfloat16 and mixed.network.bfloat16
     assert not fp32.network.leaky_aggregation and fp32.tau == mixed.tau == 0.01
+
+
+def test_the_training_scenes_evaluation_drives_only_scenes_the_trial_trained_on(tmp_path):
+    import json
+
+    from ablations import training_scenes_config
+
+    (tmp_path / "config.json").write_text(json.dumps({"seed": 2, "family_count": 8}))
+    config = training_scenes_config({"family": "open_few", "eval_episodes": 20}, tmp_path)
+    assert (config.scene_seed, config.family_count, config.episodes) == (2, 8, 8)
+    (tmp_path / "config.json").write_text(json.dumps({"seed": 1, "family_count": 20}))
+    assert training_scenes_config({"family": "open_few", "eval_episodes": 20}, tmp_path).episodes == 20
