@@ -329,6 +329,15 @@ def training_scenes_config(trial: dict, run_dir: Path):
                       episodes=min(int(trial.get("eval_episodes", 20)), count))
 
 
+EVALUATED_AGAIN = {
+    "unshielded": (unshielded_config, "without their shield", "the same weights with the shield off", "shielded"),
+    "training_scenes": (training_scenes_config, "on their training scenes", "on its own training scenes",
+                        "held out"),
+}
+"""Row field -> (EvalConfig of a trial, None to skip; what the run says it did; the table's words for the
+figures; its words for the trial's held-out success they stand against)."""
+
+
 def shift_table(results: dict) -> str:
     """Markdown: success under each sensor model of the trials evaluated with --sensor-shift, and the share
     of clean success kept under active stereo and Kinect (the issue asks >= 90 %)."""
@@ -436,8 +445,7 @@ def table(results: dict) -> str:
         seeds = {algo: len(groups[(COMPARISON[algo], steps)]) for algo in means}
         rows.append(f"\nThe four algorithms at tau 0.01, {steps} steps "
                     f"({', '.join(f'{a} {n} seed(s)' for a, n in seeds.items())}): {paper_ordering(means)}")
-    for field, evaluated, against in (("unshielded", "the same weights with the shield off", "shielded"),
-                                      ("training_scenes", "on its own training scenes", "held out")):
+    for field, (_, _, evaluated, against) in EVALUATED_AGAIN.items():
         for (name, steps), trials in groups.items():
             paired = [t for t in trials if field in t]
             if paired:
@@ -508,9 +516,9 @@ def main() -> None:
         print(f"{sensor_shift(load_results(a.results), names, seeds, a)} trial(s) evaluated under every sensor model")
         print(shift_table(load_results(a.results)))
         return
-    if a.unshielded or a.training_scenes:
-        field, config_of, what = (("unshielded", unshielded_config, "without their shield") if a.unshielded else
-                                  ("training_scenes", training_scenes_config, "on their training scenes"))
+    field = next((f for f in EVALUATED_AGAIN if getattr(a, f)), None)
+    if field:
+        config_of, what, _, _ = EVALUATED_AGAIN[field]
         print(f"{evaluate_again(load_results(a.results), field, names, seeds, a, config_of)} trial(s) evaluated {what}")
         print(table(load_results(a.results)))
         return
