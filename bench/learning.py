@@ -14,7 +14,9 @@ Three parts, each over --seeds, every figure on held-out scenes (scene seed 1000
 Results go to bench/results/learning.json one unit (part x seed) at a time, each with the command that
 reruns it; running again skips finished units and resumes interrupted trainings from their checkpoints.
 `--table` prints the markdown tables and the acceptance verdicts from what is there. `--scale` multiplies
-every episode budget (0.01 for a smoke run).
+every episode budget (0.01 for a smoke run). A run at settings other than the protocol's (scale 1, 500-step
+episodes, 50,000 replay frames, 20 held-out episodes) goes to its own results file and run folders, named
+after the settings, and its table judges nothing.
 
 Usage: python bench/learning.py [--parts comparison,curriculum,clean] [--seeds 0,1,2] [--scale 1]
        python bench/learning.py --table
@@ -33,10 +35,17 @@ ALGOS = ("lnd3qn", "d3qn", "ddqn", "dqn")
 FAMILIES = ("open_many", "office", "cafe")
 STAGE_EPISODES = (1500, 150, 150)
 ACCEPT = {"open_many": 0.9, "office": 0.7, "cafe": 0.7}
+"""Held-out success each family must reach (the issue's acceptance)."""
+PROTOCOL = {"scale": 1.0, "max_steps": 500, "replay_capacity": 50_000, "eval_episodes": 20}
+"""The settings the acceptance is judged at; a run at any other keeps its results and run folders apart."""
 PARTLY_TIMED = "train_minutes_from_step"
 """A result row's field: its train minutes cover only the env steps from this one on (it was resumed from a
 checkpoint that kept no clock)."""
-"""Held-out success each family must reach (the issue's acceptance)."""
+
+
+def settings_tag(settings: dict) -> str:
+    """'' at the protocol's settings, else the ones that differ (e.g. 'scale0.05'): a smoke run's name."""
+    return "_".join(f"{k.replace('_', '-')}{v:g}" for k, v in settings.items() if v != PROTOCOL[k])
 
 
 def episodes(n: int, scale: float) -> int:
@@ -143,6 +152,12 @@ def tables(results: dict) -> str:
     from policy.evaluate import SENSOR_SHIFT
 
     out: list[str] = []
+    tags = sorted({settings_tag(u["settings"]) if "settings" in u else "settings unrecorded"
+                   for u in results["units"].values()})
+    judged = tags == [""]
+    if results["units"] and not judged:
+        out += [f"Not the protocol ({', '.join(t or 'protocol' for t in tags)}): these figures are not judged "
+                "against the acceptance.", ""]
     by: dict[tuple, list[dict]] = {}
     for key, unit in results["units"].items():
         part, name, _ = key.split("/")
@@ -177,14 +192,18 @@ def tables(results: dict) -> str:
                        f"{mean_sd([r['collisions_per_100m'] for r in rows], '.1f')} | "
                        f"{mean_sd([r['mean_distance_before_end_m'] for r in rows], '.1f')} |")
         out.append("")
-        out += acceptance(by, part)
+        out += acceptance(by, part, judged)
     if not out:
         return "no finished units yet: every acceptance line is unmeasured (run without --table to measure them)"
     return "\n".join(out)
 
 
-def acceptance(by: dict, part: str) -> list[str]:
-    """The issue's acceptance lines for one curriculum part."""
+def acceptance(by: dict, part: str, judged: bool) -> list[str]:
+    """The issue's acceptance lines for one curriculum part; each says 'not judged' unless every unit ran at the
+    protocol's settings (a smoke run must not read as a pass or a fail)."""
+    def verdict(ok: bool) -> str:
+        return ("PASS" if ok else "FAIL") if judged else "not judged"
+
     def success(family: str, sensor: str) -> float | None:
         rows = by.get(("curriculum", part, family, sensor))
         return sum(r["success_rate"] for r in rows) / len(rows) if rows else None
@@ -194,14 +213,14 @@ def acceptance(by: dict, part: str) -> list[str]:
     for family, need in ACCEPT.items():
         s = success(family, train_sensor if family == FAMILIES[0] else "realsense")
         if s is not None:
-            lines.append(f"- {family}: success {s:.0%} (needs >= {need:.0%}): {'PASS' if s >= need else 'FAIL'}")
+            lines.append(f"- {family}: success {s:.0%} (needs >= {need:.0%}): {verdict(s >= need)}")
     clean = success(FAMILIES[0], "clean")
     for sensor in ("stereo", "kinect"):
         shifted = success(FAMILIES[0], sensor)
         if clean and shifted is not None:
             kept = shifted / clean
             lines.append(f"- {sensor} keeps {kept:.0%} of clean success (needs >= 90 %): "
-                         f"{'PASS' if kept >= 0.9 else 'FAIL'}")
+                         f"{verdict(kept >= 0.9)}")
     return [*lines, ""]
 
 
@@ -215,8 +234,10 @@ def main() -> None:
     p.add_argument("--replay-capacity", type=int, default=50_000, help="replay frames (default 50000)")
     p.add_argument("--eval-episodes", type=int, default=20, help="held-out episodes per row (default 20)")
     p.add_argument("--threads", type=int, default=0, help="torch threads (default: torch's; 1 beside other work)")
-    p.add_argument("--out", type=Path, default=Path("out/bench_learning"), help="run folders")
-    p.add_argument("--results", type=Path, default=RESULTS, help=f"results file (default {RESULTS})")
+    p.add_argument("--out", type=Path, help="run folders (default out/bench_learning/protocol, or the settings' "
+                   "name, e.g. out/bench_learning/scale0.05, away from the protocol)")
+    p.add_argument("--results", type=Path, help=f"results file (default {RESULTS}; away from the protocol's "
+                   "settings learning_<settings>.json beside it, e.g. learning_scale0.05.json)")
     p.add_argument("--table", action="store_true", help="print the tables and verdicts and stop")
     p.add_argument("--quiet", dest="progress", action="store_false", help="no progress bars")
     a = p.parse_args()
@@ -226,6 +247,13 @@ def main() -> None:
           [x for x in a.algos if x not in ALGOS]
     if bad:
         raise SystemExit(f"unknown part or algorithm {bad[0]!r}")
+    nonpositive = [k for k in PROTOCOL if getattr(a, k) <= 0]
+    if nonpositive:
+        raise SystemExit(f"--{nonpositive[0].replace('_', '-')} must be > 0, got {getattr(a, nonpositive[0])}")
+    settings = {k: type(PROTOCOL[k])(getattr(a, k)) for k in PROTOCOL}
+    tag = settings_tag(settings)
+    a.out = a.out or Path("out/bench_learning") / (tag or "protocol")
+    a.results = a.results or (RESULTS.with_name(f"learning_{tag}.json") if tag else RESULTS)
     if a.table:
         print(tables(load_results(a.results)))
         return
@@ -235,17 +263,20 @@ def main() -> None:
         torch.set_num_threads(a.threads)
     from scenes.atomic import write_json_atomic
 
-    argv = {k: v for k, v in vars(a).items() if k in ("scale", "max_steps", "replay_capacity", "eval_episodes")}
     a.results.parent.mkdir(parents=True, exist_ok=True)
     for key, run in units(a):
-        if key in load_results(a.results)["units"]:
+        done = load_results(a.results)["units"].get(key)
+        if done is not None and done.get("settings") == settings:
             continue
-        unit = run()
+        if done is not None:  # rerunning it would overwrite a result measured otherwise
+            raise SystemExit(f"{a.results}: units.{key}.settings is {done.get('settings')}, this run asks for "
+                             f"{settings}; pass another --results (and --out) for these settings")
+        unit = {**run(), "settings": settings}
         part, name, seed = key.split("/")
         flag = "comparison --algos " + name if part == "comparison" else ("curriculum" if name == "randomised"
                                                                         else "clean")
         unit["command"] = (f"python bench/learning.py --parts {flag} --seeds {seed[1:]} "
-                           + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in argv.items()))
+                           + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in settings.items()))
         results = load_results(a.results)  # another process may have added units meanwhile
         results["units"][key] = unit
         write_json_atomic(a.results, results)

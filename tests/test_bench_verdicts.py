@@ -24,6 +24,36 @@ def test_the_learning_table_without_results_says_that_nothing_is_measured_yet():
     assert tables({"units": {}}).startswith("no finished units yet")
 
 
+def test_a_learning_run_away_from_the_protocols_settings_keeps_its_own_results_and_judges_nothing(tmp_path):
+    import json
+    import subprocess
+
+    from learning import PROTOCOL, settings_tag
+
+    assert settings_tag(PROTOCOL) == "" and settings_tag({**PROTOCOL, "scale": 0.05}) == "scale0.05"
+    results = tmp_path / "learning.json"
+    script = Path(__file__).parents[1] / "bench" / "learning.py"
+    run = [sys.executable, str(script), "--parts", "curriculum", "--seeds", "0", "--max-steps", "10",
+           "--eval-episodes", "1", "--replay-capacity", "2000", "--threads", "1", "--quiet",
+           "--results", str(results), "--out", str(tmp_path / "runs")]
+    done = subprocess.run([*run, "--scale", "0.001"], capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-3000:]
+    (key, unit), = json.loads(results.read_text())["units"].items()
+    assert key == "curriculum/randomised/s0"
+    assert unit["settings"] == {"scale": 0.001, "max_steps": 10, "replay_capacity": 2000, "eval_episodes": 1}
+    assert "--scale 0.001 --max-steps 10 --replay-capacity 2000 --eval-episodes 1" in unit["command"]
+    table = subprocess.run([sys.executable, str(script), "--results", str(results), "--table"],
+                           capture_output=True, text=True, timeout=120).stdout
+    assert table.startswith("Not the protocol (scale0.001_max-steps10_replay-capacity2000_eval-episodes1)")
+    assert "- open_many: success" in table and "not judged" in table
+    assert "PASS" not in table and "FAIL" not in table
+    before = results.read_bytes()
+    other = subprocess.run([*run, "--scale", "0.002"], capture_output=True, text=True, timeout=300)
+    assert other.returncode != 0 and "Traceback" not in other.stderr
+    assert f"{results}: units.curriculum/randomised/s0.settings" in other.stderr
+    assert results.read_bytes() == before  # the result measured otherwise is kept
+
+
 def test_the_baselines_run_stores_each_cell_once_and_its_table_shows_them_per_sensor(tmp_path):
     import json
     import subprocess
