@@ -28,6 +28,7 @@ import argparse
 import itertools
 import json
 import os
+import sys
 from pathlib import Path
 
 RESULTS = Path(__file__).parent / "results" / "learning.json"
@@ -261,9 +262,24 @@ def main() -> None:
         import torch
 
         torch.set_num_threads(a.threads)
+    a.results.parent.mkdir(parents=True, exist_ok=True)
+    # As in bench/ablations.py: a background worker's ignored SIGINT must still stop it at a checkpoint.
+    from twin import interrupts
+
+    interrupts.install()
+    try:
+        run_units(a, settings)
+    except KeyboardInterrupt as e:
+        print(f"learning.py: interrupted ({e or 'Ctrl-C'}); the same command resumes where it stopped",
+              file=sys.stderr)
+        raise SystemExit(130) from None
+    print(tables(load_results(a.results)))
+
+
+def run_units(a: argparse.Namespace, settings: dict) -> None:
+    """Measures each unit asked for that the results file lacks, storing it as soon as it is done."""
     from scenes.atomic import write_json_atomic
 
-    a.results.parent.mkdir(parents=True, exist_ok=True)
     for key, run in units(a):
         done = load_results(a.results)["units"].get(key)
         if done is not None and done.get("settings") == settings:
@@ -281,7 +297,6 @@ def main() -> None:
         results["units"][key] = unit
         write_json_atomic(a.results, results)
         print(json.dumps({key: unit}), flush=True)
-    print(tables(load_results(a.results)))
 
 
 if __name__ == "__main__":

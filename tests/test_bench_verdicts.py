@@ -54,6 +54,30 @@ def test_a_learning_run_away_from_the_protocols_settings_keeps_its_own_results_a
     assert results.read_bytes() == before  # the result measured otherwise is kept
 
 
+def test_a_background_learning_run_stops_on_sigint_and_says_the_same_command_resumes(tmp_path):
+    import signal
+    import subprocess
+    import time
+
+    script = Path(__file__).parents[1] / "bench" / "learning.py"
+    stage = tmp_path / "runs" / "curriculum" / "s0" / "1_open_many"
+    # A worker started with `nohup ... &` inherits an ignored SIGINT; `kill -INT` must still stop it.
+    worker = subprocess.Popen(
+        [sys.executable, str(script), "--parts", "curriculum", "--seeds", "0", "--scale", "0.01", "--quiet",
+         "--threads", "1", "--results", str(tmp_path / "learning.json"), "--out", str(tmp_path / "runs")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    deadline = time.monotonic() + 300
+    while not (stage / "config.json").exists() and worker.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.5)
+    time.sleep(3)
+    worker.send_signal(signal.SIGINT)
+    _, err = worker.communicate(timeout=300)
+    assert worker.returncode == 130, err[-3000:]
+    assert "the same command resumes" in err and "Traceback" not in err
+    assert not (tmp_path / "learning.json").exists()  # nothing half-measured is stored
+
+
 def test_the_baselines_run_stores_each_cell_once_and_its_table_shows_them_per_sensor(tmp_path):
     import json
     import subprocess
