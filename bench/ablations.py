@@ -340,8 +340,9 @@ figures; its words for the trial's held-out success they stand against)."""
 
 def shift_table(results: dict) -> str:
     """Markdown: success under each sensor model of the trials evaluated with --sensor-shift, and the share
-    of clean success kept under active stereo and Kinect (the issue asks >= 90 %)."""
-    from policy.evaluate import SENSOR_SHIFT
+    of unshifted success (the better of clean and the training sensor) kept under active stereo and Kinect (the
+    issue asks >= 90 %)."""
+    from policy.evaluate import SENSOR_SHIFT, shift_kept
 
     trials = [t for t in results["trials"].values() if "sensor_shift" in t and on_todays_scenes(t)]
     if not trials:
@@ -352,14 +353,14 @@ def shift_table(results: dict) -> str:
     for t in sorted(trials, key=lambda t: (t["variant"], t["steps"], t["seed"])):
         groups.setdefault((t["variant"], t["steps"]), []).append(t)
     for (variant, steps), group in groups.items():
-        trained = group[0]["train"].get("sensor", "clean") + (" randomised" if group[0]["train"].get("randomize")
-                                                              else "")
+        sensor = group[0]["train"].get("sensor", "clean")
+        trained = sensor + (" randomised" if group[0]["train"].get("randomize") else "")
         per_seed = [({r["sensor"]: r["success_rate"] for r in t["sensor_shift"]}, str(t["seed"])) for t in group]
         if len(group) > 1:  # the mean over seeds, kept shares of the mean success
             per_seed.append(({s: sum(x[s] for x, _ in per_seed) / len(group) for s in SENSOR_SHIFT},
                              f"mean of {len(group)}"))
         for success, seed in per_seed:
-            kept = [f"{success[s] / success['clean']:.0%}" if success["clean"] else "–" for s in ("stereo", "kinect")]
+            kept = ["–" if k is None else f"{k:.0%}" for k in shift_kept(success, sensor).values()]
             rows.append(f"| {variant} | {seed} | {steps} | {trained} | "
                         + " | ".join(f"{success[s]:.2f}" for s in SENSOR_SHIFT) + f" | {kept[0]} | {kept[1]} |")
     return "\n".join(rows)

@@ -202,6 +202,8 @@ def tables(results: dict) -> str:
 def acceptance(by: dict, part: str, judged: bool) -> list[str]:
     """The issue's acceptance lines for one curriculum part; each says 'not judged' unless every unit ran at the
     protocol's settings (a smoke run must not read as a pass or a fail)."""
+    from policy.evaluate import SENSOR_SHIFT, shift_kept
+
     def verdict(ok: bool) -> str:
         return ("PASS" if ok else "FAIL") if judged else "not judged"
 
@@ -215,13 +217,13 @@ def acceptance(by: dict, part: str, judged: bool) -> list[str]:
         s = success(family, train_sensor if family == FAMILIES[0] else "realsense")
         if s is not None:
             lines.append(f"- {family}: success {s:.0%} (needs >= {need:.0%}): {verdict(s >= need)}")
-    clean = success(FAMILIES[0], "clean")
-    for sensor in ("stereo", "kinect"):
-        shifted = success(FAMILIES[0], sensor)
-        if clean and shifted is not None:
-            kept = shifted / clean
-            lines.append(f"- {sensor} keeps {kept:.0%} of clean success (needs >= 90 %): "
-                         f"{verdict(kept >= 0.9)}")
+    measured = {s: success(FAMILIES[0], s) for s in SENSOR_SHIFT}
+    if all(v is not None for v in measured.values()):
+        reference = "clean" if measured["clean"] >= measured[train_sensor] else train_sensor
+        for sensor, kept in shift_kept(measured, train_sensor).items():
+            if kept is not None:
+                lines.append(f"- {sensor} keeps {kept:.0%} of unshifted success ({reference}, the better of clean "
+                             f"and the training sensor; needs >= 90 %): {verdict(kept >= 0.9)}")
     return [*lines, ""]
 
 

@@ -181,6 +181,19 @@ SENSOR_SHIFT = ("clean", "realsense", "stereo", "kinect")
 training randomises, and two a policy never trains with (rendered active stereo, the Kinect model)."""
 
 
+UNSEEN_SENSORS = ("stereo", "kinect")
+"""The sensor models of SENSOR_SHIFT that no training run uses: the shift is what they keep."""
+
+
+def shift_kept(success: dict[str, float], trained_sensor: str) -> dict[str, float | None]:
+    """The share of its unshifted success a policy keeps under each unseen sensor (None where there is none to
+    keep). Unshifted is the better of clean depth and the sensor it trained with: a policy trained under
+    RealSense noise can fail on clean depth it never saw, and measured against that a collapse under a new
+    sensor would read as robustness."""
+    reference = max(success["clean"], success.get(trained_sensor, 0.0))
+    return {s: success[s] / reference if reference else None for s in UNSEEN_SENSORS}
+
+
 def evaluate_grid(checkpoint: str | Path, pairs: Iterable[tuple[str, str]], episodes: int,
                   env: EnvSetup | None = None, progress: bool = True,
                   planner: PlannerConfig | None = None) -> list[dict]:

@@ -24,6 +24,26 @@ def test_the_learning_table_without_results_says_that_nothing_is_measured_yet():
     assert tables({"units": {}}).startswith("no finished units yet")
 
 
+def test_the_sensor_shift_is_judged_against_the_better_of_clean_and_the_training_sensor():
+    from learning import PROTOCOL
+
+    # Seen in a curriculum trained under RealSense noise: clean depth, which it never saw, scored 10 %.
+    success = {"clean": 0.10, "realsense": 0.55, "stereo": 0.20, "kinect": 0.15}
+
+    def row(sensor: str, rate: float, family: str = "open_many") -> dict:
+        return {"scenes": family, "sensor": sensor, "success_rate": rate, "collisions_per_100m": 1.0,
+                "mean_distance_before_end_m": 10.0}
+
+    unit = {"settings": PROTOCOL, "train_minutes": 1.0,
+            "evaluation": [*(row(s, r) for s, r in success.items()), row("realsense", 0.8, "office"),
+                           row("realsense", 0.8, "cafe")]}
+    text = tables({"units": {"curriculum/randomised/s0": unit}})
+    assert "- stereo keeps 36% of unshifted success (realsense, the better of clean" in text
+    assert "- kinect keeps 27% of unshifted success" in text and "PASS" not in text.split("- stereo")[1]
+    assert "- open_many: success 55% (needs >= 90%): FAIL" in text
+    assert "- office: success 80% (needs >= 70%): PASS" in text
+
+
 def test_a_learning_run_away_from_the_protocols_settings_keeps_its_own_results_and_judges_nothing(tmp_path):
     import json
     import subprocess
