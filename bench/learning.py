@@ -259,6 +259,9 @@ def main() -> None:
     a.results = a.results or (RESULTS.with_name(f"learning_{tag}.json") if tag else RESULTS)
     if a.table:
         print(tables(load_results(a.results)))
+        others = sorted(p.name for p in a.results.parent.glob("learning*.json") if p != a.results)
+        if others:
+            print(f"\nAt other settings, beside it: {', '.join(others)} (show one with --results FILE --table)")
         return
     if a.threads:
         import torch
