@@ -36,7 +36,6 @@ import dataclasses
 import json
 import os
 import shutil
-import sys
 from pathlib import Path
 
 from learning import PARTLY_TIMED, paper_ordering, train_minutes_cell  # bench/learning.py, beside this
@@ -360,7 +359,7 @@ def shift_table(results: dict) -> str:
             per_seed.append(({s: sum(x[s] for x, _ in per_seed) / len(group) for s in SENSOR_SHIFT},
                              f"mean of {len(group)}"))
         for success, seed in per_seed:
-            kept = ["–" if k is None else f"{k:.0%}" for k in shift_kept(success, sensor).values()]
+            kept = ["–" if k is None else f"{k:.0%}" for k in shift_kept(success, sensor)[1].values()]
             rows.append(f"| {variant} | {seed} | {steps} | {trained} | "
                         + " | ".join(f"{success[s]:.2f}" for s in SENSOR_SHIFT) + f" | {kept[0]} | {kept[1]} |")
     return "\n".join(rows)
@@ -526,10 +525,9 @@ def main() -> None:
     a.results.parent.mkdir(parents=True, exist_ok=True)
     # A worker started in the background (`nohup ... &`) inherits an ignored SIGINT; this makes `kill -INT`
     # stop it at a checkpoint, as Ctrl-C stops `twin train`.
-    from twin import interrupts
+    from twin.interrupts import leave_on_interrupt
 
-    interrupts.install()
-    try:
+    with leave_on_interrupt("ablations.py", "the same command resumes the trial"):
         for seed in seeds:
             for name in names:
                 key = trial_key(name, seed, a.steps, a.family)
@@ -539,9 +537,6 @@ def main() -> None:
                 trial = run_trial(name, seed, a)
                 store_trial(a.results, key, trial)
                 print(json.dumps(trial), flush=True)
-    except KeyboardInterrupt as e:
-        print(f"ablations.py: interrupted ({e or 'Ctrl-C'}); the same command resumes the trial", file=sys.stderr)
-        raise SystemExit(130) from None
     print(table(load_results(a.results)))
 
 

@@ -28,7 +28,6 @@ import argparse
 import itertools
 import json
 import os
-import sys
 from pathlib import Path
 
 RESULTS = Path(__file__).parent / "results" / "learning.json"
@@ -219,8 +218,8 @@ def acceptance(by: dict, part: str, judged: bool) -> list[str]:
             lines.append(f"- {family}: success {s:.0%} (needs >= {need:.0%}): {verdict(s >= need)}")
     measured = {s: success(FAMILIES[0], s) for s in SENSOR_SHIFT}
     if all(v is not None for v in measured.values()):
-        reference = "clean" if measured["clean"] >= measured[train_sensor] else train_sensor
-        for sensor, kept in shift_kept(measured, train_sensor).items():
+        reference, shares = shift_kept(measured, train_sensor)
+        for sensor, kept in shares.items():
             if kept is not None:
                 lines.append(f"- {sensor} keeps {kept:.0%} of unshifted success ({reference}, the better of clean "
                              f"and the training sensor; needs >= 90 %): {verdict(kept >= 0.9)}")
@@ -268,16 +267,10 @@ def main() -> None:
 
         torch.set_num_threads(a.threads)
     a.results.parent.mkdir(parents=True, exist_ok=True)
-    # As in bench/ablations.py: a background worker's ignored SIGINT must still stop it at a checkpoint.
-    from twin import interrupts
+    from twin.interrupts import leave_on_interrupt
 
-    interrupts.install()
-    try:
+    with leave_on_interrupt("learning.py", "the same command resumes where it stopped"):
         run_units(a, settings)
-    except KeyboardInterrupt as e:
-        print(f"learning.py: interrupted ({e or 'Ctrl-C'}); the same command resumes where it stopped",
-              file=sys.stderr)
-        raise SystemExit(130) from None
     print(tables(load_results(a.results)))
 
 

@@ -185,13 +185,14 @@ UNSEEN_SENSORS = ("stereo", "kinect")
 """The sensor models of SENSOR_SHIFT that no training run uses: the shift is what they keep."""
 
 
-def shift_kept(success: dict[str, float], trained_sensor: str) -> dict[str, float | None]:
-    """The share of its unshifted success a policy keeps under each unseen sensor (None where there is none to
-    keep). Unshifted is the better of clean depth and the sensor it trained with: a policy trained under
-    RealSense noise can fail on clean depth it never saw, and measured against that a collapse under a new
-    sensor would read as robustness."""
-    reference = max(success["clean"], success.get(trained_sensor, 0.0))
-    return {s: success[s] / reference if reference else None for s in UNSEEN_SENSORS}
+def shift_kept(success: dict[str, float], trained_sensor: str) -> tuple[str, dict[str, float | None]]:
+    """(the unshifted sensor, the share of its success a policy keeps under each unseen sensor: None where there
+    is none to keep). Unshifted is the better of clean depth and the sensor it trained with: a policy trained
+    under RealSense noise can fail on clean depth it never saw, and measured against that a collapse under a
+    new sensor would read as robustness."""
+    reference = max(("clean", trained_sensor), key=lambda s: success.get(s, 0.0))
+    unshifted = success[reference]
+    return reference, {s: success[s] / unshifted if unshifted else None for s in UNSEEN_SENSORS}
 
 
 def evaluate_grid(checkpoint: str | Path, pairs: Iterable[tuple[str, str]], episodes: int,

@@ -102,13 +102,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def leave_interrupted() -> NoReturn:
-    print("twin: interrupted", file=sys.stderr)
-    sys.stdout.flush()
-    sys.stderr.flush()
-    # Interrupted while SAPIEN was still starting, its half-built scene can segfault when the frames
-    # holding it are freed (seen 1 in 3 on a loaded 2-core CI). Every finally block has run by now and
-    # everything written is closed, so leave without running those destructors.
-    os._exit(130)
+    interrupts.leave("twin: interrupted")
 
 
 if __name__ == "__main__":

@@ -6,7 +6,12 @@ check, so the interrupt always arrives."""
 
 from __future__ import annotations
 
+import contextlib
+import os
 import signal
+import sys
+from collections.abc import Iterator
+from typing import NoReturn
 
 _requested = False
 
@@ -37,3 +42,29 @@ def clear() -> None:
     """Forgets a handled interrupt (for a caller that goes on, such as a test)."""
     global _requested
     _requested = False
+
+
+def leave(message: str) -> NoReturn:
+    """Prints one line and exits 130 without running destructors: interrupted while SAPIEN was still starting,
+    its half-built scene can segfault when the frames holding it are freed (seen 1 in 3 on a loaded 2-core CI).
+    Every finally block has run by then and everything written is closed."""
+    print(message, file=sys.stderr)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(130)
+
+
+@contextlib.contextmanager
+def leave_on_interrupt(program: str, hint: str) -> Iterator[None]:
+    """Installs the handler; Ctrl-C or `kill -INT` in the block (a background worker's inherited, ignored SIGINT
+    included) ends the program with '<program>: interrupted (...); <hint>' and exit 130. So does another
+    exception raised once Ctrl-C was pressed: `import sapien` turns one into an ImportError."""
+    install()
+    try:
+        yield
+    except KeyboardInterrupt as e:
+        leave(f"{program}: interrupted ({e or 'Ctrl-C'}); {hint}")
+    except Exception:
+        if requested():
+            leave(f"{program}: interrupted (Ctrl-C); {hint}")
+        raise
