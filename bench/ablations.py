@@ -122,6 +122,9 @@ COMPARISON = {"lnd3qn": "tau0.01", "d3qn": "d3qn_tau0.01", "ddqn": "ddqn_tau0.01
 """The paper's four algorithms at the same tau (0.01) and budget: algorithm -> its variant."""
 
 
+PRESET_VARIANT = "tau0.01_plain"
+"""The variant that is the recommended preset (policy.agent.RECOMMENDED): each row is paired with it seed by seed."""
+
 NETWORK_FIELDS = ("bfloat16", "sigma0")
 """Variant keys that are NetworkConfig fields rather than AgentConfig ones."""
 
@@ -413,12 +416,26 @@ def last_success(trials: list[dict]) -> str:
     return f"{sum(last) / len(last):.2f} ({len(last)} of {len(trials)})" if last else "–"
 
 
+def against_preset(trials: list[dict], preset: list[dict]) -> str:
+    """Mean of the success differences from the preset's trial of the same seed ("–" when no seed is shared):
+    the seeds of one variant spread as widely as variants differ, so a row compares on the same seeds."""
+    if trials is preset:
+        return "–"
+    preset_success = {t["seed"]: t["success_rate"] for t in preset}
+    diffs = [t["success_rate"] - preset_success[t["seed"]] for t in trials if t["seed"] in preset_success]
+    if not diffs:
+        return "–"
+    return f"{sum(diffs) / len(diffs):+.2f} over {len(diffs)} seed{'s' if len(diffs) > 1 else ''}"
+
+
 def table(results: dict) -> str:
-    """Markdown: one row per variant, mean and SD over its seeds."""
+    """Markdown: one row per variant, mean and SD over its seeds, and its difference from the preset on the
+    same seeds."""
     import numpy as np
 
-    rows = ["| variant | steps | seeds | success | collisions / 100 m | m per episode | reward | train min | "
-            "last checkpoint's success |", "|---|---|---|---|---|---|---|---|---|"]
+    rows = ["| variant | steps | seeds | success | against the preset, same seeds | collisions / 100 m | "
+            "m per episode | reward | train min | last checkpoint's success |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
     groups: dict[tuple[str, int], list[dict]] = {}
     for trial in results["trials"].values():
         if on_todays_scenes(trial):  # held-out figures compare only on the same scenes
@@ -433,8 +450,9 @@ def table(results: dict) -> str:
             x = np.array([t[key] for t in trials], float)
             return f"{x.mean():{fmt}} ± {x.std():{fmt}}" if len(x) > 1 else f"{x.mean():{fmt}}"
 
+        preset = groups.get((PRESET_VARIANT, steps), [])
         rows.append(f"| {name} | {steps}{extended} | {len(trials)} | {cell('success_rate')} | "
-                    f"{cell('collisions_per_100m', '.1f')} | "
+                    f"{against_preset(trials, preset)} | {cell('collisions_per_100m', '.1f')} | "
                     f"{cell('mean_distance_before_end_m', '.1f')} | {cell('reward_mean', '.0f')} | "
                     f"{train_minutes_cell(trials)} | {last_success(trials)} |")
     for steps in sorted({s for name, s in groups if name in COMPARISON.values()}):

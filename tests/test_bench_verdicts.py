@@ -183,6 +183,23 @@ def test_the_ablation_table_names_the_variants_not_measured_yet_and_those_short_
     assert "Fewer than 3 seeds at 15000 steps (a screen, not a verdict): paper (1)." in text
 
 
+def test_the_ablation_table_sets_each_variant_against_the_preset_on_the_seeds_both_ran():
+    from ablations import PRESET_VARIANT, table
+
+    def row(variant: str, seed: int, success: float) -> dict:
+        return {"variant": variant, "seed": seed, "steps": 100, "success_rate": success,
+                "collisions_per_100m": 1.0, "mean_distance_before_end_m": 10.0, "reward_mean": 5.0,
+                "train_minutes": 1.0, "family": "open_few", "scene_generator": "1.1"}
+
+    # The preset's seed 0 is its best: a variant run on seed 0 alone looks worse than the preset's mean.
+    trials = [row(PRESET_VARIANT, 0, 0.7), row(PRESET_VARIANT, 1, 0.4), row(PRESET_VARIANT, 2, 0.5),
+              row("v", 0, 0.6), row("v", 1, 0.6), row("w", 5, 0.9)]
+    lines = {line.split(" | ")[0]: line for line in table({"trials": dict(enumerate(trials))}).splitlines()}
+    assert "| 0.60 ± 0.00 | +0.05 over 2 seeds |" in lines["| v"]
+    assert "| 0.53 ± 0.12 | – |" in lines[f"| {PRESET_VARIANT}"]
+    assert "| 0.90 | – |" in lines["| w"]  # no seed in common with the preset
+
+
 def test_the_ablation_table_leaves_partly_timed_trials_out_of_the_train_minutes_and_says_so():
     from ablations import PARTLY_TIMED, table
 
