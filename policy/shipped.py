@@ -24,6 +24,26 @@ EVAL_ONLY_FORMAT = "tracktwin-eval-policy/1"
 """The `format` an evaluation-only policy file carries."""
 
 
+def lineage(checkpoint: str | Path, state: dict | None = None) -> list[dict]:
+    """The trainings that made a checkpoint, oldest first: this one, then what its `init_from` started from,
+    and so on while those files exist (a curriculum's stages, or a fine-tune). Each names its scenes, sensor,
+    randomisation, episodes and env steps."""
+    chain, seen, path = [], set(), Path(checkpoint)
+    while path not in seen:
+        seen.add(path)
+        state = state if state is not None else read_checkpoint(path)
+        config = state.get("config") or {}
+        env = config.get("env", {})
+        chain.append({"checkpoint": str(path), "scenes": config.get("scenes"), "sensor": env.get("sensor"),
+                      "randomize": bool(env.get("randomize")), "episodes": state.get("episode"),
+                      "env_steps": state.get("env_steps")})
+        init_from = config.get("init_from")
+        if not init_from or not Path(init_from).is_file():
+            break
+        path, state = Path(init_from), None
+    return chain[::-1]
+
+
 def export_policy(checkpoint: str | Path, out: Path, provenance: dict | None = None) -> Path:
     """Writes the evaluation-only form of a training checkpoint to `out` (atomically); returns `out`."""
     state = read_checkpoint(checkpoint)
@@ -36,7 +56,7 @@ def export_policy(checkpoint: str | Path, out: Path, provenance: dict | None = N
         "contract": contract.to_dict(),
         "config": state.get("config"),
         "trained": {"episodes": state.get("episode"), "env_steps": state.get("env_steps"),
-                    "source": str(checkpoint), **(provenance or {})},
+                    "source": str(checkpoint), "lineage": lineage(checkpoint, state), **(provenance or {})},
     })
     return out
 
@@ -64,6 +84,7 @@ def model_card(name: str, policy_file: Path, evaluation: list[dict], notes: str 
         f"{config.get('family_count')} scenes when a family); {trained.get('episodes')} episodes, "
         f"{trained.get('env_steps')} env steps",
         f"- init from: {config.get('init_from') or 'none'}",
+        *([f"- trained in stages: {stages(trained['lineage'])}"] if len(trained.get("lineage", [])) > 1 else []),
         f"- sensor: {env.get('sensor')}; randomisation: {'on' if env.get('randomize') else 'off'}; "
         f"episode limit {env.get('max_steps')} steps",
         f"- agent: {json.dumps({k: v for k, v in agent.items() if k != 'network'})}",
@@ -80,6 +101,12 @@ def model_card(name: str, policy_file: Path, evaluation: list[dict], notes: str 
         "",
         *([notes, ""] if notes else []),
     ])
+
+
+def stages(chain: list[dict]) -> str:
+    """One line for a lineage: each training's scenes, sensor, episodes and env steps, oldest first."""
+    return " -> ".join(f"{t['scenes']} ({t['sensor']}{', randomised' if t['randomize'] else ''}; "
+                       f"{t['episodes']} episodes, {t['env_steps']} env steps)" for t in chain)
 
 
 def ship(checkpoint: str | Path, name: str, out_dir: Path, evaluation: list[dict] | None = None,

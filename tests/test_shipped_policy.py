@@ -61,6 +61,24 @@ def test_an_evaluation_only_policy_can_start_a_training_run(trained, tmp_path):
     assert torch.load(ckpt, weights_only=False)["config"]["init_from"] == str(policy_file)
 
 
+def test_the_model_card_of_a_fine_tuned_policy_names_every_training_that_made_it_oldest_first(trained, tmp_path):
+    import shutil
+
+    start = tmp_path / "start.pt"
+    shutil.copy(trained, start)
+    tuned = train(make_config(algo="lnd3qn", steps=20, init_from=str(start), **SMALL), tmp_path / "tuned",
+                  progress=False)
+    first = torch.load(trained, weights_only=False)
+    _, card = ship(tuned, "tuned", tmp_path, evaluation=[], progress=False)
+    line = next(x for x in card.read_text().splitlines() if x.startswith("- trained in stages: "))
+    assert line == (f"- trained in stages: real_a_two_boxes_wall (clean; {first['episode']} episodes, 80 env steps)"
+                    f" -> real_a_two_boxes_wall (clean; {torch.load(tuned, weights_only=False)['episode']} episodes,"
+                    f" 20 env steps)")
+    start.unlink()  # where the earlier training is gone, the card names only what it can read
+    _, card = ship(tuned, "tuned_alone", tmp_path, evaluation=[], progress=False)
+    assert "trained in stages" not in card.read_text()
+
+
 @pytest.mark.parametrize("name", shipped_names() or ["(none shipped)"])
 def test_every_shipped_policy_loads_fits_12_mb_and_has_its_model_card(name):
     if name == "(none shipped)":
