@@ -284,7 +284,8 @@ def sensor_shift(results: dict, names: list[str], seeds: list[int], a: argparse.
     done = 0
     for key, trial, run_dir in trials_lacking(results, "sensor_shift", names, seeds, a):
         rows = evaluate_grid(chosen_checkpoint(run_dir), [(trial["family"], s) for s in SENSOR_SHIFT],
-                             int(trial.get("eval_episodes", 20)), progress=a.progress)
+                             int(trial.get("eval_episodes", 20)), progress=a.progress,
+                             rows_file=run_dir / "held_out_rows.json")  # an interrupted shift resumes by row
         store_trial(a.results, key, {**trial, "sensor_shift": rows})
         print(json.dumps({"sensor_shift": key, "rows": rows}), flush=True)
         done += 1

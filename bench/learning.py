@@ -52,11 +52,14 @@ def episodes(n: int, scale: float) -> int:
     return max(1, round(n * scale))
 
 
-def evaluate_rows(checkpoint: Path, pairs: list[tuple[str, str]], a: argparse.Namespace) -> list[dict]:
+def evaluate_rows(checkpoint: Path, pairs: list[tuple[str, str]], a: argparse.Namespace, run: Path) -> list[dict]:
+    """The held-out rows of a unit; each is kept in RUN/held_out_rows.json as it finishes, so an interrupted
+    evaluation resumes (a row under active stereo takes most of an hour)."""
     from policy.env_setup import EnvSetup
     from policy.evaluate import evaluate_grid
 
-    return evaluate_grid(checkpoint, pairs, a.eval_episodes, EnvSetup(max_steps=a.max_steps), a.progress)
+    return evaluate_grid(checkpoint, pairs, a.eval_episodes, EnvSetup(max_steps=a.max_steps), a.progress,
+                         rows_file=run / "held_out_rows.json")
 
 
 def comparison_unit(algo: str, seed: int, a: argparse.Namespace) -> dict:
@@ -67,7 +70,7 @@ def comparison_unit(algo: str, seed: int, a: argparse.Namespace) -> dict:
                          seed=seed, max_steps=a.max_steps, replay_capacity=a.replay_capacity)
     ckpt = finish_run(config, a.out / "comparison" / f"{algo}_s{seed}", a.progress)
     return {**timing([ckpt.parent]), "run": str(ckpt.parent),
-            "evaluation": evaluate_rows(ckpt, [(FAMILIES[0], "clean")], a)}
+            "evaluation": evaluate_rows(ckpt, [(FAMILIES[0], "clean")], a, ckpt.parent)}
 
 
 def curriculum_unit(randomised: bool, seed: int, a: argparse.Namespace) -> dict:
@@ -85,7 +88,7 @@ def curriculum_unit(randomised: bool, seed: int, a: argparse.Namespace) -> dict:
     grid = [(FAMILIES[0], s) for s in SENSOR_SHIFT] + [(f, "realsense") for f in FAMILIES[1:]]
     runs = [Path(stage["run"]) for stage in summary["stages"]]
     return {**timing(runs), "stage1_minutes": timing(runs[:1])["train_minutes"], "run": str(out),
-            "checkpoint": str(final), "evaluation": evaluate_rows(final, grid, a)}
+            "checkpoint": str(final), "evaluation": evaluate_rows(final, grid, a, out)}
 
 
 def timing(run_dirs: list[Path]) -> dict:

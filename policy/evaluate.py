@@ -8,6 +8,7 @@ off, no epsilon). Sensor and scenes can differ from training: that is the zero-s
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 from collections import Counter
 from collections.abc import Iterable
@@ -18,7 +19,7 @@ import numpy as np
 from tqdm import tqdm
 
 from policy.agent import Agent
-from policy.checkpoint import load_policy
+from policy.checkpoint import load_policy, resolve_policy
 from policy.env_setup import EnvSetup, load_scenes
 from policy.planner import PLANNERS, PlannerConfig, planner_for
 from scenes.atomic import write_json_atomic
@@ -197,17 +198,42 @@ def shift_kept(success: dict[str, float], trained_sensor: str) -> tuple[str, dic
 
 def evaluate_grid(checkpoint: str | Path, pairs: Iterable[tuple[str, str]], episodes: int,
                   env: EnvSetup | None = None, progress: bool = True,
-                  planner: PlannerConfig | None = None) -> list[dict]:
+                  planner: PlannerConfig | None = None, rows_file: Path | None = None) -> list[dict]:
     """The policy on the held-out scenes (EvalConfig's scene seed) of each (family, sensor) pair, `env` but
     for its sensor (a planner baseline set up by `planner`); one row of HEADLINE figures per pair, naming its
-    scenes, scene seed, sensor and episodes."""
+    scenes, scene seed, sensor and episodes. With `rows_file`, each row is written there as it finishes and a
+    row already there for the same policy and evaluation is not driven again: one row can take an hour."""
+    from scenes.atomic import update_json_locked
+
+    done = json.loads(rows_file.read_text()) if rows_file is not None and rows_file.exists() else {}
+    policy = policy_identity(checkpoint)
     rows = []
     for family, sensor in pairs:
         config = EvalConfig(scenes=family, episodes=episodes, planner=planner or PlannerConfig(),
                             env=dataclasses.replace(env or EnvSetup(), sensor=sensor))
-        rows.append({"scenes": family, "scene_seed": config.scene_seed, "sensor": sensor, "episodes": episodes,
-                     **headline(evaluate(checkpoint, config, progress=progress))})
+        # The key names everything the figures depend on: the policy's weights and the whole set-up.
+        key = json.dumps({"policy": policy, **dataclasses.asdict(config)}, sort_keys=True, default=str)
+        if key not in done:
+            done[key] = {"scenes": family, "scene_seed": config.scene_seed, "sensor": sensor, "episodes": episodes,
+                         **headline(evaluate(checkpoint, config, progress=progress))}
+            if rows_file is not None:
+                update_json_locked(rows_file, lambda d, key=key, row=done[key]: d.__setitem__(key, row))
+        rows.append(done[key])
     return rows
+
+
+def policy_identity(policy: str | Path) -> str:
+    """A policy file's content hash (the same weights under any path or name), or a baseline's name."""
+    import hashlib
+
+    if str(policy) in BASELINES:
+        return str(policy)
+    path = resolve_policy(policy)
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def write_summary(summary: dict, path: Path) -> None:

@@ -123,8 +123,10 @@ def ship(checkpoint: str | Path, name: str, out_dir: Path, evaluation: list[dict
     # The commit the run was trained at (its run folder's versions.json), not the one exporting it.
     commit = json.loads(versions.read_text()).get("git_commit") if versions.exists() else None
     export_policy(checkpoint, policy_file, {"git_commit": commit})
-    rows = evaluation if evaluation is not None else evaluate_grid(policy_file, itertools.product(scenes, sensors),
-                                                                   episodes, progress=progress)
+    # Rows go beside the source checkpoint as they finish, so an interrupted export resumes its evaluation.
+    rows = evaluation if evaluation is not None else evaluate_grid(
+        policy_file, itertools.product(scenes, sensors), episodes, progress=progress,
+        rows_file=Path(checkpoint).parent / f"{name}.card_rows.json")
     card = out_dir / f"{name}.md"
     write_text_atomic(card, model_card(name, policy_file, rows, notes))
     return policy_file, card

@@ -240,6 +240,40 @@ def test_eval_reports_success_reward_collision_rate_and_speed(tmp_path):
         assert all(h.split("[")[0] in summary["collisions_by_kind"] for h in hits)
 
 
+def test_an_evaluation_grid_keeps_each_row_as_it_finishes_and_drives_only_what_is_not_there(tmp_path, monkeypatch):
+    import policy.evaluate as evaluate_module
+    from policy.env_setup import EnvSetup
+
+    ckpt = train(make_config(algo="lnd3qn", episodes=1, **SMALL), tmp_path / "run", progress=False)
+    rows_file, env, driven = tmp_path / "rows.json", EnvSetup(max_steps=5), []
+    real_evaluate = evaluate_module.evaluate
+
+    def counting(policy, config, **kw):
+        driven.append((config.env.sensor, config.episodes))
+        if len(driven) == 2 and config.episodes == 1:
+            raise KeyboardInterrupt  # interrupted on the second row: the first is kept
+        return real_evaluate(policy, config, **kw)
+
+    monkeypatch.setattr(evaluate_module, "evaluate", counting)
+    pairs = [("arena", "clean"), ("arena", "kinect")]
+    with pytest.raises(KeyboardInterrupt):
+        evaluate_module.evaluate_grid(ckpt, pairs, 1, env, progress=False, rows_file=rows_file)
+    assert len(json.loads(rows_file.read_text())) == 1
+    rows = evaluate_module.evaluate_grid(ckpt, pairs, 1, env, progress=False, rows_file=rows_file)
+    assert driven == [("clean", 1), ("kinect", 1), ("kinect", 1)]  # the finished row was not driven again
+    assert [(r["sensor"], r["episodes"]) for r in rows] == [("clean", 1), ("kinect", 1)]
+    assert evaluate_module.evaluate_grid(ckpt, pairs, 1, env, progress=False, rows_file=rows_file) == rows
+    assert len(driven) == 3
+    evaluate_module.evaluate_grid(ckpt, pairs[:1], 2, env, progress=False, rows_file=rows_file)
+    assert driven[-1] == ("clean", 2)  # another evaluation is driven
+    copy = tmp_path / "elsewhere.pt"
+    shutil.copy(ckpt, copy)  # the same weights under another path are the same policy
+    assert evaluate_module.evaluate_grid(copy, pairs, 1, env, progress=False, rows_file=rows_file) == rows
+    other = train(make_config(algo="lnd3qn", episodes=1, seed=1, **SMALL), tmp_path / "other", progress=False)
+    evaluate_module.evaluate_grid(other, pairs[:1], 1, env, progress=False, rows_file=rows_file)
+    assert len(driven) == 5  # other weights are another policy
+
+
 def test_more_episodes_than_a_familys_scenes_drive_more_scenes_and_exact_repeats_are_counted_and_warned(caplog):
     from policy.agent import Agent, preset
     from policy.env_setup import EnvSetup
