@@ -178,7 +178,7 @@ def test_a_safety_head_without_a_teacher_or_a_shield_without_a_head_is_refused_w
     with pytest.raises(ValueError, match="shield"):
         dataclasses.replace(AgentConfig(), shield=0.5)
     with pytest.raises(CheckpointError, match="needs a safety head"):
-        load_policy("lnd3qn_open_randomised", shield=0.5)
+        load_policy("lnd3qn_curriculum_randomised", shield=0.5)
     done = subprocess.run([sys.executable, "-m", "twin.cli", "train", "--safety-weight", "1", "--steps", "10"],
                           capture_output=True, text=True)
     assert done.returncode != 0 and "needs a teacher" in done.stderr and "Traceback" not in done.stderr
