@@ -420,8 +420,6 @@ def last_success(trials: list[dict]) -> str:
 def against_preset(trials: list[dict], preset: list[dict]) -> str:
     """Mean of the success differences from the preset's trial of the same seed ("–" when no seed is shared):
     the seeds of one variant spread as widely as variants differ, so a row compares on the same seeds."""
-    if trials is preset:
-        return "–"
     preset_success = {t["seed"]: t["success_rate"] for t in preset}
     diffs = [t["success_rate"] - preset_success[t["seed"]] for t in trials if t["seed"] in preset_success]
     if not diffs:
@@ -451,9 +449,9 @@ def table(results: dict) -> str:
             x = np.array([t[key] for t in trials], float)
             return f"{x.mean():{fmt}} ± {x.std():{fmt}}" if len(x) > 1 else f"{x.mean():{fmt}}"
 
-        preset = groups.get((PRESET_VARIANT, steps), [])
+        paired = "–" if name == PRESET_VARIANT else against_preset(trials, groups.get((PRESET_VARIANT, steps), []))
         rows.append(f"| {name} | {steps}{extended} | {len(trials)} | {cell('success_rate')} | "
-                    f"{against_preset(trials, preset)} | {cell('collisions_per_100m', '.1f')} | "
+                    f"{paired} | {cell('collisions_per_100m', '.1f')} | "
                     f"{cell('mean_distance_before_end_m', '.1f')} | {cell('reward_mean', '.0f')} | "
                     f"{train_minutes_cell(trials)} | {last_success(trials)} |")
     for steps in sorted({s for name, s in groups if name in COMPARISON.values()}):

@@ -22,7 +22,7 @@ from policy.agent import Agent
 from policy.checkpoint import load_policy, resolve_policy
 from policy.env_setup import EnvSetup, load_scenes
 from policy.planner import PLANNERS, PlannerConfig, planner_for
-from scenes.atomic import write_json_atomic
+from scenes.atomic import update_json_locked, write_json_atomic
 from scenes.contract import ObservationContract
 from twin.drive import Policy, wander_policy
 from twin.env import TrackedNavEnv
@@ -203,10 +203,8 @@ def evaluate_grid(checkpoint: str | Path, pairs: Iterable[tuple[str, str]], epis
     for its sensor (a planner baseline set up by `planner`); one row of HEADLINE figures per pair, naming its
     scenes, scene seed, sensor and episodes. With `rows_file`, each row is written there as it finishes and a
     row already there for the same policy and evaluation is not driven again: one row can take an hour."""
-    from scenes.atomic import update_json_locked
-
     done = json.loads(rows_file.read_text()) if rows_file is not None and rows_file.exists() else {}
-    policy = policy_identity(checkpoint)
+    policy = policy_identity(checkpoint) if rows_file is not None else None  # hashing reads the whole file
     rows = []
     for family, sensor in pairs:
         config = EvalConfig(scenes=family, episodes=episodes, planner=planner or PlannerConfig(),
