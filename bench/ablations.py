@@ -1,11 +1,11 @@
 """What limits learning: a resumable grid of training variants x seeds, each evaluated on held-out scenes.
 
-Every variant trains on a scene family (default open_few, scene seed 0) for the same number of env steps and
-is evaluated deterministically on 20 scenes of that family generated with a scene seed training never used
-(1000). Results go to a JSON file one trial at a time (atomic), so the grid can be stopped and run again:
-finished trials are skipped, an interrupted one resumes from its checkpoint. The queue runs seed by seed,
-so a partial grid already holds a one-seed row for every variant. `--table` prints the markdown table
-(means and SD over the seeds found, one row per variant and budget).
+Every variant trains on a scene family (default open_few; the trial's seed is also its scene seed) for the
+same number of env steps and is evaluated deterministically on 20 scenes of that family generated with a scene
+seed training never used (1000). Results go to a JSON file one trial at a time (atomic), so the grid can be
+stopped and run again: finished trials are skipped, an interrupted one resumes from its checkpoint. The queue
+runs seed by seed, so a partial grid already holds a one-seed row for every variant. `--table` prints the
+markdown table (means and SD over the seeds found, one row per variant and budget).
 
 A variant that validates during training (`validate_every`) is judged by its best validated checkpoint
 (best.pt, chosen on scene seed 500, never on the held-out scenes); its last checkpoint's figures are in the
@@ -191,7 +191,7 @@ def store_trial(path: Path, key: str, row: dict) -> None:
     """Puts one row in the results file, which workers of one grid share."""
     def put(results: dict) -> None:
         results["trials"][key] = row
-        results["note"] = ("bench/ablations.py: each trial trains on the family at scene seed 0 and is "
+        results["note"] = ("bench/ablations.py: each trial trains on the family at scene seed = its seed and is "
                            "evaluated on held-out scenes (scene seed 1000).")
 
     update_json_locked(path, put, empty=lambda: {"trials": {}})

@@ -11,7 +11,7 @@ import dataclasses
 import json
 import logging
 from collections import Counter
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -104,9 +104,20 @@ def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, co
                    progress: bool = True, video_path: Path | None = None, baseline: str = "random") -> dict:
     """Runs the episodes with an agent in memory (a training's validation uses it) acting deterministically
     on observations of `contract`; with `agent=None`, the BASELINES policy `baseline` acts."""
+    rng = np.random.default_rng(config.seed)
+
+    def policy_for(env: TrackedNavEnv) -> Policy:
+        return agent_policy(agent, contract) if agent else baseline_policy(baseline, env, rng, config.planner)
+
+    return evaluate_policy(policy_for, contract, config, progress, video_path)
+
+
+def evaluate_policy(policy_for: Callable[[TrackedNavEnv], Policy], contract: ObservationContract | None,
+                    config: EvalConfig, progress: bool = True, video_path: Path | None = None) -> dict:
+    """Runs the episodes with the policy `policy_for(env)` gives for each episode's env, on observations of
+    `contract` (None: config.env's own). Any policy serves: a checkpoint, a baseline, another library's model."""
     scenes = load_scenes(config.scenes, config.scene_seed, max(config.family_count, config.episodes))
     env_cfg = (config.env.for_contract(contract) if contract else config.env).env_config()
-    rng = np.random.default_rng(config.seed)
     episodes = []
     video = None
     if video_path is not None:
@@ -117,7 +128,7 @@ def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, co
         spec = scenes[i % len(scenes)]
         env = TrackedNavEnv(spec, env_cfg, render_mode="rgb_array" if video is not None and i == 0 else None)
         obs, info = env.reset(seed=config.seed * 100_003 + i)
-        act = (agent_policy(agent, contract) if agent else baseline_policy(baseline, env, rng, config.planner))
+        act = policy_for(env)
         total, length, distance, terminated, truncated = 0.0, 0, 0.0, False, False
         while not (terminated or truncated):
             obs, reward, terminated, truncated, info = env.step(act(obs, info))
