@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import itertools
 import json
+import logging
+import os
 from pathlib import Path
 
 import torch
@@ -19,6 +21,8 @@ import torch
 from policy.checkpoint import EVAL_ONLY_DROPPED, acting_weights, contract_of, read_checkpoint, save_checkpoint
 from policy.evaluate import SENSOR_SHIFT, evaluate_grid
 from scenes.atomic import write_text_atomic
+
+log = logging.getLogger(__name__)
 
 EVAL_ONLY_FORMAT = "tracktwin-eval-policy/1"
 """The `format` an evaluation-only policy file carries."""
@@ -109,6 +113,16 @@ def stages(chain: list[dict]) -> str:
                        f"{t['episodes']} episodes, {t['env_steps']} env steps)" for t in chain)
 
 
+def card_rows_file(checkpoint: Path, name: str) -> Path | None:
+    """Where an export keeps its evaluation rows as they finish, so an interrupted export resumes: beside the
+    source checkpoint, or nowhere (with a warning) when that folder is read-only."""
+    if os.access(checkpoint.parent, os.W_OK):
+        return checkpoint.parent / f"{name}.card_rows.json"
+    log.warning("%s is read-only: the evaluation rows are not kept, so an interrupted export drives them all "
+                "again", checkpoint.parent)
+    return None
+
+
 def ship(checkpoint: str | Path, name: str, out_dir: Path, evaluation: list[dict] | None = None,
          scenes: tuple[str, ...] = ("open_few", "office", "cafe"),
          sensors: tuple[str, ...] = SENSOR_SHIFT, episodes: int = 20,
@@ -123,10 +137,9 @@ def ship(checkpoint: str | Path, name: str, out_dir: Path, evaluation: list[dict
     # The commit the run was trained at (its run folder's versions.json), not the one exporting it.
     commit = json.loads(versions.read_text()).get("git_commit") if versions.exists() else None
     export_policy(checkpoint, policy_file, {"git_commit": commit})
-    # Rows go beside the source checkpoint as they finish, so an interrupted export resumes its evaluation.
     rows = evaluation if evaluation is not None else evaluate_grid(
         policy_file, itertools.product(scenes, sensors), episodes, progress=progress,
-        rows_file=Path(checkpoint).parent / f"{name}.card_rows.json")
+        rows_file=card_rows_file(Path(checkpoint), name))
     card = out_dir / f"{name}.md"
     write_text_atomic(card, model_card(name, policy_file, rows, notes))
     return policy_file, card

@@ -14,7 +14,7 @@ import policy.checkpoint as checkpoint_module
 from policy.checkpoint import CheckpointError, load_policy, policies_dir, shipped_names
 from policy.config import make_config
 from policy.run import train
-from policy.shipped import EVAL_ONLY_FORMAT, ship
+from policy.shipped import EVAL_ONLY_FORMAT, card_rows_file, ship
 
 SMALL = dict(scenes="real_a_two_boxes_wall", learning_starts=30, replay_capacity=500, checkpoint_every=5,
              max_steps=40)
@@ -77,6 +77,18 @@ def test_the_model_card_of_a_fine_tuned_policy_names_every_training_that_made_it
     start.unlink()  # where the earlier training is gone, the card names only what it can read
     _, card = ship(tuned, "tuned_alone", tmp_path, evaluation=[], progress=False)
     assert "trained in stages" not in card.read_text()
+
+
+def test_an_export_keeps_its_rows_beside_the_checkpoint_and_none_with_a_warning_where_it_cannot_write(
+        tmp_path, monkeypatch, caplog):
+    checkpoint = tmp_path / "run" / "checkpoint.pt"
+    checkpoint.parent.mkdir()
+    assert card_rows_file(checkpoint, "mine") == tmp_path / "run" / "mine.card_rows.json"
+    # Simulated: a read-only folder cannot be made here, where the tests run as root.
+    monkeypatch.setattr("policy.shipped.os.access", lambda path, mode: False)
+    with caplog.at_level("WARNING", logger="policy.shipped"):
+        assert card_rows_file(checkpoint, "mine") is None
+    assert "read-only" in caplog.text and str(checkpoint.parent) in caplog.text
 
 
 @pytest.mark.parametrize("name", shipped_names() or ["(none shipped)"])
