@@ -482,14 +482,20 @@ def table(results: dict) -> str:
     return "\n".join(rows)
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def add_trial_arguments(p: argparse.ArgumentParser) -> None:
+    """The options that say which trials to run and how (this grid's, and bench/stock_dqn.py's)."""
     p.add_argument("--family", default="open_few", help="scene family (default open_few)")
-    p.add_argument("--steps", type=int, default=15_000, help="env steps per trial (default 15000)")
+    p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help=f"env steps per trial (default {DEFAULT_STEPS})")
     p.add_argument("--seeds", default="0,1,2", help="seeds (default 0,1,2)")
-    p.add_argument("--variants", default=",".join(VARIANTS), help="variants to run (default all)")
     p.add_argument("--eval-episodes", type=int, default=20, help="held-out evaluation episodes (default 20)")
     p.add_argument("--threads", type=int, default=0, help="torch threads (default: torch's; 1 beside other work)")
+    p.add_argument("--quiet", dest="progress", action="store_false", help="no progress bars")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_trial_arguments(p)
+    p.add_argument("--variants", default=",".join(VARIANTS), help="variants to run (default all)")
     p.add_argument("--out", type=Path, default=Path("out/ablations"), help="run folders (default out/ablations)")
     p.add_argument("--extend", action="store_true",
                    help="continue each trial from the same variant and seed's longest finished shorter one")
@@ -507,7 +513,6 @@ def main() -> None:
                    help="evaluate the finished trials of --variants / --seeds / --steps on the scenes they trained "
                         "on (as many episodes as held out): failing to learn, or failing to generalise? Then stop")
     p.add_argument("--table", action="store_true", help="print the results table and stop")
-    p.add_argument("--quiet", dest="progress", action="store_false", help="no progress bars")
     a = p.parse_args()
     if a.table:
         results = load_results(a.results)

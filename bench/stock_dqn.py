@@ -33,12 +33,15 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from ablations import RESULTS as ABLATIONS  # bench/ablations.py, beside this
+from ablations import add_trial_arguments, load_results, trial_key
 
 from scenes.atomic import update_json_locked
 from scenes.generate import generator_version, on_current_scenes
 
 RESULTS = Path(__file__).parent / "results" / "stock_dqn.json"
-ABLATIONS = Path(__file__).parent / "results" / "ablations.json"
+NAME = "sb3_dqn"
+"""The trials' name in the results file's keys (as bench/ablations.py's: NAME/sSEED/STEPS/FAMILY)."""
 LEARNING_STARTS = 2000
 """As bench/ablations.py's trials."""
 SB3_DQN = {"learning_rate": 1e-4, "gamma": 0.99, "tau": 0.01, "target_update_interval": 1, "batch_size": 32,
@@ -133,10 +136,6 @@ def held_out(model, family: str, episodes: int, progress: bool) -> dict:
     return evaluate_policy(greedy_policy(model, max_depth), None, config, progress)
 
 
-def trial_key(seed: int, steps: int, family: str) -> str:
-    return f"sb3_dqn/s{seed}/{steps}/{family}"
-
-
 def run_trial(seed: int, a: argparse.Namespace) -> dict:
     """Trains and evaluates one seed; the results row."""
     from policy.evaluate import headline
@@ -160,10 +159,6 @@ def run_trial(seed: int, a: argparse.Namespace) -> dict:
             **headline(summary), "scene_generator": generator_version(a.family)}
 
 
-def load(path: Path) -> dict:
-    return json.loads(path.read_text()) if path.exists() else {"trials": {}}
-
-
 def _mean_sd(values: list[float]) -> str:
     if not values:
         return "–"
@@ -185,7 +180,7 @@ def table(stock: dict, ablations: dict) -> str:
     for t in rows:
         cells = []
         for label, variant in COMPARED.items():
-            other = ablations["trials"].get(f"{variant}/s{t['seed']}/{t['steps']}/{t['family']}")
+            other = ablations["trials"].get(trial_key(variant, t["seed"], t["steps"], t["family"]))
             if other and on_current_scenes(other["family"], other.get("scene_generator")):
                 cells.append(f"{other['success_rate']:.2f}")
                 ours[label].append((t["success_rate"], other["success_rate"]))
@@ -204,17 +199,12 @@ def table(stock: dict, ablations: dict) -> str:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--family", default="open_few", help="scene family (default open_few)")
-    p.add_argument("--steps", type=int, default=15_000, help="env steps per trial (default 15000)")
-    p.add_argument("--seeds", default="0,1,2", help="seeds (default 0,1,2)")
-    p.add_argument("--eval-episodes", type=int, default=20, help="held-out evaluation episodes (default 20)")
-    p.add_argument("--threads", type=int, default=0, help="torch threads (default: torch's; 1 beside other work)")
+    add_trial_arguments(p)
     p.add_argument("--results", type=Path, default=RESULTS, help=f"results file (default {RESULTS})")
     p.add_argument("--table", action="store_true", help="print the results table and stop")
-    p.add_argument("--quiet", dest="progress", action="store_false", help="no progress bars")
     a = p.parse_args()
     if a.table:
-        print(table(load(a.results), load(ABLATIONS)))
+        print(table(load_results(a.results), load_results(ABLATIONS)))
         return
     try:
         seeds = [int(s) for s in a.seeds.split(",")]
@@ -231,14 +221,14 @@ def main() -> None:
     a.results.parent.mkdir(parents=True, exist_ok=True)
     with leave_on_interrupt("stock_dqn.py", "the same command runs the unfinished seeds again"):
         for seed in seeds:
-            key = trial_key(seed, a.steps, a.family)
-            if key in load(a.results)["trials"]:
+            key = trial_key(NAME, seed, a.steps, a.family)
+            if key in load_results(a.results)["trials"]:
                 continue
             row = run_trial(seed, a)
             update_json_locked(a.results, lambda r, key=key, row=row: r["trials"].__setitem__(key, row),
                                empty=lambda: {"trials": {}})
             print(json.dumps(row), flush=True)
-    print(table(load(a.results), load(ABLATIONS)))
+    print(table(load_results(a.results), load_results(ABLATIONS)))
 
 
 if __name__ == "__main__":
