@@ -115,6 +115,11 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
     # steps, so a crash costs what it costs success (at 0.99 a fast, risky drive out-earns a slow, safe one).
     "tau0.05_plain": ("lnd3qn", {"tau": 0.05, "aggregation": "plain"}, {}),
     "tau0.05_plain_gamma0.998": ("lnd3qn", {"tau": 0.05, "aggregation": "plain", "gamma": 0.998}, {}),
+    # Huber TD loss (delta 1) and a gradient-norm clip of 10, as the Nature DQN and Stable-Baselines3's DQN
+    # (bench/stock_dqn.py) learn: the paper's squared error lets a crash's TD error of 10 outweigh a batch.
+    "tau0.01_plain_huber": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "huber_delta": 1.0, "grad_clip": 10.0},
+                            {}),
+    "dqn_tau0.01_huber": ("dqn", {"tau": 0.01, "huber_delta": 1.0, "grad_clip": 10.0}, {}),
 }
 
 

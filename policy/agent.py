@@ -50,6 +50,9 @@ class AgentConfig:
     """Steps over which epsilon decays linearly."""
     grad_clip: float = 0.0
     """Gradient norm clip; 0 = none, as in the paper."""
+    huber_delta: float = 0.0
+    """TD loss: Huber with this delta (the Nature DQN's and Stable-Baselines3's, delta 1), quadratic within it
+    and linear beyond, so a crash's large TD error does not dominate a batch; 0 = squared error, as in the paper."""
     n_step: int = 1
     """Rewards summed along the episode before bootstrapping (1 = the paper's one-step target)."""
     target_update_every: int = 0
@@ -91,7 +94,7 @@ class AgentConfig:
         checks = {"lr": self.lr > 0, "gamma": 0 <= self.gamma <= 1, "tau": 0 < self.tau <= 1,
                   "batch_size": self.batch_size >= 1, "epsilon_start": 0 <= self.epsilon_start <= 1,
                   "epsilon_end": 0 <= self.epsilon_end <= 1, "epsilon_decay_steps": self.epsilon_decay_steps >= 1,
-                  "grad_clip": self.grad_clip >= 0, "n_step": self.n_step >= 1,
+                  "grad_clip": self.grad_clip >= 0, "huber_delta": self.huber_delta >= 0, "n_step": self.n_step >= 1,
                   "target_update_every": self.target_update_every >= 0, "reward_scale": self.reward_scale > 0,
                   "augment_shift": self.augment_shift >= 0, "priority_alpha": self.priority_alpha >= 0,
                   "priority_beta": 0 <= self.priority_beta <= 1,
@@ -357,6 +360,12 @@ class Agent:
             discounts = torch.from_numpy(batch.discounts).to(self.device)
         return rewards + discounts * bootstrap
 
+    def td_loss(self, q_taken: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        """Per-sample TD loss: squared error, or Huber with AgentConfig.huber_delta."""
+        if self.config.huber_delta > 0:
+            return F.huber_loss(q_taken, y, reduction="none", delta=self.config.huber_delta)
+        return (q_taken - y) ** 2
+
     def update(self, batch: Batch) -> float:
         """One learning step on `batch`; returns the loss."""
         self.online.train()
@@ -374,12 +383,12 @@ class Agent:
             q, safety_logits = q if learns_safety else (q, None)
             y = self.targets(batch, window)
         q_taken = q.gather(1, torch.from_numpy(batch.actions).to(self.device)[:, None]).squeeze(1)
+        loss = self.td_loss(q_taken, y)
         if batch.weights is None:
-            loss = F.mse_loss(q_taken, y)
+            loss = loss.mean()
             self.last_td_errors = None
         else:  # prioritised: importance weights undo the sampling bias
-            weights = torch.from_numpy(batch.weights).to(self.device)
-            loss = (weights * (q_taken - y) ** 2).mean()
+            loss = (torch.from_numpy(batch.weights).to(self.device) * loss).mean()
             self.last_td_errors = (y - q_taken).detach().float().cpu().numpy()  # the priorities' new values
         self.last_teacher_agreement = teacher_agreement(q, batch.labels)
         if self.config.imitation_weight > 0 and batch.labels is not None:

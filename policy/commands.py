@@ -61,6 +61,10 @@ def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", rand
     p.add_argument("--augment-shift", type=NONNEGATIVE_INT, default=None,
                    help=field_help(*AGENT, "augment_shift", "the preset's, 0"))
     p.add_argument("--batch-size", type=COUNT, default=None, help=field_help(*AGENT, "batch_size", "the preset's, 32"))
+    p.add_argument("--huber-delta", type=number(float, 0, None), default=None,
+                   help=field_help(*AGENT, "huber_delta", "the preset's, 0"))
+    p.add_argument("--grad-clip", type=number(float, 0, None), default=None,
+                   help=field_help(*AGENT, "grad_clip", "the preset's, 0"))
     p.add_argument("--priority-alpha", type=number(float, 0, None), default=None,
                    help=field_help(*AGENT, "priority_alpha", "the preset's, 0"))
     p.add_argument("--average-decay", type=number(float, 0, 1), default=None,
@@ -241,7 +245,8 @@ def training_config(args: argparse.Namespace, **where) -> TrainConfig:
     if args.init_from and not Path(args.init_from).is_file():
         raise FileNotFoundError(f"{args.init_from}: --init-from checkpoint not found")
     overrides = {k: getattr(args, k) for k in ("tau", "lr", "gamma", "n_step", "target_update_every", "reward_scale",
-                                               "augment_shift", "batch_size", "priority_alpha", "average_decay",
+                                               "augment_shift", "batch_size", "huber_delta", "grad_clip",
+                                               "priority_alpha", "average_decay",
                                                "imitation_weight", "safety_weight", "shield")
                  if getattr(args, k) is not None}
     if args.aggregation is not None:

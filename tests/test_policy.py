@@ -359,6 +359,17 @@ def test_reward_scale_multiplies_the_rewards_the_targets_see():
     np.testing.assert_allclose(agent.targets(batch).numpy()[done], 0.1 * batch.rewards[done], rtol=1e-6)
 
 
+def test_the_huber_loss_is_quadratic_within_delta_and_linear_beyond_and_off_by_default():
+    q, y = torch.tensor([0.0, 0.0, 0.0]), torch.tensor([0.5, 3.0, -10.0])
+    plain = Agent(preset("dqn"), N_ACTIONS, seed=0, device=torch.device("cpu"))
+    assert plain.td_loss(q, y).tolist() == [0.25, 9.0, 100.0]
+    huber = Agent(dataclasses.replace(preset("dqn"), huber_delta=1.0), N_ACTIONS, seed=0, device=torch.device("cpu"))
+    # 0.5 e^2 within delta, delta (|e| - 0.5 delta) beyond: a crash's TD error of 10 weighs 9.5, not 100.
+    assert huber.td_loss(q, y).tolist() == [0.125, 2.5, 9.5]
+    with pytest.raises(ValueError, match="huber_delta"):
+        dataclasses.replace(preset("dqn"), huber_delta=-1.0)
+
+
 def test_augmentation_shifts_every_frame_of_a_sample_alike_and_repeats_the_edges():
     agent = Agent(dataclasses.replace(preset("lnd3qn"), augment_shift=4), N_ACTIONS, seed=0,
                   device=torch.device("cpu"))

@@ -395,11 +395,13 @@ def test_the_report_draws_learning_curves_shows_each_config_and_compares_with_th
         assert cv2.imread(str(tmp_path / "rep" / name)).std() > 5, name
 
 
-def test_n_step_target_copies_reward_scale_augmentation_priorities_and_clearance_penalty_train_end_to_end(tmp_path):
+def test_n_step_target_copies_reward_scale_augmentation_huber_loss_priorities_and_clearance_penalty_train_end_to_end(
+        tmp_path):
     out = subprocess.run([sys.executable, "-m", "twin.cli", "train", "--scenes", "real_a_two_boxes_wall", "--steps",
                           "90", "--learning-starts", "30", "--max-steps", "25", "--n-step", "3",
                           "--target-update-every", "10", "--reward-scale", "0.1", "--augment-shift", "4",
-                          "--batch-size", "8", "--priority-alpha", "0.6", "--clearance-penalty", "2",
+                          "--batch-size", "8", "--huber-delta", "1", "--grad-clip", "10",
+                          "--priority-alpha", "0.6", "--clearance-penalty", "2",
                           "--clearance-margin", "0.5", "--out", str(tmp_path)],
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
@@ -410,7 +412,7 @@ def test_n_step_target_copies_reward_scale_augmentation_priorities_and_clearance
     agent = read_checkpoint(tmp_path / "checkpoint.pt")["agent"]
     c = agent["config"]
     assert (c["n_step"], c["target_update_every"], c["reward_scale"], c["augment_shift"], c["batch_size"],
-            c["priority_alpha"]) == (3, 10, 0.1, 4, 8, 0.6)
+            c["huber_delta"], c["grad_clip"], c["priority_alpha"]) == (3, 10, 0.1, 4, 8, 1.0, 10.0, 0.6)
     assert agent["updates"] == 60  # one per env step after learning_starts
 
 
