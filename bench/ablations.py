@@ -38,13 +38,15 @@ import os
 import shutil
 from pathlib import Path
 
-from learning import PARTLY_TIMED, paper_ordering, train_minutes_cell  # bench/learning.py, beside this
+from learning import PARTLY_TIMED, mean_sd, paper_ordering, train_minutes_cell  # bench/learning.py
 
 from scenes.atomic import update_json_locked
 from scenes.generate import UNRECORDED_VERSION, generator_version, on_current_scenes
 
 RESULTS = Path(__file__).parent / "results" / "ablations.json"
 DEFAULT_STEPS = 15_000
+LEARNING_STARTS = 2000
+"""Env steps each trial drives before its first update."""
 
 # name -> (algorithm, agent overrides, training overrides): what each row changes from the paper.
 VARIANTS: dict[str, tuple[str, dict, dict]] = {
@@ -238,7 +240,7 @@ def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
     run_dir = trial_dir(a.out, name, seed, a.steps)
     base = start_from_shorter(name, seed, a, run_dir) if a.extend else None
     config = make_config(algo=algo, preset="paper", scenes=a.family, steps=a.steps, seed=seed,
-                         learning_starts=2000, replay_capacity=30_000, checkpoint_every=25,
+                         learning_starts=LEARNING_STARTS, replay_capacity=30_000, checkpoint_every=25,
                          agent_overrides=agent_overrides(algo, agent), **training)
     finish_run(config, run_dir, progress=a.progress)
     minutes, timed_from = training_minutes(run_dir)  # every session of the trial, resumes included
@@ -451,8 +453,7 @@ def table(results: dict) -> str:
         extended = " (continued)" if any("continued_from" in t for t in trials) else ""
 
         def cell(key: str, fmt: str = ".2f", trials=trials) -> str:
-            x = np.array([t[key] for t in trials], float)
-            return f"{x.mean():{fmt}} ± {x.std():{fmt}}" if len(x) > 1 else f"{x.mean():{fmt}}"
+            return mean_sd([t[key] for t in trials], fmt)
 
         paired = "–" if name == PRESET_VARIANT else against_preset(trials, groups.get((PRESET_VARIANT, steps), []))
         rows.append(f"| {name} | {steps}{extended} | {len(trials)} | {cell('success_rate')} | "

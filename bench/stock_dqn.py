@@ -33,8 +33,9 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-from ablations import RESULTS as ABLATIONS  # bench/ablations.py, beside this
-from ablations import add_trial_arguments, load_results, trial_key
+from ablations import LEARNING_STARTS, add_trial_arguments, held_out, load_results, trial_key  # beside this
+from ablations import RESULTS as ABLATIONS
+from learning import mean_sd
 
 from scenes.atomic import update_json_locked
 from scenes.generate import generator_version, on_current_scenes
@@ -42,14 +43,6 @@ from scenes.generate import generator_version, on_current_scenes
 RESULTS = Path(__file__).parent / "results" / "stock_dqn.json"
 NAME = "sb3_dqn"
 """The trials' name in the results file's keys (as bench/ablations.py's: NAME/sSEED/STEPS/FAMILY)."""
-LEARNING_STARTS = 2000
-"""As bench/ablations.py's trials."""
-SB3_DQN = {"learning_rate": 1e-4, "gamma": 0.99, "tau": 0.01, "target_update_interval": 1, "batch_size": 32,
-           "train_freq": 1, "gradient_steps": 1, "learning_starts": LEARNING_STARTS,
-           "exploration_initial_eps": 0.1, "exploration_final_eps": 0.001}
-"""SB3 DQN's arguments that match tracktwin's dqn preset at tau 0.01 (policy.agent.AgentConfig)."""
-EPSILON_DECAY_STEPS = 50_000
-"""AgentConfig.epsilon_decay_steps: SB3 states it as a fraction of the budget."""
 COMPARED = {"tracktwin DQN": "dqn_tau0.01", "recommended preset": "tau0.01_plain"}
 """The ablation trials each stock trial is set beside, on the same seed, steps and family."""
 
@@ -79,6 +72,20 @@ def training_env(family: str, seed: int, count: int = 20, max_steps: int = 500) 
     return DepthImage(MultiSceneEnv(load_scenes(family, seed, count), EnvSetup(max_steps=max_steps).env_config()))
 
 
+def sb3_arguments(steps: int, **overrides) -> dict:
+    """SB3 DQN's arguments for a `steps` budget, taken from the config of tracktwin's `dqn_tau0.01` wherever
+    SB3 has the setting (one update per env step, the target's soft update every step, replay for the whole
+    budget), with `overrides` on top."""
+    from policy.agent import preset
+
+    c = preset("dqn", tau=0.01)
+    return {"learning_rate": c.lr, "gamma": c.gamma, "tau": c.tau, "target_update_interval": 1,
+            "batch_size": c.batch_size, "train_freq": 1, "gradient_steps": 1, "learning_starts": LEARNING_STARTS,
+            "exploration_initial_eps": c.epsilon_start, "exploration_final_eps": c.epsilon_end,
+            # SB3 states the decay as a fraction of the budget
+            "exploration_fraction": c.epsilon_decay_steps / steps, "buffer_size": steps, **overrides}
+
+
 class Progress:
     """Counts SB3's training episodes and successes (ended by the time limit, not a collision); a tqdm bar."""
 
@@ -86,13 +93,13 @@ class Progress:
         from stable_baselines3.common.callbacks import BaseCallback
         from tqdm import tqdm
 
+        from twin import interrupts
+
         bar = tqdm(total=total, desc="sb3 dqn", unit="step", disable=not show)
         counts = self.counts = {"episodes": 0, "successes": 0}
 
         class _Callback(BaseCallback):
             def _on_step(self) -> bool:
-                from twin import interrupts
-
                 interrupts.check()
                 bar.update(1)
                 for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
@@ -108,11 +115,10 @@ class Progress:
 
 
 def train(env: gym.Env, steps: int, seed: int, progress: bool = False, **overrides):
-    """SB3's DQN trained `steps` env steps on `env` with SB3_DQN (updated by `overrides`); (model, counts)."""
+    """SB3's DQN trained `steps` env steps on `env` with sb3_arguments(steps, **overrides); (model, counts)."""
     from stable_baselines3 import DQN
 
-    args = {**SB3_DQN, "exploration_fraction": EPSILON_DECAY_STEPS / steps, "buffer_size": steps, **overrides}
-    model = DQN("CnnPolicy", env, seed=seed, device="cpu", verbose=0, **args)
+    model = DQN("CnnPolicy", env, seed=seed, device="cpu", verbose=0, **sb3_arguments(steps, **overrides))
     counter = Progress(steps, progress)
     model.learn(total_timesteps=steps, callback=counter.callback)
     return model, counter.counts
@@ -126,14 +132,12 @@ def greedy_policy(model, max_depth: float):
     return policy_for
 
 
-def held_out(model, family: str, episodes: int, progress: bool) -> dict:
+def evaluate_held_out(model, family: str, episodes: int, progress: bool) -> dict:
     """The model driven by tracktwin's evaluation on the held-out scenes the ablation trials are judged on."""
     from policy.env_setup import EnvSetup
-    from policy.evaluate import EvalConfig, evaluate_policy
+    from policy.evaluate import evaluate_policy
 
-    config = EvalConfig(scenes=family, scene_seed=1000, episodes=episodes)
-    max_depth = EnvSetup().max_depth
-    return evaluate_policy(greedy_policy(model, max_depth), None, config, progress)
+    return evaluate_policy(greedy_policy(model, EnvSetup().max_depth), None, held_out(family, episodes), progress)
 
 
 def run_trial(seed: int, a: argparse.Namespace) -> dict:
@@ -147,23 +151,21 @@ def run_trial(seed: int, a: argparse.Namespace) -> dict:
     finally:
         env.close()
     minutes = (time.monotonic() - start) / 60
-    summary = held_out(model, a.family, a.eval_episodes, a.progress)
+    summary = evaluate_held_out(model, a.family, a.eval_episodes, a.progress)
     return {"library": f"stable-baselines3 {version('stable-baselines3')}", "torch": version("torch"),
             "seed": seed, "steps": a.steps, "family": a.family, "eval_episodes": a.eval_episodes,
             "command": f"python bench/stock_dqn.py --seeds {seed} --steps {a.steps} --family {a.family} "
                        f"--eval-episodes {a.eval_episodes}",
-            "sb3_dqn": {**SB3_DQN, "exploration_fraction": EPSILON_DECAY_STEPS / a.steps, "buffer_size": a.steps,
-                        "policy": "CnnPolicy (NatureCNN)", "loss": "Huber (SB3's)", "max_grad_norm": 10},
+            "sb3_dqn": {**sb3_arguments(a.steps), "policy": "CnnPolicy (NatureCNN)", "loss": "Huber (SB3's)",
+                        "max_grad_norm": model.max_grad_norm},
             "updates": int(model._n_updates), "train_minutes": round(minutes, 1),
             "training_episodes": counts["episodes"], "training_successes": counts["successes"],
             **headline(summary), "scene_generator": generator_version(a.family)}
 
 
-def _mean_sd(values: list[float]) -> str:
-    if not values:
-        return "–"
-    sd = statistics.pstdev(values) if len(values) > 1 else 0.0
-    return f"{statistics.mean(values):.2f} ± {sd:.2f} ({len(values)} seed{'s' * (len(values) > 1)})"
+def over_seeds(values: list[float]) -> str:
+    """Mean ± SD and how many seeds gave them."""
+    return f"{mean_sd(values, '.2f')} ({len(values)} seed{'s' * (len(values) > 1)})"
 
 
 def table(stock: dict, ablations: dict) -> str:
@@ -189,11 +191,11 @@ def table(stock: dict, ablations: dict) -> str:
         out.append(f"| {t['seed']} | {t['steps']} | {t['family']} | {t['success_rate']:.2f} | "
                    f"{t['collisions_per_100m']:.1f} | " + " | ".join(cells) + f" | {t['train_minutes']} |")
     out.append("")
-    out.append(f"SB3 DQN: {_mean_sd([t['success_rate'] for t in rows])}.")
+    out.append(f"SB3 DQN: {over_seeds([t['success_rate'] for t in rows])}.")
     for label, pairs in ours.items():
         if pairs:
             diff = statistics.mean(s - o for s, o in pairs)
-            out.append(f"{label}: {_mean_sd([o for _, o in pairs])} on the same seeds; SB3 minus it: {diff:+.2f}.")
+            out.append(f"{label}: {over_seeds([o for _, o in pairs])} on the same seeds; SB3 minus it: {diff:+.2f}.")
     return "\n".join(out)
 
 
