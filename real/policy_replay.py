@@ -11,7 +11,6 @@ frames as the policy sees them, each with the action chosen and its Q-values.
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -47,12 +46,6 @@ class FrameDecision:
     """(rad/s)."""
     reason: str
     """policy, or why the robot would stop."""
-
-
-def action_label(action: Action) -> str:
-    if action.component == "v":
-        return f"v {action.value:.1f} m/s"
-    return f"turn {math.degrees(action.value):+.0f} deg/s"
 
 
 def recorded_depth(path: str | Path, depth_topic: str | None = None,
@@ -106,7 +99,7 @@ def draw_strip(decisions: list[FrameDecision], seen: list[np.ndarray], actions: 
     shown = spread_indices(len(decisions), most)
     fig, axes = plt.subplots(2, len(shown), figsize=(2.2 * len(shown), 4.4), squeeze=False,
                              gridspec_kw={"height_ratios": [1.1, 1]})
-    labels = [action_label(a) for a in actions]
+    labels = [a.label() for a in actions]
     for col, i in enumerate(shown):
         d = decisions[i]
         img, bars = axes[0, col], axes[1, col]
@@ -151,7 +144,7 @@ def evaluate_recording(checkpoint: str | Path, recording: str | Path, out: Path,
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out / "decisions.jsonl", "".join(json.dumps(asdict(d)) + "\n" for d in decisions))
     acted = [d.action for d in decisions if d.action is not None]
-    labels = [action_label(a) for a in policy.contract.actions.actions]
+    labels = [a.label() for a in policy.contract.actions.actions]
     summary = {
         "checkpoint": str(policy.path), "recording": str(recording), "frames_in_recording": len(frames),
         "decisions": len(decisions), "stops": len(decisions) - len(acted),

@@ -68,6 +68,12 @@ class Action:
     value: float
     """The value it sets."""
 
+    def label(self) -> str:
+        """What it does, for people: 'v 0.4 m/s' or 'turn +30 deg/s'."""
+        if self.component == "v":
+            return f"v {self.value:.1f} m/s"
+        return f"turn {math.degrees(self.value):+.0f} deg/s"
+
 
 PAPER_ACTIONS: tuple[Action, ...] = (
     Action("v", 0.4), Action("v", 1.2),
