@@ -157,7 +157,7 @@ class DistributedTrainer(Trainer):
         weights = self._weights()
         ray.get([a.set_weights.remote(weights) for a in self.actors])
         inflight = {a.collect.remote(c.collect_chunk): i for i, a in enumerate(self.actors)}
-        updates_done = self.updates_due()
+        updates_done = self.start_schedule()
         t_learn, n_learn = 0.0, 0
         try:
             while not self.done():

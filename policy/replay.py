@@ -27,9 +27,11 @@ stores the teacher's per-action safety verdicts there, as `safe` (the agent's sa
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from pathlib import Path
 
 import numpy as np
 
+from scenes.atomic import atomic_path
 from scenes.contract import depth_to_mm
 
 NO_LABEL = -1
@@ -194,6 +196,36 @@ class FrameReplay:
         if self._priority is not None:
             self._priority[prev] = self._max_priority ** self.alpha
 
+    _ARRAYS = ("_frame", "_action", "_reward", "_terminal", "_has_next", "_episode_start", "_label", "_command",
+               "_safe", "_priority")
+    _SCALARS = ("total", "_current_start", "_max_priority", "_labelled")
+
+    def state(self) -> dict[str, np.ndarray]:
+        """Everything the lane holds, as arrays, for load_state (saved beside an interrupted run's checkpoint)."""
+        arrays = {name: getattr(self, name) for name in self._ARRAYS if getattr(self, name) is not None}
+        return {**arrays, **{name: np.asarray(getattr(self, name)) for name in self._SCALARS}}
+
+    def check_state(self, state: dict[str, np.ndarray]) -> None:
+        """ValueError unless load_state can take `state`: the same capacity, frame size, commands, safety
+        verdicts and priorities as this lane."""
+        for name in self._ARRAYS:
+            mine = getattr(self, name)
+            theirs = state.get(name)
+            if (mine is None) != (theirs is None) or (mine is not None and
+                                                       (mine.shape, mine.dtype) != (theirs.shape, theirs.dtype)):
+                raise ValueError(f"replay field {name.lstrip('_')}: saved "
+                                 f"{None if theirs is None else (theirs.shape, str(theirs.dtype))}, this run's "
+                                 f"{None if mine is None else (mine.shape, str(mine.dtype))}")
+
+    def load_state(self, state: dict[str, np.ndarray]) -> None:
+        """Takes back what state() gave (check_state first)."""
+        self.check_state(state)
+        for name in self._ARRAYS:
+            if getattr(self, name) is not None:
+                getattr(self, name)[...] = state[name]
+        self.total, self._current_start = int(state["total"]), int(state["_current_start"])
+        self._max_priority, self._labelled = float(state["_max_priority"]), bool(state["_labelled"])
+
     @property
     def priority_mass(self) -> float:
         """Sum of p^alpha (prioritised), else the number of transitions."""
@@ -291,6 +323,29 @@ class ParallelReplay:
 
     def __len__(self) -> int:
         return sum(len(lane) for lane in self.lanes)
+
+    def save(self, path: Path, env_steps: int) -> None:
+        """Writes every lane to `path` (.npz, atomically), tagged with the run's env step count; it takes a few
+        seconds and about 41 kB per stored 128x160 frame."""
+        arrays = {f"{i}/{name}": value for i, lane in enumerate(self.lanes) for name, value in lane.state().items()}
+        with atomic_path(path) as tmp, open(tmp, "wb") as f:
+            np.savez(f, env_steps=np.asarray(env_steps), lanes=np.asarray(len(self.lanes)), **arrays)
+
+    def load(self, path: Path, env_steps: int) -> None:
+        """Takes back what save() wrote at `env_steps`; ValueError (nothing changed) where the file was written
+        at another step count, with other lanes or for another replay shape."""
+        with np.load(path) as data:
+            saved_at, lanes = int(data["env_steps"]), int(data["lanes"])
+            if saved_at != env_steps:
+                raise ValueError(f"written at env step {saved_at}, the checkpoint is at {env_steps}")
+            if lanes != len(self.lanes):
+                raise ValueError(f"{lanes} replay lanes saved, this run has {len(self.lanes)}")
+            states = [{name.split("/", 1)[1]: data[name] for name in data.files if name.startswith(f"{i}/")}
+                      for i in range(lanes)]
+        for lane, state in zip(self.lanes, states, strict=True):  # every lane fits before any changes
+            lane.check_state(state)
+        for lane, state in zip(self.lanes, states, strict=True):
+            lane.load_state(state)
 
     def sample(self, batch_size: int, rng: np.random.Generator, n_step: int = 1, gamma: float = 0.99,
                beta: float = 0.4) -> Batch:

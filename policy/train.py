@@ -13,11 +13,13 @@ when the budget ends is not logged.
 
 Resume (`policy.run.resume(run_dir)`) restores the agent (networks, optimiser, its generators and step counts)
 and the trainer's generator and counters from checkpoint.pt, and keeps every logged episode: episodes
-completed after the last checkpoint stay in the log and numbering continues after them. It does not
-restore the replay memory (it is refilled: learning restarts after `learning_starts` new steps), the
-envs' episodes in progress (they restart, reseeded from the seed and the episode count), nor the
-learning those last few episodes did, so a resumed run is a faithful continuation, not a bit-identical
-one.
+completed after the last checkpoint stay in the log and numbering continues after them. Ctrl-C also saves
+the replay memory beside the checkpoint (replay.npz, about 41 kB a frame), and resume takes it back, so
+learning goes on at once from the same memory. Without it (a run killed harder, or a finished one given a
+larger budget) the replay refills and learning waits `learning_starts` new steps. Resume does not restore
+the envs' episodes in progress (they restart, reseeded from the seed and the episode count), nor, after a
+hard kill, the learning since the last checkpoint, so a resumed run is a faithful continuation, not a
+bit-identical one.
 """
 
 from __future__ import annotations
@@ -53,6 +55,9 @@ from twin.multi_scene import make_vector_env, seeds_for
 
 log = logging.getLogger(__name__)
 
+REPLAY_FILE = "replay.npz"
+"""An interrupted run's replay memory, beside its checkpoint; resume takes it back (a finished run has none)."""
+
 
 class TrainingInterrupted(KeyboardInterrupt):
     """Ctrl-C during training, after the checkpoint of where it stood was written."""
@@ -84,6 +89,7 @@ class Trainer:
         self.rng = np.random.default_rng([config.seed, 1])
         self.episode = 0
         self.env_steps = 0
+        self.learning_from = config.learning_starts  # env step after which updates are due (start_schedule)
         self.clock = TrainingClock()
         self.losses: list[float] = []
         self.q_means: list[float] = []
@@ -132,10 +138,26 @@ class Trainer:
                 "contract": self.contract.to_dict(), **self.clock.state()}
 
     def restore(self, state: dict) -> None:
+        """Takes back a checkpoint's state, and the replay memory saved beside it when the run was interrupted."""
         self.agent.load_state_dict(state["agent"])
         self.episode, self.env_steps = int(state["episode"]), int(state["env_steps"])
         self.rng.bit_generator.state = state["rng"]
         self.clock = TrainingClock.restored(state, self.env_steps)
+        self._restore_replay()
+
+    def _restore_replay(self) -> None:
+        path = self.run_dir / REPLAY_FILE
+        if not path.exists():
+            log.info("%s: no replay memory saved with the checkpoint; it refills, and learning waits %d steps",
+                     self.run_dir, self.config.learning_starts)
+            return
+        try:
+            self.replay.load(path, self.env_steps)
+        except (ValueError, OSError, KeyError) as e:  # KeyError: an npz that lacks a field
+            log.warning("%s: replay memory not restored (%s); it refills, and learning waits %d steps", path, e,
+                        self.config.learning_starts)
+            return
+        log.info("%s: replay memory restored, %d transitions", path, len(self.replay))
 
     def write_metadata(self) -> None:
         write_json_atomic(self.run_dir / "config.json", dataclasses.asdict(self.config))
@@ -148,9 +170,17 @@ class Trainer:
 
     def updates_due(self) -> int:
         """Learning steps the schedule asks for by now: `updates_per_step` per `train_every` env steps after
-        learning_starts."""
+        `learning_from`."""
         c = self.config
-        return max(0, self.env_steps - c.learning_starts) // c.train_every * c.updates_per_step
+        return max(0, self.env_steps - self.learning_from) // c.train_every * c.updates_per_step
+
+    def start_schedule(self) -> int:
+        """Where learning starts, called as the envs start; returns the updates due now. An empty replay (a
+        new run, or one resumed without its replay memory) fills for learning_starts steps first: learning
+        at once would fit its first few transitions, drawn again and again."""
+        if len(self.replay) == 0:
+            self.learning_from = self.env_steps + self.config.learning_starts
+        return self.updates_due()
 
     def learn(self, updates_done: int, after_update=None) -> int:
         """Takes the learning steps due since `updates_done` (however many envs stepped); returns the new
@@ -179,7 +209,7 @@ class Trainer:
         reward, length, distance = np.zeros(n), np.zeros(n, int), np.zeros(n)
         started = np.full(n, time.perf_counter())
         resetting = np.zeros(n, bool)  # the next step of this env is Gymnasium's autoreset step
-        updates_done = self.updates_due()
+        updates_done = self.start_schedule()
         while not self.done():
             interrupts.check()
             actions = self._teacher_overrides(self.agent.act_batch(obs, commands=commands), info)
@@ -294,18 +324,24 @@ class Trainer:
                         self._validate(validator, writer)
             bar.update((self.episode if self.config.episodes else self.env_steps) - bar.n)  # the bar ends at its total
             save_checkpoint(ckpt, self.state())
+            (self.run_dir / REPLAY_FILE).unlink(missing_ok=True)  # a finished run resumes from nothing in it
             if validator.due_at_end(self.env_steps):  # the last checkpoint is judged too
                 self._validate(validator, writer)
         except KeyboardInterrupt:
-            save_checkpoint(ckpt, self.state())
+            save_checkpoint(ckpt, self.state())  # first: a second Ctrl-C during the longer replay write loses only that
+            self.replay.save(self.run_dir / REPLAY_FILE, self.env_steps)
             raise TrainingInterrupted(ckpt, self.episode, self.env_steps) from None
         finally:
             writer.close()
             bar.close()
             self._close_envs()
-        if not self.losses:
+        if self.agent.updates == 0:
             log.warning("no learning updates were made: learning_starts (%d) was never passed in %d env steps; the "
                         "checkpoint holds the initial weights", self.config.learning_starts, self.env_steps)
+        elif not self.losses:
+            log.warning("this session made no learning updates: its replay refilled from empty and the budget "
+                        "ended before %d new steps (learning_starts); the weights are the resumed checkpoint's",
+                        self.config.learning_starts)
         return ckpt
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import shutil
 import subprocess
 import sys
@@ -59,6 +60,87 @@ def test_resume_continues_the_log_without_gaps_or_duplicates(tmp_path):
     assert [int(r["episode"]) for r in log] == list(range(1, 9))
     steps = [int(r["env_steps"]) for r in log]
     assert steps == sorted(steps) and len(set(steps)) == len(steps)
+
+
+def _interrupted_at(tmp_path, monkeypatch, steps: int) -> Trainer:
+    """A run stopped by Ctrl-C once it has made `steps` env steps."""
+    import policy.train as train_module
+
+    trainer = Trainer(make_config(algo="lnd3qn", steps=400, seed=2, **SMALL), tmp_path, progress=False)
+
+    def ctrl_c():
+        if trainer.env_steps >= steps:
+            raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:
+        m.setattr(train_module.interrupts, "check", ctrl_c)
+        with pytest.raises(train_module.TrainingInterrupted):
+            trainer.train()
+    return trainer
+
+
+def _resumed(tmp_path, steps: int) -> Trainer:
+    from policy.checkpoint import read_checkpoint
+
+    trainer = Trainer(make_config(algo="lnd3qn", steps=steps, seed=2, **SMALL), tmp_path, progress=False)
+    trainer.restore(read_checkpoint(tmp_path / "checkpoint.pt"))
+    return trainer
+
+
+def test_ctrl_c_keeps_the_replay_memory_and_the_resumed_run_learns_from_it_at_once(tmp_path, monkeypatch):
+    from policy.train import REPLAY_FILE
+
+    stopped = _interrupted_at(tmp_path, monkeypatch, 60)
+    assert (tmp_path / REPLAY_FILE).exists()
+    with np.load(tmp_path / REPLAY_FILE) as saved:  # numpy reads it back without tracktwin
+        assert int(saved["env_steps"]) == stopped.env_steps
+        assert (saved["0/_frame"] == stopped.replay.lanes[0]._frame).all()
+    resumed = _resumed(tmp_path, stopped.env_steps + 20)
+    before, after = stopped.replay.lanes[0], resumed.replay.lanes[0]
+    assert len(after) == len(before) > SMALL["learning_starts"] and after.total == before.total
+    for name in ("_frame", "_action", "_reward", "_terminal", "_has_next", "_episode_start"):
+        assert (getattr(after, name) == getattr(before, name)).all(), name
+    resumed.train()
+    assert len(resumed.losses) >= 19  # about one update per step from the first step on: no refill
+    assert not (tmp_path / REPLAY_FILE).exists()  # a finished run keeps no replay
+
+
+def test_a_run_resumed_without_its_replay_memory_refills_it_before_learning_again(tmp_path, monkeypatch, caplog):
+    from policy.replay import ParallelReplay
+    from policy.train import REPLAY_FILE
+
+    stopped = _interrupted_at(tmp_path, monkeypatch, 60)
+    (tmp_path / REPLAY_FILE).unlink()
+    first_updates = []
+
+    def sample_spy(self, *args, **kwargs):
+        first_updates.append(len(self))
+        return real_sample(self, *args, **kwargs)
+
+    real_sample = ParallelReplay.sample
+    monkeypatch.setattr(ParallelReplay, "sample", sample_spy)
+    resumed = _resumed(tmp_path, stopped.env_steps + 30)
+    resumed.train()
+    assert not resumed.losses and not first_updates  # 30 steps < learning_starts (40): none drawn from 1-30
+    resumed = _resumed(tmp_path, stopped.env_steps + 80)
+    resumed.train()
+    assert resumed.losses and min(first_updates) >= SMALL["learning_starts"]
+
+
+def test_a_replay_memory_saved_at_another_step_than_the_checkpoint_is_not_taken_back(tmp_path, monkeypatch,
+                                                                                      caplog):
+    import logging
+
+    from policy.train import REPLAY_FILE
+
+    stopped = _interrupted_at(tmp_path, monkeypatch, 30)
+    shutil.copy(tmp_path / REPLAY_FILE, tmp_path / "early.npz")
+    _interrupted_at(tmp_path, monkeypatch, 50)  # the run, started again here, stopped later: a later checkpoint
+    shutil.copy(tmp_path / "early.npz", tmp_path / REPLAY_FILE)
+    with caplog.at_level(logging.WARNING, logger="policy.train"):
+        resumed = _resumed(tmp_path, 400)
+    assert f"written at env step {stopped.env_steps}" in caplog.text and "not restored" in caplog.text
+    assert len(resumed.replay) == 0
 
 
 def test_a_finished_folder_asked_for_more_steps_goes_on_and_asked_for_fewer_is_refused(tmp_path):
@@ -240,6 +322,31 @@ def test_eval_reports_success_reward_collision_rate_and_speed(tmp_path):
         assert all(h.split("[")[0] in summary["collisions_by_kind"] for h in hits)
 
 
+def test_eval_reports_each_actions_share_and_how_often_a_dithering_policy_swaps_its_turn():
+    from policy.env_setup import EnvSetup
+    from policy.evaluate import EvalConfig, evaluate_policy, turn_reversals
+    from scenes.contract import ActionTable
+
+    table = ActionTable().actions
+    left, right = (next(i for i, a in enumerate(table) if a.component == "w" and a.value == sign * math.pi / 6)
+                   for sign in (1, -1))
+
+    def dithering(env):  # hard left, hard right, ... : the command in force swaps sides every step
+        steps = iter(range(10_000))
+        return lambda obs, info: left if next(steps) % 2 == 0 else right
+
+    config = EvalConfig(scenes="arena", episodes=2, env=EnvSetup(max_steps=12))
+    summary = evaluate_policy(dithering, None, config, progress=False)
+    steps = sum(e["length"] for e in summary["per_episode"])
+    share = [0.0] * len(table)
+    share[left] = share[right] = 0.5
+    assert summary["action_share"] == pytest.approx(share, abs=1.0 / steps)
+    assert [e["turn_reversals"] for e in summary["per_episode"]] == [e["length"] - 1 for e in summary["per_episode"]]
+    assert summary["turn_reversals_per_100_steps"] == pytest.approx(100.0 * (steps - 2) / steps)
+    # Straight stretches between two turns to one side are no reversal; to the other side, one.
+    assert turn_reversals([0.5, 0.0, 0.0, 0.5, 0.0, -0.2, -0.5]) == 1 and turn_reversals([0.0, 0.0]) == 0
+
+
 def test_an_evaluation_grid_keeps_each_row_as_it_finishes_and_drives_only_what_is_not_there(tmp_path, monkeypatch):
     import policy.evaluate as evaluate_module
     from policy.env_setup import EnvSetup
@@ -388,10 +495,13 @@ def test_the_report_draws_learning_curves_shows_each_config_and_compares_with_th
                          capture_output=True, text=True, timeout=600)
     assert rep.returncode == 0, rep.stderr
     evaluation = json.loads((tmp_path / "rep" / "evaluation.json").read_text())
-    assert set(evaluation) == {"random", "lnd3qn (run)"} and all(v["episodes"] == 2 for v in evaluation.values())
+    assert set(evaluation) == {"random", "circle", "lnd3qn (run)"}
+    assert all(v["episodes"] == 2 for v in evaluation.values())
     page = (tmp_path / "rep" / "report.html").read_text()
-    assert "Against the random policy" in page and "<h2>Config</h2>" in page and "<td>3</td>" in page  # the seed
-    for name in ("learning.png", "evaluation.png"):
+    assert "Against the random policy and a blind circle" in page and "<h2>Config</h2>" in page
+    assert "<td>3</td>" in page  # the seed
+    assert "turn reversals / 100 steps" in page
+    for name in ("learning.png", "evaluation.png", "driving.png"):
         assert cv2.imread(str(tmp_path / "rep" / name)).std() > 5, name
 
 
