@@ -4,11 +4,11 @@ Each cell is one policy of `policy.evaluate.BASELINES` on one family's held-out 
 the learned policies' evaluation scenes) under one sensor model. The oracle plans on the true map and pose:
 its success is what a family allows this robot at least (it is a heuristic, not an optimal planner). The
 depth planner plans on what its depth frames showed: where it succeeds, depth alone is enough. A learned
-policy should beat `wander` and `random`. The oracle reads no depth, so it is evaluated on clean depth
-only. Cells go to a JSON file one at a time (atomic, under a lock), so a run can be stopped and started
-again: finished cells are skipped.
+policy should beat `wander`, `circle` (blind: it holds its tightest circle) and `random`. The oracle and
+`circle` read no depth, so they are evaluated on clean depth only. Cells go to a JSON file one at a time
+(atomic, under a lock), so a run can be stopped and started again: finished cells are skipped.
 
-Usage: python bench/baselines.py [--policies oracle,planner,wander,random] [--families open_few]
+Usage: python bench/baselines.py [--policies oracle,planner,wander,circle,random] [--families open_few]
                                  [--sensors clean,realsense,stereo,kinect] [--episodes 20]
                                  [--memory-frames 60]
        python bench/baselines.py --table
@@ -26,6 +26,9 @@ from policy.evaluate import BASELINES, SENSOR_SHIFT, EvalConfig, evaluate_grid
 from policy.planner import PlannerConfig
 from scenes.atomic import update_json_locked
 from scenes.generate import generator_version, on_current_scenes
+
+BLIND = ("oracle", "circle")
+"""Baselines that read no depth: one sensor model tells all there is."""
 
 RESULTS = Path(__file__).parent / "results" / "baselines.json"
 DEFAULT_MEMORY = PlannerConfig().memory_frames
@@ -52,6 +55,20 @@ def load_cells(path: Path) -> dict:
     return json.loads(path.read_text()).get("cells", {}) if path.exists() else {}
 
 
+def blind_floor(family: str, episodes: int = EvalConfig().episodes, results: Path = RESULTS) -> dict | None:
+    """The blind `circle` baseline's cell on `family`'s first `episodes` held-out episodes of today's generator,
+    or None where it was not measured: the success a learned policy must beat to have learnt more than circling."""
+    cell = load_cells(results).get(cell_key("circle", family, "clean", episodes))
+    return cell if cell is not None and on_current_scenes(family, cell.get("scene_generator")) else None
+
+
+def blind_sentence(cell: dict) -> str:
+    """What a blind_floor cell says, for the tables that set it beside learned policies."""
+    return (f"A blind policy that holds its tightest circle (`circle`, reading no depth) succeeds in "
+            f"{cell['success_rate']:.2f} of the same {cell['episodes']} held-out {cell['scenes']} episodes "
+            f"(bench/results/baselines.json).")
+
+
 def policy_label(policy: str, memory_frames: int) -> str:
     """A results row's policy: the depth planner with another memory than its default is named with it."""
     return (policy if policy != "planner" or memory_frames == DEFAULT_MEMORY
@@ -67,7 +84,7 @@ def run(a: argparse.Namespace) -> None:
     for policy in a.policies:
         label = policy_label(policy, a.memory_frames)
         for family in a.families:
-            for sensor in ["clean"] if policy == "oracle" else a.sensors:  # the oracle reads no depth
+            for sensor in ["clean"] if policy in BLIND else a.sensors:
                 key = cell_key(label, family, sensor, a.episodes)
                 before = done.get(key)
                 if before is not None and on_current_scenes(family, before.get("scene_generator")):
@@ -122,7 +139,7 @@ def names(text: str, allowed: tuple[str, ...], option: str) -> list[str]:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policies", default="oracle,planner,wander,random", help="baselines to evaluate")
+    p.add_argument("--policies", default="oracle,planner,wander,circle,random", help="baselines to evaluate")
     p.add_argument("--families", default="open_few", help="scene families (held-out scene seed 1000)")
     p.add_argument("--sensors", default=",".join(SENSOR_SHIFT), help="sensor models")
     p.add_argument("--episodes", type=int, default=EvalConfig().episodes, help="episodes per cell (default 20)")

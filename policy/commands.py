@@ -98,7 +98,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         description="Train in the twin. The run folder gets config.json, versions.json, episodes.csv, "
                     "TensorBoard events (tb/) and checkpoint.pt (atomic, with the policy's observation "
                     "contract). --resume RUN_DIR continues a run: the agent and counters come back from the "
-                    "checkpoint, every logged episode is kept, the replay memory is refilled.")
+                    "checkpoint, every logged episode is kept, and the replay memory Ctrl-C saved (replay.npz) "
+                    "comes back; without it the replay refills before learning goes on.")
     p.add_argument("--scenes", default="env1_open", help=field_help(*TRAIN, "scenes"))
     budget = p.add_mutually_exclusive_group()
     budget.add_argument("--episodes", type=COUNT, default=0, help="stop after N episodes (default: use --steps)")
@@ -155,7 +156,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "actions) is the checkpoint's; use a different --sensor (e.g. stereo) for the zero-shot "
                     "transfer test.")
     e.add_argument("checkpoint", help="checkpoint.pt of a run, a shipped policy's name (assets/policies), or a "
-                                      "baseline: 'random' (uniform actions), 'wander' (a reactive rule on depth), "
+                                      "baseline: 'random' (uniform actions), 'circle' (blind: its tightest "
+                                      "circle, held), 'wander' (a reactive rule on depth), "
                                       "'planner' (a roll-out planner on depth) or 'oracle' (the same planner on "
                                       "the true map: what the scenes allow)")
     e.add_argument("--scenes", default="open_few",
@@ -189,8 +191,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     r.add_argument("runs", nargs="+", type=Path, help="run folders written by `twin train`")
     r.add_argument("--out", type=Path, default=Path("out/report"), help="output folder (default out/report)")
     r.add_argument("--eval-episodes", type=NONNEGATIVE_INT, default=0,
-                   help="also evaluate every checkpoint and the random policy on N held-out episodes (default 0: "
-                        "no evaluation)")
+                   help="also evaluate every checkpoint, the random policy and the blind circle on N held-out "
+                        "episodes (default 0: no evaluation)")
     r.add_argument("--eval-scenes", default="open_few",
                    help="scenes of that evaluation: scene, file, folder or family (default open_few, scene seed 1000)")
     r.set_defaults(func=cmd_report)

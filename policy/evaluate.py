@@ -8,10 +8,11 @@ off, no epsilon). Sensor and scenes can differ from training: that is the zero-s
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import logging
 from collections import Counter
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -24,7 +25,7 @@ from policy.env_setup import EnvSetup, load_scenes
 from policy.planner import PLANNERS, PlannerConfig, planner_for
 from scenes.atomic import update_json_locked, write_json_atomic
 from scenes.contract import ObservationContract
-from twin.drive import Policy, wander_policy
+from twin.drive import Policy, circle_policy, wander_policy
 from twin.env import TrackedNavEnv
 
 log = logging.getLogger(__name__)
@@ -62,11 +63,12 @@ class EvalConfig:
             raise ValueError(f"EvalConfig.shield must be in [0, 1), got {self.shield}")
 
 
-BASELINES = ("random", "wander", *PLANNERS)
-"""Policies that are not trained, by name: uniform random actions; `wander`, a reactive rule on the newest
-depth frame; `planner`, a roll-out planner on the obstacles its depth frames showed; `oracle`, the same
-planner on the scene's true map and pose (policy.planner). A learned policy should beat the first three;
-the oracle's success shows what a family allows this robot at least."""
+BASELINES = ("random", "circle", "wander", *PLANNERS)
+"""Policies that are not trained, by name: uniform random actions; `circle`, blind, the smallest circle the
+table can drive; `wander`, a reactive rule on the newest depth frame; `planner`, a roll-out planner on the
+obstacles its depth frames showed; `oracle`, the same planner on the scene's true map and pose
+(policy.planner). A learned policy should beat the first four; the oracle's success shows what a family
+allows this robot at least."""
 
 def evaluate(checkpoint: str | Path | None, config: EvalConfig, progress: bool = True,
              video_path: Path | None = None) -> dict:
@@ -85,6 +87,8 @@ def baseline_policy(name: str, env: TrackedNavEnv, rng: np.random.Generator,
     set up by `planner`."""
     if name == "random":
         return lambda obs, info: int(rng.integers(env.action_space.n))
+    if name == "circle":
+        return circle_policy(env.config.actions)
     if name == "wander":
         return wander_policy(env.config.actions)
     if name in PLANNERS:
@@ -130,15 +134,20 @@ def evaluate_policy(policy_for: Callable[[TrackedNavEnv], Policy], contract: Obs
         obs, info = env.reset(seed=config.seed * 100_003 + i)
         act = policy_for(env)
         total, length, distance, terminated, truncated = 0.0, 0, 0.0, False, False
+        actions, turns = np.zeros(env.action_space.n, int), []
         while not (terminated or truncated):
-            obs, reward, terminated, truncated, info = env.step(act(obs, info))
+            action = act(obs, info)
+            obs, reward, terminated, truncated, info = env.step(action)
             total, length, distance = total + reward, length + 1, distance + info["distance"]
+            actions[action] += 1
+            turns.append(info["command"][1])
             if video is not None and i == 0:
                 video.add(env.render())
         env.close()
         episodes.append({"scene": spec.name, "reward": total, "length": length, "collision": bool(terminated),
                          "success": bool(truncated and not terminated), "distance_m": distance,
-                         "hit": info["collided_with"]})
+                         "hit": info["collided_with"], "actions": actions.tolist(),
+                         "turn_reversals": turn_reversals(turns)})
     if video is not None:
         video.close()
     repeated = repeated_episodes(episodes)
@@ -163,6 +172,7 @@ def evaluate_policy(policy_for: Callable[[TrackedNavEnv], Policy], contract: Obs
         "mean_distance_before_end_m": float(distance / len(episodes)),
         "mean_speed_mps": float(distance / max(sum(e["length"] for e in episodes) * control_dt, 1e-9)),
         "collisions_by_kind": collisions_by_kind(episodes),
+        **driving_style(episodes),
         "per_episode": episodes,
     }
 
@@ -171,6 +181,22 @@ def collisions_by_kind(episodes: list[dict]) -> dict[str, int]:
     """How many episodes ended on each kind of thing (walls, obstacles, persons, ...): where a policy fails."""
     kinds = Counter(e["hit"].split("[")[0] or "unnamed" for e in episodes if e["collision"])
     return dict(sorted(kinds.items()))
+
+
+def turn_reversals(turn_rates: Sequence[float]) -> int:
+    """How often the turn in force swaps sides (left to right or back; straight stretches between do not
+    count). A policy that dithers between hard left and hard right drives straight at what it turns from."""
+    sides = [side for side in np.sign(turn_rates) if side != 0]
+    return int(sum(a != b for a, b in itertools.pairwise(sides)))
+
+
+def driving_style(episodes: list[dict]) -> dict:
+    """How a policy drives, over all steps of `episodes`: the share of each action it took, and its turn
+    reversals per 100 steps (turn_reversals). Two policies of one success rate can fail differently."""
+    counts = np.sum([e["actions"] for e in episodes], axis=0)
+    steps = max(int(counts.sum()), 1)
+    return {"action_share": [round(float(c) / steps, 4) for c in counts],
+            "turn_reversals_per_100_steps": 100.0 * sum(e["turn_reversals"] for e in episodes) / steps}
 
 
 def repeated_episodes(episodes: list[dict]) -> int:

@@ -68,6 +68,10 @@ def load_run(run_dir: Path) -> Run:
                config=config, path=run_dir)
 
 
+REFERENCE_POLICIES = ("random", "circle")
+"""The untrained policies a report evaluates beside each run (policy.evaluate.BASELINES): uniform random
+actions, and the blind circle."""
+
 CONFIG_COLUMNS = {"scenes": ("scenes",), "budget": ("steps",), "seed": ("seed",), "sensor": ("env", "sensor"),
                   "randomize": ("env", "randomize"), "learning_starts": ("learning_starts",),
                   "train_every": ("train_every",),
@@ -158,7 +162,7 @@ def report(run_dirs: list[Path], out: Path, evaluation=None) -> Path:
     """Writes rewards.png, boxplot.png, success.png, learning.png (validation.png for runs that validated),
     summary.csv and report.html into `out`; with `evaluation` (a policy.evaluate.EvalConfig) each run's
     checkpoint (and best.pt) and the random policy are evaluated on the same episodes (evaluation.json,
-    evaluation.png)."""
+    evaluation.png, driving.png)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -249,8 +253,9 @@ def report(run_dirs: list[Path], out: Path, evaluation=None) -> Path:
     if evaluation is not None:
         body += evaluation_section(runs, evaluation, out, images, plt)
     else:
-        body += ("<h2>Against the random policy</h2><p>Not evaluated: <code>twin report RUNS --eval-episodes N"
-                 "</code> evaluates each checkpoint and the uniform random policy on the same held-out episodes."
+        body += ("<h2>Against the random policy and a blind circle</h2><p>Not evaluated: <code>twin report RUNS "
+                 "--eval-episodes N</code> evaluates each checkpoint, the uniform random policy and the blind circle "
+                 "on the same held-out episodes."
                  "</p>")
     body += "<h2>Config</h2>" + html_table(config_rows(runs))
     pictures = "".join(f"<h2>{html.escape(name[:-4])}</h2>{embedded_png(data, name)}" for name, data in images.items())
@@ -280,26 +285,57 @@ def validation_figure(runs: list[Run], path: Path, plt) -> bytes:
 
 
 def evaluation_section(runs: list[Run], evaluation, out: Path, images: dict, plt) -> str:
-    """Each checkpoint and the random policy on the same episodes: a table, evaluation.json and a chart."""
+    """Each checkpoint, the random policy and the blind circle on the same episodes: a table, evaluation.json
+    and a chart. A policy that does not beat the circle has learnt no more than to circle where it starts."""
     from policy.evaluate import evaluate, headline, write_summary
 
-    results = {"random": evaluate(None, evaluation, progress=False)}
+    results = {name: evaluate(name, evaluation, progress=False) for name in REFERENCE_POLICIES}
     for run in runs:
         for label, ckpt in (("", run.path / "checkpoint.pt"), (" best.pt", run.path / "best.pt")):
             if ckpt.exists():
                 results[f"{run.algo} ({run.name}){label}"] = evaluate(ckpt, evaluation, progress=False)
     write_summary({name: {**headline(r), "episodes": r["episodes"]} for name, r in results.items()},
                   out / "evaluation.json")
-    rows = [{"policy": name, **{k: round(v, 3) for k, v in headline(r).items()}} for name, r in results.items()]
+    rows = [{"policy": name, **{k: round(v, 3) for k, v in headline(r).items()},
+             "turn reversals / 100 steps": round(r["turn_reversals_per_100_steps"], 1)} for name, r in results.items()]
     fig, ax = plt.subplots(figsize=(max(5, 1.6 * len(rows)), 3.6))
     ax.bar([r["policy"].replace(" (", "\n(") for r in rows], [r["success_rate"] for r in rows],
-           color=["#999"] + ["#3a7"] * (len(rows) - 1))
+           color=["#999"] * len(REFERENCE_POLICIES) + ["#3a7"] * (len(rows) - len(REFERENCE_POLICIES)))
     ax.set_ylim(0, 1)
     ax.set_ylabel("success rate")
     ax.set_title(f"Held-out evaluation: {evaluation.episodes} episodes on {evaluation.scenes}")
     ax.grid(alpha=0.3, axis="y")
     images["evaluation.png"] = figure_png(fig, out / "evaluation.png")
     plt.close(fig)
+    images["driving.png"] = driving_figure(results, out / "driving.png", plt)
     scenes = html.escape(evaluation.scenes)
-    return (f"<h2>Against the random policy</h2><p>{evaluation.episodes} episodes each on {scenes} (scene seed "
-            f"{evaluation.scene_seed}), deterministic policy.</p>" + html_table(rows))
+    return (f"<h2>Against the random policy and a blind circle</h2><p>{evaluation.episodes} episodes each on "
+            f"{scenes} (scene seed {evaluation.scene_seed}), deterministic policy. <code>circle</code> reads no "
+            f"depth and holds its tightest circle: success that does not beat it is no sign of sight. A turn "
+            f"reversal is the command in force swapping from a left to a right turn or back: a policy that dithers "
+            f"drives straight at what it turns from.</p>" + html_table(rows))
+
+
+def driving_figure(results: dict[str, dict], path: Path, plt) -> bytes:
+    """How each evaluated policy drives: the share of its steps on each action of its table."""
+    from scenes.contract import ActionTable, ObservationContract
+
+    tables = [ObservationContract.from_dict(r["contract"]).actions.actions if r["contract"] else ActionTable().actions
+              for r in results.values()]
+    n = max(len(t) for t in tables)
+    # Policies of other action tables share only the index axis; naming one table's actions would mislabel.
+    same = all(t == tables[0] for t in tables)
+    labels = [a.label() for a in tables[0]] if same else [f"action {i}" for i in range(n)]
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    width = 0.8 / len(results)
+    for k, (name, r) in enumerate(results.items()):
+        x = np.arange(len(r["action_share"])) + (k - (len(results) - 1) / 2) * width
+        ax.bar(x, r["action_share"], width, label=name)
+    ax.set_xticks(np.arange(n), labels, rotation=30, ha="right", fontsize=8)
+    ax.set_ylabel("share of steps")
+    ax.set_title("Which actions each policy takes (held-out evaluation)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, axis="y")
+    data = figure_png(fig, path)
+    plt.close(fig)
+    return data

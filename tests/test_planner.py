@@ -134,3 +134,34 @@ def test_an_evaluations_planner_config_reaches_the_depth_planner():
     planner = baseline_policy("planner", env, np.random.default_rng(0), PlannerConfig(memory_frames=3))
     env.close()
     assert isinstance(planner, DepthPlanner) and planner.config.memory_frames == 3
+
+
+def test_the_circle_baseline_reads_no_depth_and_drives_the_tables_smallest_circle():
+    from policy.env_setup import EnvSetup
+    from policy.evaluate import EvalConfig, evaluate
+    from scenes.contract import ActionTable
+    from twin.drive import circle_policy
+    from twin.env import EnvConfig
+
+    table = ActionTable()
+    env = TrackedNavEnv(open_floor(), EnvConfig(max_steps=80))
+    obs, info = env.reset(seed=0)
+    act, xy = circle_policy(table), []
+    for _ in range(75):  # a lap at pi/6 rad/s takes 12 s, 60 steps
+        obs, _, terminated, _, info = env.step(act(np.zeros_like(obs), info))  # blind: depth unused
+        assert not terminated, info["collided_with"]
+        xy.append(info["pose"][:2])
+    env.close()
+    v = min(a.value for a in table.actions if a.component == "v")
+    w = max(a.value for a in table.actions if a.component == "w")
+    assert info["command"] == pytest.approx((v, w))
+    x, y = np.array(xy[5:]).T  # past the tracks' start-up
+    # Least-squares circle: x^2 + y^2 + D x + E y + F = 0.
+    (d, e, f), *_ = np.linalg.lstsq(np.stack([x, y, np.ones_like(x)], 1), -(x ** 2 + y ** 2), rcond=None)
+    radius = np.sqrt(d ** 2 / 4 + e ** 2 / 4 - f)
+    assert radius == pytest.approx(v / w, rel=0.15)
+    assert np.abs(np.hypot(x + d / 2, y + e / 2) - radius).max() < 0.1 * radius  # one circle, held
+    summary = evaluate("circle", EvalConfig(scenes="arena", episodes=1, env=EnvSetup(max_steps=15)), progress=False)
+    assert summary["checkpoint"] == "circle" and summary["turn_reversals_per_100_steps"] == 0
+    left = next(i for i, a in enumerate(table.actions) if a.component == "w" and a.value == w)
+    assert summary["action_share"][left] == 1.0

@@ -25,19 +25,36 @@ def random_policy(actions: ActionTable, seed: int) -> Policy:
     return lambda obs, info: int(rng.integers(len(actions)))
 
 
+def _index_of(actions: ActionTable, component: str, pick: Callable[[list[float]], float]) -> int:
+    """The index of the action that sets `component` to the value `pick` chooses among those the table sets."""
+    values = [a.value for a in actions.actions if a.component == component]
+    if not values:
+        raise ValueError(f"the action table sets no {component}; this policy needs one that does")
+    target = pick(values)
+    return next(i for i, a in enumerate(actions.actions) if a.component == component and a.value == target)
+
+
+def circle_policy(actions: ActionTable) -> Policy:
+    """A blind policy: the slowest speed and the tightest left turn, held, so the robot drives its smallest
+    circle. It reads no depth: what it scores is what survival needs no sight for, and a learned policy that
+    only matches it has learnt to circle."""
+    slow, left = _index_of(actions, "v", min), _index_of(actions, "w", max)
+    slowest = actions.actions[slow].value
+
+    def policy(obs: np.ndarray, info: dict) -> int:
+        return slow if info["command"][0] > slowest + 1e-6 else left
+
+    return policy
+
+
 def wander_policy(actions: ActionTable, safe_distance: float = 1.2) -> Policy:
     """A reactive scripted policy: full speed while the way ahead is clear, else turn to the freer side.
 
     It reads only the newest depth frame, like the learned policy does, and picks from the same table.
     """
-    def index_of(component: str, pick: Callable[[list[float]], float]) -> int:
-        values = [a.value for a in actions.actions if a.component == component]
-        target = pick(values)
-        return next(i for i, a in enumerate(actions.actions) if a.component == component and a.value == target)
-
-    fast, slow = index_of("v", max), index_of("v", min)
-    left, right = index_of("w", max), index_of("w", min)
-    straight = index_of("w", lambda vs: min(vs, key=abs))
+    fast, slow = _index_of(actions, "v", max), _index_of(actions, "v", min)
+    left, right = _index_of(actions, "w", max), _index_of(actions, "w", min)
+    straight = _index_of(actions, "w", lambda vs: min(vs, key=abs))
 
     def clearance(band: np.ndarray) -> float:
         valid = band[band > 0]
