@@ -13,7 +13,7 @@ row too, under `last_checkpoint`, and in the table's last column.
 
 `--extend` measures a larger budget without paying again for the steps already trained: a trial with more
 steps starts from a copy of the same variant and seed's longest finished shorter trial and goes on from its
-checkpoint (the replay memory is not in checkpoints, so it refills: learning pauses for `learning_starts`
+checkpoint (a finished trial keeps no replay memory, so it refills: learning pauses for `learning_starts`
 steps at the join). Its row names the trial it continued and counts both trainings' minutes.
 
 Held-out figures compare only on the same scenes, so each row records the scene generator version its
@@ -38,7 +38,8 @@ import os
 import shutil
 from pathlib import Path
 
-from learning import PARTLY_TIMED, mean_sd, paper_ordering, train_minutes_cell  # bench/learning.py
+from baselines import blind_floor, blind_sentence  # bench/baselines.py
+from learning import PARTLY_TIMED, mean_sd, paper_ordering, seed_list, train_minutes_cell  # bench/learning.py
 
 from scenes.atomic import update_json_locked
 from scenes.generate import UNRECORDED_VERSION, generator_version, on_current_scenes
@@ -434,9 +435,18 @@ def against_preset(trials: list[dict], preset: list[dict]) -> str:
     return f"{sum(diffs) / len(diffs):+.2f} over {len(diffs)} seed{'s' if len(diffs) > 1 else ''}"
 
 
-def table(results: dict) -> str:
+def eval_episodes_of(trial: dict) -> int:
+    """The held-out episodes a row was evaluated on; rows older than the field name them in their command."""
+    if "eval_episodes" in trial:
+        return int(trial["eval_episodes"])
+    words = trial["command"].split()
+    return int(words[words.index("--eval-episodes") + 1])
+
+
+def table(results: dict, blind: dict | None = None) -> str:
     """Markdown: one row per variant, mean and SD over its seeds, and its difference from the preset on the
-    same seeds."""
+    same seeds; with `blind` (baselines.blind_floor's cell), the variants evaluated on the same episodes whose
+    mean success beats it."""
     import numpy as np
 
     rows = ["| variant | steps | seeds | success | against the preset, same seeds | collisions / 100 m | "
@@ -475,6 +485,16 @@ def table(results: dict) -> str:
                 rows.append(f"\n{name}, {steps} steps, {evaluated} ({len(paired)} seed(s)): success "
                             f"{np.mean([t[field]['success_rate'] for t in paired]):.2f} against "
                             f"{np.mean([t['success_rate'] for t in paired]):.2f} {against}")
+    if blind is not None:
+        level = blind["success_rate"]
+        at_default = [(name, trials) for (name, steps), trials in groups.items() if steps == DEFAULT_STEPS
+                      and all(t["family"] == blind["scenes"] and eval_episodes_of(t) == blind["episodes"]
+                              for t in trials)]
+        better = sorted((name for name, trials in at_default if np.mean([t["success_rate"] for t in trials]) > level),
+                        key=lambda name: order.get(name, len(order)))
+        verdict = (f"{len(better)} of {len(at_default)} variants beat it on mean success: {', '.join(better)}"
+                   if better else f"none of the {len(at_default)} variants beats it on mean success")
+        rows.append(f"\n{blind_sentence(blind)} At {DEFAULT_STEPS} steps {verdict}.")
     seeds_run = {name: len(groups.get((name, DEFAULT_STEPS), [])) for name in VARIANTS}
     unmeasured = [name for name, n in seeds_run.items() if n == 0]
     short = [f"{name} ({n})" for name, n in seeds_run.items() if 0 < n < 3]
@@ -492,7 +512,7 @@ def add_trial_arguments(p: argparse.ArgumentParser) -> None:
     """The options that say which trials to run and how (this grid's, and bench/stock_dqn.py's)."""
     p.add_argument("--family", default="open_few", help="scene family (default open_few)")
     p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help=f"env steps per trial (default {DEFAULT_STEPS})")
-    p.add_argument("--seeds", default="0,1,2", help="seeds (default 0,1,2)")
+    p.add_argument("--seeds", type=seed_list, default="0,1,2", help="seeds (default 0,1,2)")
     p.add_argument("--eval-episodes", type=int, default=20, help="held-out evaluation episodes (default 20)")
     p.add_argument("--threads", type=int, default=0, help="torch threads (default: torch's; 1 beside other work)")
     p.add_argument("--quiet", dest="progress", action="store_false", help="no progress bars")
@@ -522,7 +542,7 @@ def main() -> None:
     a = p.parse_args()
     if a.table:
         results = load_results(a.results)
-        print(table(results))
+        print(table(results, blind_floor(a.family, a.eval_episodes)))
         shift = shift_table(results)
         if shift:
             print("\n" + shift)
@@ -533,9 +553,9 @@ def main() -> None:
         torch.set_num_threads(a.threads)
     if a.reevaluate:
         print(f"{reevaluate(load_results(a.results), a)} trial(s) evaluated again")
-        print(table(load_results(a.results)))
+        print(table(load_results(a.results), blind_floor(a.family, a.eval_episodes)))
         return
-    seeds = [int(s) for s in a.seeds.split(",")]
+    seeds = a.seeds
     names = a.variants.split(",")
     unknown = [n for n in names if n not in VARIANTS]
     if unknown:
@@ -548,7 +568,7 @@ def main() -> None:
     if field:
         config_of, what, _, _ = EVALUATED_AGAIN[field]
         print(f"{evaluate_again(load_results(a.results), field, names, seeds, a, config_of)} trial(s) evaluated {what}")
-        print(table(load_results(a.results)))
+        print(table(load_results(a.results), blind_floor(a.family, a.eval_episodes)))
         return
     a.results.parent.mkdir(parents=True, exist_ok=True)
     # A worker started in the background (`nohup ... &`) inherits an ignored SIGINT; this makes `kill -INT`
@@ -565,7 +585,7 @@ def main() -> None:
                 trial = run_trial(name, seed, a)
                 store_trial(a.results, key, trial)
                 print(json.dumps(trial), flush=True)
-    print(table(load_results(a.results)))
+    print(table(load_results(a.results), blind_floor(a.family, a.eval_episodes)))
 
 
 if __name__ == "__main__":

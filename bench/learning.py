@@ -131,6 +131,17 @@ def train_minutes_cell(rows: list[dict]) -> str:
     return text if len(timed) == len(rows) else f"{text} ({len(timed)} of {len(rows)} timed in full)"
 
 
+def seed_list(text: str) -> list[int]:
+    """--seeds as argparse takes it: distinct non-negative integers separated by commas ("0,1,2")."""
+    try:
+        seeds = [int(s) for s in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seeds are integers separated by commas (0,1,2), got {text!r}") from None
+    if any(s < 0 for s in seeds) or len(set(seeds)) < len(seeds):
+        raise argparse.ArgumentTypeError(f"seeds must be distinct and >= 0, got {text!r}")
+    return seeds
+
+
 def mean_sd(values: list[float], fmt: str) -> str:
     import numpy as np
 
@@ -150,9 +161,32 @@ def paper_ordering(means: dict[str, float]) -> str:
     return f"Ordering by mean success: {ranked}; the paper's (LND3QN > D3QN > DDQN > DQN) {verdict} here."
 
 
-def tables(results: dict) -> str:
-    """The comparison table, the curriculum table with the sensor shift, and the acceptance verdicts."""
+def blind_floors(episodes: int) -> dict[str, dict]:
+    """The blind circle's cell (baselines.blind_floor) on each of FAMILIES that bench/baselines.py measured on
+    `episodes` held-out episodes."""
+    from baselines import blind_floor  # bench/baselines.py
+
+    cells = {family: blind_floor(family, episodes) for family in FAMILIES}
+    return {family: cell for family, cell in cells.items() if cell is not None}
+
+
+def tables(results: dict, blind: dict[str, dict] | None = None) -> str:
+    """The comparison table, the curriculum table with the sensor shift, and the acceptance verdicts; `blind`
+    (blind_floors) sets the blind circle's success beside each curriculum row evaluated on the same episodes."""
+    from baselines import blind_sentence  # bench/baselines.py
+
     from policy.evaluate import SENSOR_SHIFT
+
+    blind = blind or {}
+
+    def circle_beside(family: str, rows: list[dict]) -> dict | None:
+        """The circle's cell where it drove the episodes `rows` were evaluated on."""
+        cell = blind.get(family)
+        return cell if cell is not None and all(r["episodes"] == cell["episodes"] for r in rows) else None
+
+    def circle(family: str, rows: list[dict]) -> str:
+        cell = circle_beside(family, rows)
+        return f"{cell['success_rate']:.0%}" if cell else "–"
 
     out: list[str] = []
     tags = sorted({settings_tag(u["settings"]) if "settings" in u else "settings unrecorded"
@@ -181,19 +215,24 @@ def tables(results: dict) -> str:
         means = {algo: sum(r["success_rate"] for r in by[("comparison", algo, FAMILIES[0], "clean")]) /
                  len(by[("comparison", algo, FAMILIES[0], "clean")]) for algo in comparison}
         out += ["", paper_ordering(means), ""]
+        cell = circle_beside(FAMILIES[0], [r for algo in comparison
+                                           for r in by[("comparison", algo, FAMILIES[0], "clean")]])
+        if cell:
+            out += [blind_sentence(cell), ""]
     for part in ("randomised", "clean"):
         keys = [k for k in by if k[0] == "curriculum" and k[1] == part]
         if not keys:
             continue
         trained = "randomised, RealSense noise" if part == "randomised" else "clean depth, no randomisation"
         out += [f"### Curriculum trained with {trained} (recommended preset)", "",
-                "| held-out scenes | sensor | seeds | success | collisions / 100 m | m per episode |",
-                "|---|---|---|---|---|---|"]
+                "| held-out scenes | sensor | seeds | success | collisions / 100 m | m per episode | "
+                "blind circle's success |",
+                "|---|---|---|---|---|---|---|"]
         for k in sorted(keys, key=lambda k: (FAMILIES.index(k[2]), SENSOR_SHIFT.index(k[3]))):
             rows = by[k]
             out.append(f"| {k[2]} | {k[3]} | {len(rows)} | {mean_sd([r['success_rate'] for r in rows], '.0%')} | "
                        f"{mean_sd([r['collisions_per_100m'] for r in rows], '.1f')} | "
-                       f"{mean_sd([r['mean_distance_before_end_m'] for r in rows], '.1f')} |")
+                       f"{mean_sd([r['mean_distance_before_end_m'] for r in rows], '.1f')} | {circle(k[2], rows)} |")
         out.append("")
         out += acceptance(by, part, judged)
     if not out:
@@ -233,7 +272,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--parts", default="comparison,curriculum,clean", help="which parts (default all three)")
     p.add_argument("--algos", default=",".join(ALGOS), help="comparison algorithms (default all four)")
-    p.add_argument("--seeds", default="0,1,2", help="seeds (default 0,1,2)")
+    p.add_argument("--seeds", type=seed_list, default="0,1,2", help="seeds (default 0,1,2)")
     p.add_argument("--scale", type=float, default=1.0, help="multiplies every episode budget (default 1)")
     p.add_argument("--max-steps", type=int, default=500, help="episode length limit (default 500)")
     p.add_argument("--replay-capacity", type=int, default=50_000, help="replay frames (default 50000)")
@@ -247,7 +286,6 @@ def main() -> None:
     p.add_argument("--quiet", dest="progress", action="store_false", help="no progress bars")
     a = p.parse_args()
     a.parts, a.algos = a.parts.split(","), a.algos.split(",")
-    a.seeds = [int(s) for s in a.seeds.split(",")]
     bad = [x for x in a.parts if x not in ("comparison", "curriculum", "clean")] + \
           [x for x in a.algos if x not in ALGOS]
     if bad:
@@ -260,7 +298,7 @@ def main() -> None:
     a.out = a.out or Path("out/bench_learning") / (tag or "protocol")
     a.results = a.results or (RESULTS.with_name(f"learning_{tag}.json") if tag else RESULTS)
     if a.table:
-        print(tables(load_results(a.results)))
+        print(tables(load_results(a.results), blind_floors(a.eval_episodes)))
         others = sorted(p.name for p in a.results.parent.glob("learning*.json") if p != a.results)
         if others:
             print(f"\nAt other settings, beside it: {', '.join(others)} (show one with --results FILE --table)")
@@ -274,7 +312,7 @@ def main() -> None:
 
     with leave_on_interrupt("learning.py", "the same command resumes where it stopped"):
         run_units(a, settings)
-    print(tables(load_results(a.results)))
+    print(tables(load_results(a.results), blind_floors(a.eval_episodes)))
 
 
 def run_units(a: argparse.Namespace, settings: dict) -> None:

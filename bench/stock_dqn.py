@@ -208,10 +208,7 @@ def main() -> None:
     if a.table:
         print(table(load_results(a.results), load_results(ABLATIONS)))
         return
-    try:
-        seeds = [int(s) for s in a.seeds.split(",")]
-    except ValueError:
-        raise SystemExit(f"--seeds must be integers separated by commas, got {a.seeds!r}") from None
+    seeds = a.seeds
     if a.steps <= LEARNING_STARTS:
         raise SystemExit(f"--steps must exceed the {LEARNING_STARTS} steps before learning starts, got {a.steps}")
     if a.threads:

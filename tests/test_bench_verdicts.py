@@ -32,12 +32,17 @@ def test_the_sensor_shift_is_judged_against_the_better_of_clean_and_the_training
 
     def row(sensor: str, rate: float, family: str = "open_many") -> dict:
         return {"scenes": family, "sensor": sensor, "success_rate": rate, "collisions_per_100m": 1.0,
-                "mean_distance_before_end_m": 10.0}
+                "mean_distance_before_end_m": 10.0, "episodes": 20}
 
     unit = {"settings": PROTOCOL, "train_minutes": 1.0,
             "evaluation": [*(row(s, r) for s, r in success.items()), row("realsense", 0.8, "office"),
                            row("realsense", 0.8, "cafe")]}
-    text = tables({"units": {"curriculum/randomised/s0": unit}})
+    circle = {"scenes": "cafe", "success_rate": 0.4, "episodes": 20}
+    text = tables({"units": {"curriculum/randomised/s0": unit}}, blind={"cafe": circle})
+    other = tables({"units": {"curriculum/randomised/s0": unit}}, blind={"cafe": {**circle, "episodes": 50}})
+    assert "| cafe | realsense | 1 | 80% | 1.0 | 10.0 | – |" in other  # other episodes: not set beside
+    assert "| cafe | realsense | 1 | 80% | 1.0 | 10.0 | 40% |" in text  # the blind circle's, beside
+    assert "| office | realsense | 1 | 80% | 1.0 | 10.0 | – |" in text  # not measured
     assert "- stereo keeps 36% of unshifted success (realsense, the better of clean" in text
     assert "- kinect keeps 27% of unshifted success" in text and "PASS" not in text.split("- stereo")[1]
     assert "- open_many: success 55% (needs >= 90%): FAIL" in text
@@ -257,3 +262,34 @@ def test_the_training_scenes_evaluation_drives_only_scenes_the_trial_trained_on(
     assert (config.scene_seed, config.family_count, config.episodes) == (2, 8, 8)
     (tmp_path / "config.json").write_text(json.dumps({"seed": 1, "family_count": 20}))
     assert training_scenes_config({"family": "open_few", "eval_episodes": 20}, tmp_path).episodes == 20
+
+
+def test_the_benchmarks_refuse_seeds_that_are_not_distinct_integers_with_one_line_and_no_traceback():
+    import subprocess
+
+    bench = Path(__file__).parents[1] / "bench"
+    for script, seeds in (("ablations.py", "0,x"), ("stock_dqn.py", "1.5"), ("learning.py", "2,2")):
+        done = subprocess.run([sys.executable, str(bench / script), "--seeds", seeds], capture_output=True,
+                              text=True, timeout=300)
+        assert done.returncode == 2, done.stderr
+        assert "argument --seeds: seeds" in done.stderr and repr(seeds) in done.stderr
+        assert "Traceback" not in done.stderr
+
+
+def test_the_ablation_table_names_the_variants_that_beat_the_blind_circle_on_the_same_scenes():
+    from ablations import DEFAULT_STEPS, table
+
+    def row(variant: str, seed: int, success: float, episodes: int = 20) -> dict:
+        return {"variant": variant, "seed": seed, "steps": DEFAULT_STEPS, "success_rate": success,
+                "collisions_per_100m": 1.0, "mean_distance_before_end_m": 10.0, "reward_mean": 5.0,
+                "train_minutes": 1.0, "family": "open_few", "scene_generator": "1.1", "eval_episodes": episodes}
+
+    blind = {"scenes": "open_few", "success_rate": 0.6, "episodes": 20}
+    trials = {"a": row("paper", 0, 0.6), "b": row("tau0.01", 0, 0.5), "c": row("tau0.01", 1, 0.8),
+              "d": row("tau0.01_plain", 0, 0.9, episodes=50)}  # other episodes than the circle's: left out
+    text = table({"trials": trials}, blind)
+    assert "succeeds in 0.60 of the same 20 held-out open_few episodes" in text
+    assert "1 of 2 variants beat it on mean success: tau0.01." in text  # 0.65 > 0.60; equal is no better
+    trials["c"] = row("tau0.01", 1, 0.6)
+    assert "none of the 2 variants beats it on mean success." in table({"trials": trials}, blind)
+    assert "blind policy" not in table({"trials": trials})  # not measured: no verdict
