@@ -133,14 +133,20 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         description="Writes OUT_DIR/NAME.pt (the online network's mean weights in bfloat16 with the observation "
                     "contract and provenance: about a tenth of a checkpoint) and OUT_DIR/NAME.md, its model card "
                     "(config, commit, scenes, contract, and an evaluation on held-out scenes of each --eval-scenes "
-                    "family under each --eval-sensors model). Then `twin eval NAME`, `twin drive-policy NAME` "
-                    "and `twin demo --trained-policy NAME` use it by name.")
-    x.add_argument("checkpoint", type=Path, help="checkpoint.pt of a training run")
+                    "family under each --eval-sensors model, or of each --eval-pairs pair, beside the random "
+                    "policy and the blind circle on the same episodes). Then `twin eval NAME`, `twin "
+                    "drive-policy NAME` and `twin demo --trained-policy NAME` use it by name. Given a shipped "
+                    "policy (NAME.pt), it keeps the weights and their provenance and writes a new card.")
+    x.add_argument("checkpoint", type=Path, help="checkpoint.pt of a training run, or a shipped policy's .pt")
     x.add_argument("--name", required=True, help="the policy's name (letters, digits, _ and -)")
     x.add_argument("--eval-scenes", default="open_few,office,cafe",
                    help="families (or scenes) of the card's evaluation, comma-separated (default open_few,office,cafe)")
     x.add_argument("--eval-sensors", default="clean,realsense,stereo,kinect",
                    help="sensor models of the card's evaluation (default clean,realsense,stereo,kinect)")
+    x.add_argument("--eval-pairs", default="", metavar="FAMILY:SENSOR,...",
+                   help="evaluate just these (scenes, sensor) pairs, e.g. open_few:clean,cafe:realsense, instead "
+                        "of every --eval-scenes family under every --eval-sensors model (a stereo row can take an "
+                        "hour)")
     x.add_argument("--eval-episodes", type=COUNT, default=20, help="episodes per row of the card (default 20)")
     x.add_argument("--notes", type=Path, default=None, metavar="MARKDOWN", help="text appended to the card")
     x.add_argument("--out-dir", type=Path, default=None,
@@ -269,18 +275,36 @@ def training_config(args: argparse.Namespace, **where) -> TrainConfig:
                        **where)
 
 
+def known_sensors(names: list[str], option: str) -> tuple[str, ...]:
+    """The sensor models named, stripped; ValueError naming `option` at the first unknown one."""
+    sensors = tuple(x.strip() for x in names)
+    unknown = [x for x in sensors if x not in SENSORS]
+    if unknown:
+        raise ValueError(f"{option}: unknown sensor {unknown[0]!r}; choose from {', '.join(SENSORS)}")
+    return sensors
+
+
+def eval_pairs(text: str) -> list[tuple[str, str]]:
+    """--eval-pairs 'open_few:clean,cafe:realsense' as (scenes, sensor) pairs; ValueError on a malformed one."""
+    pairs = []
+    for item in text.split(","):
+        family, sep, sensor = item.strip().partition(":")
+        if not sep or not family or not sensor:
+            raise ValueError(f"--eval-pairs: {item.strip()!r} is not FAMILY:SENSOR (e.g. open_few:stereo)")
+        pairs.append((family, known_sensors([sensor], "--eval-pairs")[0]))
+    return pairs
+
+
 def cmd_export_policy(args: argparse.Namespace) -> int:
     from policy.checkpoint import policies_dir
     from policy.shipped import ship
 
-    sensors = tuple(x.strip() for x in args.eval_sensors.split(","))
-    unknown = [x for x in sensors if x not in SENSORS]
-    if unknown:
-        raise ValueError(f"--eval-sensors: unknown sensor {unknown[0]!r}; choose from {', '.join(SENSORS)}")
+    sensors = known_sensors(args.eval_sensors.split(","), "--eval-sensors")
+    pairs = eval_pairs(args.eval_pairs) if args.eval_pairs else None
     notes = args.notes.read_text() if args.notes else ""
     policy_file, card = ship(args.checkpoint, args.name, args.out_dir or policies_dir(),
                              scenes=tuple(x.strip() for x in args.eval_scenes.split(",")), sensors=sensors,
-                             episodes=args.eval_episodes, notes=notes)
+                             episodes=args.eval_episodes, notes=notes, pairs=pairs)
     print(card.read_text())
     print(f"policy: {policy_file} ({policy_file.stat().st_size / 1e6:.1f} MB)  model card: {card}")
     return 0

@@ -70,6 +70,10 @@ obstacles its depth frames showed; `oracle`, the same planner on the scene's tru
 (policy.planner). A learned policy should beat the first four; the oracle's success shows what a family
 allows this robot at least."""
 
+REFERENCE_POLICIES = ("random", "circle")
+"""The untrained policies set beside a trained one on the same episodes (twin report, a model card): uniform
+random actions, and the blind circle. Neither reads depth, so clean depth tells all there is."""
+
 def evaluate(checkpoint: str | Path | None, config: EvalConfig, progress: bool = True,
              video_path: Path | None = None) -> dict:
     """Runs the episodes; `checkpoint` may also name a baseline (BASELINES; None is 'random')."""

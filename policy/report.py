@@ -68,10 +68,6 @@ def load_run(run_dir: Path) -> Run:
                config=config, path=run_dir)
 
 
-REFERENCE_POLICIES = ("random", "circle")
-"""The untrained policies a report evaluates beside each run (policy.evaluate.BASELINES): uniform random
-actions, and the blind circle."""
-
 CONFIG_COLUMNS = {"scenes": ("scenes",), "budget": ("steps",), "seed": ("seed",), "sensor": ("env", "sensor"),
                   "randomize": ("env", "randomize"), "learning_starts": ("learning_starts",),
                   "train_every": ("train_every",),
@@ -287,7 +283,7 @@ def validation_figure(runs: list[Run], path: Path, plt) -> bytes:
 def evaluation_section(runs: list[Run], evaluation, out: Path, images: dict, plt) -> str:
     """Each checkpoint, the random policy and the blind circle on the same episodes: a table, evaluation.json
     and a chart. A policy that does not beat the circle has learnt no more than to circle where it starts."""
-    from policy.evaluate import evaluate, headline, write_summary
+    from policy.evaluate import REFERENCE_POLICIES, evaluate, headline, write_summary
 
     results = {name: evaluate(name, evaluation, progress=False) for name in REFERENCE_POLICIES}
     for run in runs:

@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 
 from policy.checkpoint import EVAL_ONLY_DROPPED, acting_weights, contract_of, read_checkpoint, save_checkpoint
-from policy.evaluate import SENSOR_SHIFT, evaluate_grid
+from policy.evaluate import REFERENCE_POLICIES, SENSOR_SHIFT, evaluate_grid
 from scenes.atomic import write_text_atomic
 
 log = logging.getLogger(__name__)
@@ -65,17 +65,54 @@ def export_policy(checkpoint: str | Path, out: Path, provenance: dict | None = N
     return out
 
 
-def model_card(name: str, policy_file: Path, evaluation: list[dict], notes: str = "") -> str:
-    """Markdown: what the policy is, how it was trained, what it expects, and how it did on held-out scenes."""
+def _figures(row: dict) -> str:
+    return (f"{row['episodes']} | {row['success_rate']:.0%} | {row['collisions_per_100m']:.1f} | "
+            f"{row['mean_distance_before_end_m']:.1f} |")
+
+
+def _episodes(row: dict) -> tuple:
+    """What makes two evaluation rows drive the same episodes (the sensor aside)."""
+    return row["scenes"], row["scene_seed"], row["episodes"]
+
+
+def circle_verdict(evaluation: list[dict], references: list[dict]) -> str:
+    """A line naming every evaluation row whose success does not beat the blind circle's on the same episodes
+    (there, success is no sign the policy uses its depth), or '' where every row beats it."""
+    circles = {_episodes(r): r for r in references if r["policy"] == "circle"}
+    below = [(row, circles[_episodes(row)]) for row in evaluation
+             if _episodes(row) in circles and row["success_rate"] <= circles[_episodes(row)]["success_rate"]]
+    if not below:
+        return ""
+    listed = "; ".join(f"{row['scenes']} under {row['sensor']} ({row['success_rate']:.0%} against "
+                       f"{ref['success_rate']:.0%})" for row, ref in below)
+    return (f"**Not above the blind circle:** {listed}. The circle reads no depth and holds its tightest turn: "
+            f"where the policy does not beat it, its success is no sign that it uses its depth.")
+
+
+def model_card(name: str, policy_file: Path, evaluation: list[dict], notes: str = "",
+               references: list[dict] = ()) -> str:
+    """Markdown: what the policy is, how it was trained, what it expects, and how it did on held-out scenes,
+    beside the untrained `references` (evaluate_grid rows with a 'policy' key) on the same episodes."""
     state = read_checkpoint(policy_file)
     trained, config, contract = state["trained"], state.get("config") or {}, state["contract"]
     env = config.get("env", {})
     agent = state["agent"]["config"]
-    rows = ["| scenes (held out) | sensor | episodes | success | collisions / 100 m | m per episode |",
-            "|---|---|---|---|---|---|"]
-    rows += [f"| {e['scenes']} (scene seed {e['scene_seed']}) | {e['sensor']} | {e['episodes']} | "
-             f"{e['success_rate']:.0%} | {e['collisions_per_100m']:.1f} | {e['mean_distance_before_end_m']:.1f} |"
-             for e in evaluation]
+    circle = {_episodes(r): r for r in references if r["policy"] == "circle"}
+    extra = " blind circle's success |" if circle else ""
+    rows = ["| scenes (held out) | sensor | episodes | success | collisions / 100 m | m per episode |" + extra,
+            "|---|---|---|---|---|---|" + ("---|" if circle else "")]
+    for e in evaluation:
+        ref = circle.get(_episodes(e))
+        rows.append(f"| {e['scenes']} (scene seed {e['scene_seed']}) | {e['sensor']} | {_figures(e)}"
+                    + ((f" {ref['success_rate']:.0%} |" if ref else " - |") if circle else ""))
+    if references:
+        rows += ["", "Untrained policies on the same episodes, on clean depth (neither reads it):", "",
+                 "| policy | scenes (held out) | episodes | success | collisions / 100 m | m per episode |",
+                 "|---|---|---|---|---|---|"]
+        rows += [f"| {r['policy']} | {r['scenes']} (scene seed {r['scene_seed']}) | {_figures(r)}" for r in references]
+    verdict = circle_verdict(evaluation, list(references))
+    if verdict:
+        rows += ["", verdict]
     size_mb = policy_file.stat().st_size / 1e6
     return "\n".join([
         f"# Policy `{name}`",
@@ -126,20 +163,39 @@ def card_rows_file(checkpoint: Path, name: str) -> Path | None:
 def ship(checkpoint: str | Path, name: str, out_dir: Path, evaluation: list[dict] | None = None,
          scenes: tuple[str, ...] = ("open_few", "office", "cafe"),
          sensors: tuple[str, ...] = SENSOR_SHIFT, episodes: int = 20,
-         notes: str = "", progress: bool = True) -> tuple[Path, Path]:
-    """Exports the checkpoint as out_dir/NAME.pt, evaluates it (unless `evaluation` rows are given) and writes
-    its model card out_dir/NAME.md; returns both paths."""
+         notes: str = "", progress: bool = True, pairs: list[tuple[str, str]] | None = None,
+         references: list[dict] | None = None) -> tuple[Path, Path]:
+    """Exports the checkpoint as out_dir/NAME.pt and writes its model card out_dir/NAME.md; returns both paths.
+
+    The card evaluates the policy under each (scene, sensor) pair: `pairs`, else every scene under every
+    sensor. Each REFERENCE_POLICIES baseline is evaluated beside it on each of those scenes, clean. Rows
+    given as `evaluation` (and `references`, else none) are used as they are. `checkpoint` can be a shipped
+    policy itself: its weights and provenance are kept as they are and only the card is new."""
     if not name.replace("_", "").replace("-", "").isalnum():
         raise ValueError(f"--name {name!r}: use letters, digits, '_' and '-' only (it becomes a file name)")
     out_dir.mkdir(parents=True, exist_ok=True)
     policy_file = out_dir / f"{name}.pt"
-    versions = Path(checkpoint).parent / "versions.json"
-    # The commit the run was trained at (its run folder's versions.json), not the one exporting it.
-    commit = json.loads(versions.read_text()).get("git_commit") if versions.exists() else None
-    export_policy(checkpoint, policy_file, {"git_commit": commit})
-    rows = evaluation if evaluation is not None else evaluate_grid(
-        policy_file, itertools.product(scenes, sensors), episodes, progress=progress,
-        rows_file=card_rows_file(Path(checkpoint), name))
+    source = read_checkpoint(checkpoint)
+    if source.get("format") == EVAL_ONLY_FORMAT:
+        if Path(checkpoint).resolve() != policy_file.resolve():
+            save_checkpoint(policy_file, source)
+    else:
+        versions = Path(checkpoint).parent / "versions.json"
+        # The commit the run was trained at (its run folder's versions.json), not the one exporting it.
+        commit = json.loads(versions.read_text()).get("git_commit") if versions.exists() else None
+        export_policy(checkpoint, policy_file, {"git_commit": commit})
+    pairs = pairs if pairs is not None else list(itertools.product(scenes, sensors))
+    rows_file = None
+    if evaluation is None:
+        rows_file = card_rows_file(Path(checkpoint), name)
+        evaluation = evaluate_grid(policy_file, pairs, episodes, progress=progress, rows_file=rows_file)
+        if references is None:
+            families = list(dict.fromkeys(family for family, _ in pairs))
+            references = [{"policy": baseline, **row} for baseline in REFERENCE_POLICIES
+                          for row in evaluate_grid(baseline, [(f, "clean") for f in families], episodes,
+                                                   progress=progress, rows_file=rows_file)]
     card = out_dir / f"{name}.md"
-    write_text_atomic(card, model_card(name, policy_file, rows, notes))
+    write_text_atomic(card, model_card(name, policy_file, evaluation, notes, references or []))
+    if rows_file is not None:
+        rows_file.unlink(missing_ok=True)  # it served an interrupted export; a new export measures anew
     return policy_file, card

@@ -119,3 +119,63 @@ def test_the_demo_drives_a_trained_policy_through_a_cafe_no_training_saw(trained
     assert summary["per_episode"][0]["length"] >= 1
     assert (tmp_path / "trained_policy" / "episode.webm").read_bytes()[:4] == b"\x1a\x45\xdf\xa3"
     assert "trained policy in an unseen cafe" in r.stdout
+
+
+def _row(scenes: str, sensor: str, success: float, **extra) -> dict:
+    return {"scenes": scenes, "scene_seed": 1000, "sensor": sensor, "episodes": 20, "success_rate": success,
+            "collisions_per_100m": 2.0, "mean_distance_before_end_m": 20.0, **extra}
+
+
+def test_the_card_sets_each_row_beside_the_blind_circle_and_names_the_rows_that_do_not_beat_it(trained, tmp_path):
+    rows = [_row("open_few", "clean", 0.65), _row("cafe", "realsense", 0.35), _row("cafe", "clean", 0.40)]
+    references = [_row("open_few", "clean", 0.60, policy="circle"), _row("cafe", "clean", 0.40, policy="circle"),
+                  _row("cafe", "clean", 0.0, policy="random")]
+    _, card = ship(trained, "beside", tmp_path, evaluation=rows, references=references, progress=False)
+    text = card.read_text()
+    assert "| open_few (scene seed 1000) | clean | 20 | 65% | 2.0 | 20.0 | 60% |" in text
+    assert "| cafe (scene seed 1000) | realsense | 20 | 35% | 2.0 | 20.0 | 40% |" in text
+    assert "| random | cafe (scene seed 1000) | 20 | 0% | 2.0 | 20.0 |" in text
+    verdict = next(x for x in text.splitlines() if x.startswith("**Not above the blind circle:**"))
+    # A tie does not beat it; open_few's 65 % against 60 % does.
+    assert "cafe under realsense (35% against 40%)" in verdict and "cafe under clean (40% against 40%)" in verdict
+    assert "open_few" not in verdict
+
+
+def test_a_card_whose_rows_all_beat_the_circle_or_have_no_circle_beside_them_warns_of_nothing(trained, tmp_path):
+    rows = [_row("open_few", "clean", 0.65), _row("office", "clean", 0.0)]
+    _, card = ship(trained, "clear", tmp_path, evaluation=rows,
+                   references=[_row("open_few", "clean", 0.60, policy="circle")], progress=False)
+    text = card.read_text()
+    assert "Not above the blind circle" not in text
+    assert "| office (scene seed 1000) | clean | 20 | 0% | 2.0 | 20.0 | - |" in text
+
+
+def test_a_shipped_policy_exported_again_keeps_its_weights_and_provenance_and_gets_a_new_card(trained, tmp_path):
+    policy_file, _ = ship(trained, "again", tmp_path, evaluation=[], progress=False)
+    before = torch.load(policy_file, weights_only=False)
+    _, card = ship(policy_file, "again", tmp_path, evaluation=[_row("cafe", "clean", 0.5)], progress=False)
+    after = torch.load(policy_file, weights_only=False)
+    assert after["trained"] == before["trained"] and after["trained"]["source"] == str(trained)
+    assert all(torch.equal(after["agent"]["online"][k], v) for k, v in before["agent"]["online"].items())
+    assert "| cafe (scene seed 1000) | clean | 20 | 50% |" in card.read_text()
+    copied, _ = ship(policy_file, "copy", tmp_path / "elsewhere", evaluation=[], progress=False)
+    assert torch.load(copied, weights_only=False)["trained"] == before["trained"]
+
+
+def test_an_export_evaluates_the_random_policy_and_the_circle_beside_it_on_each_pairs_scenes(trained, tmp_path):
+    scene = SMALL["scenes"]
+    _, card = ship(trained, "measured", tmp_path / "out", pairs=[(scene, "clean")], episodes=1, progress=False)
+    text = card.read_text()
+    assert f"| {scene} (scene seed 1000) | clean | 1 |" in text
+    for baseline in ("random", "circle"):
+        assert f"| {baseline} | {scene} (scene seed 1000) | 1 |" in text
+    assert not card_rows_file(trained, "measured").exists()  # it served only while the export ran
+
+
+@pytest.mark.parametrize("pairs, message", [("open_few", "'open_few' is not FAMILY:SENSOR"),
+                                            ("open_few:lidar", "--eval-pairs: unknown sensor 'lidar'")])
+def test_a_malformed_eval_pair_is_a_one_line_error_before_anything_is_written(trained, tmp_path, pairs, message):
+    r = subprocess.run([sys.executable, "-m", "twin.cli", "export-policy", str(trained), "--name", "bad",
+                        "--eval-pairs", pairs, "--out-dir", str(tmp_path)], capture_output=True, text=True)
+    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr
+    assert not list(tmp_path.iterdir())
