@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import json
 import os
 import shutil
@@ -129,6 +130,10 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
 COMPARISON = {"lnd3qn": "tau0.01", "d3qn": "d3qn_tau0.01", "ddqn": "ddqn_tau0.01", "dqn": "dqn_tau0.01"}
 """The paper's four algorithms at the same tau (0.01) and budget: algorithm -> its variant."""
 
+
+RESUMED_UNFILLED = "resumed_unfilled_at"
+"""A trial's field: the env steps at which it was resumed (--extend, or after Ctrl-C) before session 22's fix,
+when a resumed run learnt at once from a replay of a handful of transitions. Its figures are suspect."""
 
 PRESET_VARIANT = "tau0.01_plain"
 """The variant that is the recommended preset (policy.agent.RECOMMENDED): each row is paired with it seed by seed."""
@@ -228,6 +233,23 @@ def start_from_shorter(name: str, seed: int, a: argparse.Namespace, run_dir: Pat
     (tmp / marker.name).write_text(json.dumps(base))
     tmp.rename(run_dir)  # all or nothing: a half copy is never resumed
     return base
+
+
+def trial_due(trial: dict | None, rerun_suspect: bool) -> bool:
+    """Whether a trial runs now: it has no row yet, or its row is suspect (RESUMED_UNFILLED) and
+    --rerun-suspect asks for it again."""
+    return trial is None or (rerun_suspect and RESUMED_UNFILLED in trial)
+
+
+def set_aside(run_dir: Path) -> None:
+    """Before a suspect trial runs again: its finished folder moves to NAME.suspect (nothing is deleted), so
+    training starts from scratch. A rerun interrupted before it finished is left to resume."""
+    from policy.run import DONE
+
+    if (run_dir / DONE).exists() or (run_dir / "eval.json").exists():
+        aside = next(path for n in itertools.count() if not (path := run_dir.with_name(
+            f"{run_dir.name}.suspect{n or ''}")).exists())
+        run_dir.rename(aside)
 
 
 def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
@@ -466,7 +488,9 @@ def table(results: dict, blind: dict | None = None) -> str:
             return mean_sd([t[key] for t in trials], fmt)
 
         paired = "–" if name == PRESET_VARIANT else against_preset(trials, groups.get((PRESET_VARIANT, steps), []))
-        rows.append(f"| {name} | {steps}{extended} | {len(trials)} | {cell('success_rate')} | "
+        suspect = sum(RESUMED_UNFILLED in t for t in trials)
+        seeds = f"{len(trials)} ({suspect} ‡)" if suspect else str(len(trials))
+        rows.append(f"| {name} | {steps}{extended} | {seeds} | {cell('success_rate')} | "
                     f"{paired} | {cell('collisions_per_100m', '.1f')} | "
                     f"{cell('mean_distance_before_end_m', '.1f')} | {cell('reward_mean', '.0f')} | "
                     f"{train_minutes_cell(trials)} | {last_success(trials)} |")
@@ -502,6 +526,12 @@ def table(results: dict, blind: dict | None = None) -> str:
         rows.append(f"\nNot measured yet at {DEFAULT_STEPS} steps: {', '.join(unmeasured)}.")
     if short:
         rows.append(f"\nFewer than 3 seeds at {DEFAULT_STEPS} steps (a screen, not a verdict): {', '.join(short)}.")
+    resumed = [f"{t['variant']} seed {t['seed']} at {t['steps']} steps (resumed at "
+               f"{', '.join(f'{step:,}' for step in t[RESUMED_UNFILLED])})"
+               for trials in groups.values() for t in trials if RESUMED_UNFILLED in t]
+    if resumed:
+        rows.append(f"\n‡ Resumed before the fix of session 22, so learning went on at once from a replay of a "
+                    f"handful of transitions; these figures are suspect until rerun: {'; '.join(resumed)}.")
     if stale:
         rows.append(f"\n{stale} trial(s) evaluated on scenes of an older generator are left out: "
                     f"run with --reevaluate.")
@@ -538,6 +568,9 @@ def main() -> None:
     p.add_argument("--training-scenes", action="store_true",
                    help="evaluate the finished trials of --variants / --seeds / --steps on the scenes they trained "
                         "on (as many episodes as held out): failing to learn, or failing to generalise? Then stop")
+    p.add_argument("--rerun-suspect", action="store_true",
+                   help="train again from scratch each trial of --variants / --seeds / --steps that the table "
+                        "marks with a double dagger (resumed before the fix of session 22), replacing its row")
     p.add_argument("--table", action="store_true", help="print the results table and stop")
     a = p.parse_args()
     if a.table:
@@ -579,9 +612,11 @@ def main() -> None:
         for seed in seeds:
             for name in names:
                 key = trial_key(name, seed, a.steps, a.family)
-                results = load_results(a.results)
-                if key in results["trials"]:
+                before = load_results(a.results)["trials"].get(key)
+                if not trial_due(before, a.rerun_suspect):
                     continue
+                if before is not None:
+                    set_aside(trial_dir(a.out, name, seed, a.steps))
                 trial = run_trial(name, seed, a)
                 store_trial(a.results, key, trial)
                 print(json.dumps(trial), flush=True)

@@ -293,3 +293,29 @@ def test_the_ablation_table_names_the_variants_that_beat_the_blind_circle_on_the
     trials["c"] = row("tau0.01", 1, 0.6)
     assert "none of the 2 variants beats it on mean success." in table({"trials": trials}, blind)
     assert "blind policy" not in table({"trials": trials})  # not measured: no verdict
+
+
+def test_the_ablation_table_marks_trials_resumed_before_the_replay_fix_and_a_rerun_replaces_only_those(tmp_path):
+    from ablations import RESUMED_UNFILLED, set_aside, table, trial_due
+
+    def row(seed: int, **extra) -> dict:
+        return {"variant": "tau0.01", "seed": seed, "steps": 100, "success_rate": 0.5, "collisions_per_100m": 1.0,
+                "mean_distance_before_end_m": 10.0, "reward_mean": 5.0, "train_minutes": 1.0,
+                "family": "open_few", "scene_generator": "1.1", **extra}
+
+    suspect = row(1, **{RESUMED_UNFILLED: [12280]})
+    text = table({"trials": {"a": row(0), "b": suspect}})
+    assert "| tau0.01 | 100 | 2 (1 ‡) |" in text
+    assert "suspect until rerun: tau0.01 seed 1 at 100 steps (resumed at 12,280)." in text
+    assert "‡" not in table({"trials": {"a": row(0)}})
+    assert trial_due(None, False) and not trial_due(row(0), True) and not trial_due(suspect, False)
+    assert trial_due(suspect, True)
+    finished = tmp_path / "tau0.01_s1"
+    finished.mkdir()
+    (finished / "eval.json").write_text("{}")
+    set_aside(finished)  # a finished suspect folder moves aside, kept, so training starts from scratch
+    assert not finished.exists() and (tmp_path / "tau0.01_s1.suspect" / "eval.json").exists()
+    finished.mkdir()
+    (finished / "checkpoint.pt").write_text("")
+    set_aside(finished)  # an interrupted rerun stays, to resume
+    assert (finished / "checkpoint.pt").exists()
