@@ -197,5 +197,6 @@ def ship(checkpoint: str | Path, name: str, out_dir: Path, evaluation: list[dict
     card = out_dir / f"{name}.md"
     write_text_atomic(card, model_card(name, policy_file, evaluation, notes, references or []))
     if rows_file is not None:
-        rows_file.unlink(missing_ok=True)  # it served an interrupted export; a new export measures anew
+        for done in (rows_file, rows_file.with_name(rows_file.name + ".lock")):
+            done.unlink(missing_ok=True)  # they served an interrupted export; a new export measures anew
     return policy_file, card

@@ -169,7 +169,8 @@ def test_an_export_evaluates_the_random_policy_and_the_circle_beside_it_on_each_
     assert f"| {scene} (scene seed 1000) | clean | 1 |" in text
     for baseline in ("random", "circle"):
         assert f"| {baseline} | {scene} (scene seed 1000) | 1 |" in text
-    assert not card_rows_file(trained, "measured").exists()  # it served only while the export ran
+    rows_file = card_rows_file(trained, "measured")  # it served only while the export ran
+    assert not rows_file.exists() and not rows_file.with_name(rows_file.name + ".lock").exists()
 
 
 @pytest.mark.parametrize("pairs, message", [("open_few", "'open_few' is not FAMILY:SENSOR"),
