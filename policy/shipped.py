@@ -14,6 +14,7 @@ import itertools
 import json
 import logging
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import torch
@@ -75,7 +76,7 @@ def _episodes(row: dict) -> tuple:
     return row["scenes"], row["scene_seed"], row["episodes"]
 
 
-def circle_verdict(evaluation: list[dict], references: list[dict]) -> str:
+def circle_verdict(evaluation: Sequence[dict], references: Sequence[dict]) -> str:
     """A line naming every evaluation row whose success does not beat the blind circle's on the same episodes
     (there, success is no sign the policy uses its depth), or '' where every row beats it."""
     circles = {_episodes(r): r for r in references if r["policy"] == "circle"}
@@ -90,7 +91,7 @@ def circle_verdict(evaluation: list[dict], references: list[dict]) -> str:
 
 
 def model_card(name: str, policy_file: Path, evaluation: list[dict], notes: str = "",
-               references: list[dict] = ()) -> str:
+               references: Sequence[dict] = ()) -> str:
     """Markdown: what the policy is, how it was trained, what it expects, and how it did on held-out scenes,
     beside the untrained `references` (evaluate_grid rows with a 'policy' key) on the same episodes."""
     state = read_checkpoint(policy_file)
@@ -110,7 +111,7 @@ def model_card(name: str, policy_file: Path, evaluation: list[dict], notes: str 
                  "| policy | scenes (held out) | episodes | success | collisions / 100 m | m per episode |",
                  "|---|---|---|---|---|---|"]
         rows += [f"| {r['policy']} | {r['scenes']} (scene seed {r['scene_seed']}) | {_figures(r)}" for r in references]
-    verdict = circle_verdict(evaluation, list(references))
+    verdict = circle_verdict(evaluation, references)
     if verdict:
         rows += ["", verdict]
     size_mb = policy_file.stat().st_size / 1e6
