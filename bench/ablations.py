@@ -210,11 +210,17 @@ def store_trial(path: Path, key: str, row: dict) -> None:
     update_json_locked(path, put, empty=lambda: {"trials": {}})
 
 
+def trial_finished(run_dir: Path) -> bool:
+    """Whether the trial in `run_dir` finished training. eval.json is written only after training ended:
+    trials older than the done marker have just that."""
+    from policy.run import DONE
+
+    return (run_dir / DONE).exists() or (run_dir / "eval.json").exists()
+
+
 def start_from_shorter(name: str, seed: int, a: argparse.Namespace, run_dir: Path) -> dict | None:
     """With --extend: copies the longest finished shorter trial's folder to `run_dir` so training goes on
     from it. Returns the row of the trial `run_dir` continues (None when it is a fresh trial)."""
-    from policy.run import DONE
-
     marker = run_dir / "continued_from.json"
     if run_dir.exists():  # an interrupted trial: whatever it started from still holds
         return json.loads(marker.read_text()) if marker.exists() else None
@@ -222,8 +228,7 @@ def start_from_shorter(name: str, seed: int, a: argparse.Namespace, run_dir: Pat
     if base is None:
         return None
     source = trial_dir(a.out, name, seed, base["steps"])
-    # eval.json is written only after training ended: trials older than the done marker have just that.
-    if not ((source / DONE).exists() or (source / "eval.json").exists()):
+    if not trial_finished(source):
         raise SystemExit(f"--extend: {source} does not hold the finished {base['steps']}-step trial "
                          f"{trial_key(name, seed, base['steps'], a.family)} (its row is in {a.results}); "
                          f"rerun it or drop --extend")
@@ -244,9 +249,7 @@ def trial_due(trial: dict | None, rerun_suspect: bool) -> bool:
 def set_aside(run_dir: Path) -> None:
     """Before a suspect trial runs again: its finished folder moves to NAME.suspect (nothing is deleted), so
     training starts from scratch. A rerun interrupted before it finished is left to resume."""
-    from policy.run import DONE
-
-    if (run_dir / DONE).exists() or (run_dir / "eval.json").exists():
+    if trial_finished(run_dir):
         aside = next(path for n in itertools.count() if not (path := run_dir.with_name(
             f"{run_dir.name}.suspect{n or ''}")).exists())
         run_dir.rename(aside)
@@ -538,6 +541,13 @@ def table(results: dict, blind: dict | None = None) -> str:
     return "\n".join(rows)
 
 
+def print_table(a: argparse.Namespace) -> dict:
+    """Prints the results table, with the blind circle's verdict for --family; returns the results read."""
+    results = load_results(a.results)
+    print(table(results, blind_floor(a.family, a.eval_episodes)))
+    return results
+
+
 def add_trial_arguments(p: argparse.ArgumentParser) -> None:
     """The options that say which trials to run and how (this grid's, and bench/stock_dqn.py's)."""
     p.add_argument("--family", default="open_few", help="scene family (default open_few)")
@@ -574,8 +584,7 @@ def main() -> None:
     p.add_argument("--table", action="store_true", help="print the results table and stop")
     a = p.parse_args()
     if a.table:
-        results = load_results(a.results)
-        print(table(results, blind_floor(a.family, a.eval_episodes)))
+        results = print_table(a)
         shift = shift_table(results)
         if shift:
             print("\n" + shift)
@@ -586,7 +595,7 @@ def main() -> None:
         torch.set_num_threads(a.threads)
     if a.reevaluate:
         print(f"{reevaluate(load_results(a.results), a)} trial(s) evaluated again")
-        print(table(load_results(a.results), blind_floor(a.family, a.eval_episodes)))
+        print_table(a)
         return
     seeds = a.seeds
     names = a.variants.split(",")
@@ -601,7 +610,7 @@ def main() -> None:
     if field:
         config_of, what, _, _ = EVALUATED_AGAIN[field]
         print(f"{evaluate_again(load_results(a.results), field, names, seeds, a, config_of)} trial(s) evaluated {what}")
-        print(table(load_results(a.results), blind_floor(a.family, a.eval_episodes)))
+        print_table(a)
         return
     a.results.parent.mkdir(parents=True, exist_ok=True)
     # A worker started in the background (`nohup ... &`) inherits an ignored SIGINT; this makes `kill -INT`
@@ -620,7 +629,7 @@ def main() -> None:
                 trial = run_trial(name, seed, a)
                 store_trial(a.results, key, trial)
                 print(json.dumps(trial), flush=True)
-    print(table(load_results(a.results), blind_floor(a.family, a.eval_episodes)))
+    print_table(a)
 
 
 if __name__ == "__main__":

@@ -49,9 +49,11 @@ def lineage(checkpoint: str | Path, state: dict | None = None) -> list[dict]:
     return chain[::-1]
 
 
-def export_policy(checkpoint: str | Path, out: Path, provenance: dict | None = None) -> Path:
-    """Writes the evaluation-only form of a training checkpoint to `out` (atomically); returns `out`."""
-    state = read_checkpoint(checkpoint)
+def export_policy(checkpoint: str | Path, out: Path, provenance: dict | None = None,
+                  state: dict | None = None) -> Path:
+    """Writes the evaluation-only form of a training checkpoint to `out` (atomically); returns `out`. `state` is
+    the checkpoint already read, where the caller has it."""
+    state = state if state is not None else read_checkpoint(checkpoint)
     contract = contract_of(state, checkpoint)
     weights = {k: (v.to(torch.bfloat16) if v.is_floating_point() else v).clone()
                for k, v in acting_weights(state["agent"]).items() if k.rsplit(".", 1)[-1] not in EVAL_ONLY_DROPPED}
@@ -76,10 +78,15 @@ def _episodes(row: dict) -> tuple:
     return row["scenes"], row["scene_seed"], row["episodes"]
 
 
+def _circles(references: Sequence[dict]) -> dict[tuple, dict]:
+    """The blind circle's reference rows, by the episodes they drove."""
+    return {_episodes(r): r for r in references if r["policy"] == "circle"}
+
+
 def circle_verdict(evaluation: Sequence[dict], references: Sequence[dict]) -> str:
     """A line naming every evaluation row whose success does not beat the blind circle's on the same episodes
     (there, success is no sign the policy uses its depth), or '' where every row beats it."""
-    circles = {_episodes(r): r for r in references if r["policy"] == "circle"}
+    circles = _circles(references)
     below = [(row, circles[_episodes(row)]) for row in evaluation
              if _episodes(row) in circles and row["success_rate"] <= circles[_episodes(row)]["success_rate"]]
     if not below:
@@ -98,7 +105,7 @@ def model_card(name: str, policy_file: Path, evaluation: list[dict], notes: str 
     trained, config, contract = state["trained"], state.get("config") or {}, state["contract"]
     env = config.get("env", {})
     agent = state["agent"]["config"]
-    circle = {_episodes(r): r for r in references if r["policy"] == "circle"}
+    circle = _circles(references)
     extra = " blind circle's success |" if circle else ""
     rows = ["| scenes (held out) | sensor | episodes | success | collisions / 100 m | m per episode |" + extra,
             "|---|---|---|---|---|---|" + ("---|" if circle else "")]
@@ -184,7 +191,7 @@ def ship(checkpoint: str | Path, name: str, out_dir: Path, evaluation: list[dict
         versions = Path(checkpoint).parent / "versions.json"
         # The commit the run was trained at (its run folder's versions.json), not the one exporting it.
         commit = json.loads(versions.read_text()).get("git_commit") if versions.exists() else None
-        export_policy(checkpoint, policy_file, {"git_commit": commit})
+        export_policy(checkpoint, policy_file, {"git_commit": commit}, state=source)
     pairs = pairs if pairs is not None else list(itertools.product(scenes, sensors))
     rows_file = None
     if evaluation is None:
