@@ -85,6 +85,13 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
     "tau0.01_plain_stack12_teacher10_drive1": ("lnd3qn", {"tau": 0.01, "aggregation": "plain",
                                                           "imitation_weight": 10.0},
                                                {"teacher": "planner", "frame_stack": 12, "teacher_drive": 1.0}),
+    # Behaviour cloning, no TD loss: the planner drives at first and labels every state, and the agent learns
+    # the labels alone (DAgger). What four frames (and the command) allow the network with a perfect signal.
+    "tau0.01_plain_bc": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "imitation_weight": 1.0, "td_weight": 0.0},
+                         {"teacher": "planner", "teacher_drive": 1.0}),
+    "tau0.01_plain_bc_command": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "imitation_weight": 1.0,
+                                            "td_weight": 0.0},
+                                 {"teacher": "planner", "teacher_drive": 1.0, "command_input": True}),
     # The network also sees the command in force (v, w): an action sets one of them and keeps the other, so
     # four depth frames alone do not tell what an action will do.
     "tau0.01_plain_command": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"}, {"command_input": True}),

@@ -78,6 +78,10 @@ class AgentConfig:
     imitation_weight: float = 0.0
     """Weight of the large-margin imitation loss (DQfD, Hester et al. 2018) on states a teacher labelled
     (TrainConfig.teacher): max_a [Q(s, a) + margin (a != a_T)] - Q(s, a_T). 0 = none, as in the paper."""
+    td_weight: float = 1.0
+    """Weight of the TD loss. 0 learns from a teacher's labels alone (imitation_weight > 0): behaviour cloning
+    on the states the learner itself reaches, DAgger (Ross et al. 2011), which shows what the network and its
+    input allow when the learning signal is perfect. 1 = the paper's TD learning."""
     imitation_margin: float = 1.0
     """How far (in Q) the teacher's action must lead every other before the imitation loss is 0; about a
     step's reward at full speed."""
@@ -100,14 +104,17 @@ class AgentConfig:
                   "priority_beta": 0 <= self.priority_beta <= 1,
                   "priority_beta_updates": self.priority_beta_updates >= 1,
                   "average_decay": 0 <= self.average_decay < 1, "imitation_weight": self.imitation_weight >= 0,
-                  "imitation_margin": self.imitation_margin >= 0, "safety_weight": self.safety_weight >= 0,
+                  "imitation_margin": self.imitation_margin >= 0,
+                  "td_weight": self.td_weight >= 0 and (self.td_weight > 0 or self.imitation_weight > 0),
+                  "safety_weight": self.safety_weight >= 0,
                   "shield": 0 <= self.shield < 1 and (self.shield == 0 or self.safety_weight > 0)}
         bad = [name for name, ok in checks.items() if not ok]
         if bad:
             raise ValueError(f"AgentConfig.{bad[0]} is out of range: {getattr(self, bad[0])} (lr > 0, gamma and "
                              f"epsilons in [0, 1], tau in (0, 1], batch_size, epsilon_decay_steps and n_step >= 1, "
                              f"grad_clip, target_update_every, augment_shift, priority_alpha and the imitation's "
-                             f"weight and margin >= 0, safety_weight >= 0, shield in [0, 1) and only with "
+                             f"weight and margin >= 0, td_weight >= 0 (> 0 without imitation), safety_weight >= 0, "
+                             f"shield in [0, 1) and only with "
                              f"safety_weight > 0, reward_scale > 0, priority_beta in [0, 1], "
                              f"priority_beta_updates >= 1, "
                              f"average_decay in [0, 1))")
@@ -383,7 +390,7 @@ class Agent:
             q, safety_logits = q if learns_safety else (q, None)
             y = self.targets(batch, window)
         q_taken = q.gather(1, torch.from_numpy(batch.actions).to(self.device)[:, None]).squeeze(1)
-        loss = self.td_loss(q_taken, y)
+        loss = self.config.td_weight * self.td_loss(q_taken, y)
         if batch.weights is None:
             loss = loss.mean()
             self.last_td_errors = None

@@ -82,6 +82,8 @@ def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", rand
                    help=field_help(*ENV, "clearance_margin", "0.75"))
     p.add_argument("--imitation-weight", type=number(float, 0, None), default=None,
                    help=field_help(*AGENT, "imitation_weight", "the preset's, 0; try 10 with --teacher"))
+    p.add_argument("--td-weight", type=number(float, 0, None), default=None,
+                   help=field_help(*AGENT, "td_weight", "the preset's, 1; 0 with --teacher and --imitation-weight"))
     p.add_argument("--safety-weight", type=number(float, 0, None), default=None,
                    help=field_help(*AGENT, "safety_weight", "the preset's, 0; try 1 with --teacher"))
     p.add_argument("--shield", type=number(float, 0, 1), default=None, metavar="PROBABILITY",
@@ -255,7 +257,7 @@ def training_config(args: argparse.Namespace, **where) -> TrainConfig:
     overrides = {k: getattr(args, k) for k in ("tau", "lr", "gamma", "n_step", "target_update_every", "reward_scale",
                                                "augment_shift", "batch_size", "huber_delta", "grad_clip",
                                                "priority_alpha", "average_decay",
-                                               "imitation_weight", "safety_weight", "shield")
+                                               "imitation_weight", "td_weight", "safety_weight", "shield")
                  if getattr(args, k) is not None}
     if args.aggregation is not None:
         from policy.agent import aggregation_network

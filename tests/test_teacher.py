@@ -81,6 +81,26 @@ def test_updates_with_the_imitation_loss_make_the_teachers_action_the_greedy_one
     assert (greedy[0] == labels).mean() < 0.5  # the TD loss alone does not learn the labels
 
 
+def test_behaviour_cloning_without_the_td_loss_learns_the_labels_and_ignores_the_rewards():
+    rng = np.random.default_rng(1)
+    window = rng.integers(500, 9000, (16, 5, 128, 160)).astype(np.uint16)
+    labels, actions = rng.integers(0, N_ACTIONS, 16), rng.integers(0, N_ACTIONS, 16)
+    config = dataclasses.replace(preset("d3qn", lr=1e-3), imitation_weight=1.0, td_weight=0.0)
+    greedy, weights = [], []
+    for rewards in (np.zeros(16, np.float32), rng.normal(0, 10, 16).astype(np.float32)):
+        batch = Batch(window=window, actions=actions, rewards=rewards, terminals=np.zeros(16, np.float32),
+                      labels=labels)
+        agent = Agent(config, N_ACTIONS, seed=0, device=torch.device("cpu"))
+        for _ in range(150):
+            agent.update(batch)
+        greedy.append(agent.act_batch(window[:, :4].astype(np.float32) / 1000, explore=False))
+        weights.append(torch.cat([p.detach().flatten() for p in agent.online.parameters()]))
+    assert (greedy[0] == labels).all()
+    assert torch.equal(weights[0], weights[1])  # the rewards reach no gradient
+    with pytest.raises(ValueError, match="td_weight"):
+        dataclasses.replace(config, imitation_weight=0.0)
+
+
 def test_the_wrapper_labels_each_state_with_an_independent_depth_planners_action_and_ends_unlabelled():
     env = TeacherLabels(MultiSceneEnv(load_scenes("real_a_two_boxes_wall", 0, 1)), "planner")
     obs, info = env.reset(seed=3)
