@@ -92,6 +92,12 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
     "tau0.01_plain_bc_command": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "imitation_weight": 1.0,
                                             "td_weight": 0.0},
                                  {"teacher": "planner", "teacher_drive": 1.0, "command_input": True}),
+    # The same, taught by a planner that remembers only the policy's 4 frames (80 % held out on its own):
+    # its labels are a function of what the student sees, so a student can match them exactly.
+    "tau0.01_plain_bc_command_mem4": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "imitation_weight": 1.0,
+                                                 "td_weight": 0.0},
+                                      {"teacher": "planner", "teacher_drive": 1.0, "teacher_memory": 4,
+                                       "command_input": True}),
     # The network also sees the command in force (v, w): an action sets one of them and keeps the other, so
     # four depth frames alone do not tell what an action will do.
     "tau0.01_plain_command": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"}, {"command_input": True}),

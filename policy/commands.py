@@ -70,6 +70,8 @@ def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", rand
     p.add_argument("--average-decay", type=number(float, 0, 1), default=None,
                    help=field_help(*AGENT, "average_decay", "the preset's, 0"))
     p.add_argument("--teacher", choices=("planner", "oracle"), default="", help=field_help(*TRAIN, "teacher", "none"))
+    p.add_argument("--teacher-memory", type=NONNEGATIVE_INT, default=0, metavar="FRAMES",
+                   help=field_help(*TRAIN, "teacher_memory", "0; needs --teacher planner"))
     p.add_argument("--teacher-drive", type=number(float, 0, 1), default=0.0, metavar="SHARE",
                    help=field_help(*TRAIN, "teacher_drive", "0; needs --teacher"))
     p.add_argument("--frame-stack", type=COUNT, default=4, help=field_help(*ENV, "frame_stack", "4, the paper's"))
@@ -270,7 +272,8 @@ def training_config(args: argparse.Namespace, **where) -> TrainConfig:
                        actors=args.actors, ray_address=args.ray_address, replay_capacity=args.replay_capacity,
                        max_steps=args.max_steps, validate_every=args.validate_every,
                        validate_episodes=args.validate_episodes, teacher=args.teacher,
-                       teacher_drive=args.teacher_drive, frame_stack=args.frame_stack,
+                       teacher_drive=args.teacher_drive, teacher_memory=args.teacher_memory,
+                       frame_stack=args.frame_stack,
                        command_input=args.command_input, collision_reward=args.collision_reward,
                        clearance_penalty=args.clearance_penalty, clearance_margin=args.clearance_margin,
                        agent_overrides=overrides,

@@ -71,6 +71,10 @@ class TrainConfig:
     loss (policy.teacher; 'planner' sees depth only, 'oracle' the map; '' = none, as in the paper). The
     labels steer the robot only where `teacher_drive` lets the teacher drive, and the trained policy acts on
     depth alone."""
+    teacher_memory: int = 0
+    """Depth frames the `planner` teacher remembers (0 = its own 60, 12 s). At the policy's frame stack its
+    labels depend only on what the policy sees (and on the command in force, which `env.command_input` shows
+    the policy), so a student can match them."""
     teacher_drive: float = 0.0
     """Share of steps at the start in which the teacher's action is taken instead of the agent's, falling
     linearly to 0 at half the budget (DAgger's beta): early replay holds the teacher's driving, later the
@@ -95,6 +99,9 @@ class TrainConfig:
         if self.env.command_input and self.actors:
             raise ValueError("TrainConfig: env.command_input works with local envs only, not with Ray actors "
                              "(actors > 0)")
+        if self.teacher_memory < 0 or (self.teacher_memory and self.teacher != "planner"):
+            raise ValueError(f"TrainConfig.teacher_memory must be >= 0 and needs the planner as teacher, got "
+                             f"{self.teacher_memory} with teacher {self.teacher!r}")
         if not 0 <= self.teacher_drive <= 1:
             raise ValueError(f"TrainConfig.teacher_drive must be in [0, 1], got {self.teacher_drive}")
         if self.teacher_drive > 0 and not self.teacher:

@@ -12,6 +12,8 @@ on depth stacks alone: the teacher exists only in training.
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 
@@ -32,14 +34,15 @@ class TeacherLabels(gym.Wrapper):
     """A MultiSceneEnv whose reset and step infos carry the teacher's action in the state they return, and
     its per-action safety verdicts."""
 
-    def __init__(self, env: gym.Env, teacher: str):
+    def __init__(self, env: gym.Env, teacher: str, memory_frames: int = 0):
         super().__init__(env)
         self.teacher = teacher  # planner_for refuses an unknown name at the first reset
+        self.config = dataclasses.replace(TEACHING, memory_frames=memory_frames) if memory_frames else TEACHING
         self._planner = None
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
-        self._planner = planner_for(self.teacher, self.env.unwrapped.current, TEACHING)  # this episode's scene
+        self._planner = planner_for(self.teacher, self.env.unwrapped.current, self.config)  # this episode's scene
         info[LABEL_KEY] = self._planner(obs, info)
         info[SAFE_KEY] = self._planner.safe_actions.copy()
         return obs, info
@@ -57,8 +60,9 @@ class WithTeacher:
     """A picklable wrapper factory for make_vector_env (the envs may be in spawned workers); TrainConfig
     has checked the teacher's name."""
 
-    def __init__(self, teacher: str):
+    def __init__(self, teacher: str, memory_frames: int = 0):
         self.teacher = teacher
+        self.memory_frames = memory_frames
 
     def __call__(self, env: gym.Env) -> TeacherLabels:
-        return TeacherLabels(env, self.teacher)
+        return TeacherLabels(env, self.teacher, self.memory_frames)

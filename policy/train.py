@@ -119,7 +119,7 @@ class Trainer:
             torch.set_num_threads(c.learner_threads)
         self.envs = make_vector_env(self.scenes, self.env_config, c.envs, in_workers=c.overlap,
                                     render_threads=1 if c.overlap or c.envs > 1 else 0,
-                                    wrapper=WithTeacher(c.teacher) if c.teacher else None)
+                                    wrapper=WithTeacher(c.teacher, c.teacher_memory) if c.teacher else None)
         return self.envs.single_observation_space.shape, int(self.envs.single_action_space.n), self.config.envs
 
     def _close_envs(self) -> None:

@@ -14,7 +14,7 @@ from policy.agent import Agent, preset
 from policy.config import make_config
 from policy.env_setup import load_scenes
 from policy.episode_log import read_log
-from policy.planner import DepthPlanner
+from policy.planner import DepthPlanner, PlannerConfig
 from policy.replay import NO_LABEL, Batch, FrameReplay, ParallelReplay
 from policy.teacher import LABEL_KEY, TeacherLabels
 from policy.train import Trainer
@@ -101,10 +101,13 @@ def test_behaviour_cloning_without_the_td_loss_learns_the_labels_and_ignores_the
         dataclasses.replace(config, imitation_weight=0.0)
 
 
-def test_the_wrapper_labels_each_state_with_an_independent_depth_planners_action_and_ends_unlabelled():
-    env = TeacherLabels(MultiSceneEnv(load_scenes("real_a_two_boxes_wall", 0, 1)), "planner")
+@pytest.mark.parametrize("memory_frames", [0, 4])
+def test_the_wrapper_labels_each_state_with_an_independent_depth_planners_action_and_ends_unlabelled(memory_frames):
+    env = TeacherLabels(MultiSceneEnv(load_scenes("real_a_two_boxes_wall", 0, 1)), "planner", memory_frames)
     obs, info = env.reset(seed=3)
-    reference = DepthPlanner.for_env(env.unwrapped.current)  # a second planner, fed the same frames
+    # a second planner, fed the same frames, remembering as many (0: the planner's default)
+    reference = DepthPlanner.for_env(env.unwrapped.current,
+                                     PlannerConfig(memory_frames=memory_frames) if memory_frames else None)
     labels = []
     for _ in range(200):
         assert info[LABEL_KEY] == reference(obs, info)
@@ -115,6 +118,7 @@ def test_the_wrapper_labels_each_state_with_an_independent_depth_planners_action
             break
     env.close()
     assert len(labels) > 5 and len(set(labels)) > 1
+    assert env._planner.config.memory_frames == (memory_frames or PlannerConfig().memory_frames)
 
 
 def test_training_with_a_teacher_fills_the_replay_with_labels_and_learns_from_them(tmp_path):
@@ -166,6 +170,8 @@ def test_twin_train_offers_exactly_the_planners_as_teachers():
 def test_imitation_without_a_teacher_is_refused_with_a_clear_error():
     with pytest.raises(ValueError, match="needs a teacher"):
         make_config(algo="lnd3qn", agent_overrides={"imitation_weight": 1.0})
+    with pytest.raises(ValueError, match="teacher_memory"):
+        make_config(algo="lnd3qn", teacher="oracle", teacher_memory=4)
     with pytest.raises(ValueError, match="teacher must be one of"):
         make_config(algo="lnd3qn", teacher="tutor")
     done = subprocess.run([sys.executable, "-m", "twin.cli", "train", "--imitation-weight", "5", "--steps", "10"],
