@@ -179,6 +179,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--shield", type=number(float, 0, 1), default=None, metavar="PROBABILITY",
                    help="act with this shield instead of the policy's own (0: none; needs a policy trained with "
                         "--safety-weight; default its own)")
+    e.add_argument("--judge-memory", type=NONNEGATIVE_INT, default=0, metavar="FRAMES",
+                   help="a depth planner remembering FRAMES frames judges every decision: the share that agree "
+                        "with it, and the share it found unsafe where a safe action was on offer (default 0: "
+                        "none; 4 sees what the paper's policy sees, 60 is the planner baseline)")
     e.add_argument("--video", action="store_true", help="also write OUT/episode.webm (default off)")
     e.add_argument("--out", type=Path, default=Path("out/eval"), help="output folder (default out/eval)")
     e.set_defaults(func=cmd_eval)
@@ -324,7 +328,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     env = EnvSetup(max_steps=args.max_steps, sensor=args.sensor, randomize=args.randomize,
                    sensor_profile=args.sensor_profile)
     config = EvalConfig(scenes=args.scenes, scene_seed=args.scene_seed, episodes=args.episodes, env=env,
-                        seed=args.seed, shield=args.shield)
+                        seed=args.seed, shield=args.shield, judge_memory=args.judge_memory)
     args.out.mkdir(parents=True, exist_ok=True)
     summary = evaluate(args.checkpoint, config, video_path=args.out / "episode.webm" if args.video else None)
     write_summary(summary, args.out / "eval.json")

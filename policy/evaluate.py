@@ -52,6 +52,11 @@ class EvalConfig:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     """How the planner baselines look ahead and see (memory_frames: the depth frames the depth planner
     remembers); a trained policy ignores it."""
+    judge_memory: int = 0
+    """Beside the policy, a depth planner remembering this many frames (0 = none) plans in every state the
+    policy reaches, and the summary's `judged` says how often the policy took the planner's action and how
+    often one the planner found no safe escape after, where another had one: where a learner parts from what
+    depth allows."""
     shield: float | None = None
     """The shield (AgentConfig.shield) a policy with a safety head acts with here; None = the checkpoint's own,
     0 = none, so the same weights can be measured with and without it."""
@@ -59,6 +64,8 @@ class EvalConfig:
     def __post_init__(self) -> None:
         if self.episodes < 1:
             raise ValueError(f"EvalConfig.episodes must be >= 1, got {self.episodes}")
+        if self.judge_memory < 0:
+            raise ValueError(f"EvalConfig.judge_memory must be >= 0, got {self.judge_memory}")
         if self.shield is not None and not 0 <= self.shield < 1:
             raise ValueError(f"EvalConfig.shield must be in [0, 1), got {self.shield}")
 
@@ -127,6 +134,8 @@ def evaluate_policy(policy_for: Callable[[TrackedNavEnv], Policy], contract: Obs
     scenes = load_scenes(config.scenes, config.scene_seed, max(config.family_count, config.episodes))
     env_cfg = (config.env.for_contract(contract) if contract else config.env).env_config()
     episodes = []
+    judge = PlannerJudge(dataclasses.replace(config.planner, memory_frames=config.judge_memory,
+                                              warn_blind=False)) if config.judge_memory else None
     video = None
     if video_path is not None:
         from twin.recording import VideoWriter
@@ -137,6 +146,8 @@ def evaluate_policy(policy_for: Callable[[TrackedNavEnv], Policy], contract: Obs
         env = TrackedNavEnv(spec, env_cfg, render_mode="rgb_array" if video is not None and i == 0 else None)
         obs, info = env.reset(seed=config.seed * 100_003 + i)
         act = policy_for(env)
+        if judge is not None:
+            act = judge.watch(act, env)
         total, length, distance, terminated, truncated = 0.0, 0, 0.0, False, False
         actions, turns = np.zeros(env.action_space.n, int), []
         while not (terminated or truncated):
@@ -177,8 +188,41 @@ def evaluate_policy(policy_for: Callable[[TrackedNavEnv], Policy], contract: Obs
         "mean_speed_mps": float(distance / max(sum(e["length"] for e in episodes) * control_dt, 1e-9)),
         "collisions_by_kind": collisions_by_kind(episodes),
         **driving_style(episodes),
+        **({"judged": judge.summary()} if judge is not None else {}),
         "per_episode": episodes,
     }
+
+
+class PlannerJudge:
+    """Tallies, over the steps of every episode it watches, a depth planner's verdict on the policy's actions.
+    The planner sees what the policy sees and is told the command in force; it never acts."""
+
+    def __init__(self, planner: PlannerConfig):
+        self.planner = planner
+        self.steps = self.agreed = self.unsafe = self.none_safe = 0
+
+    def watch(self, act: Policy, env: TrackedNavEnv) -> Policy:
+        """`act`, with every decision judged by a fresh planner for `env`'s episode."""
+        planner = planner_for("planner", env, self.planner)
+
+        def judged(obs: np.ndarray, info: dict) -> int:
+            action = act(obs, info)
+            wanted, safe = planner(obs, info), planner.safe_actions
+            self.steps += 1
+            self.agreed += int(action == wanted)
+            self.none_safe += int(not safe.any())
+            self.unsafe += int(safe.any() and not safe[action])
+            return action
+
+        return judged
+
+    def summary(self) -> dict:
+        """Shares of the steps judged: the planner's own action taken, an unsafe one taken where a safe one
+        was on offer, no action safe at all."""
+        steps = max(self.steps, 1)
+        return {"memory_frames": self.planner.memory_frames, "steps": self.steps,
+                "agreement": round(self.agreed / steps, 4), "unsafe_choice_share": round(self.unsafe / steps, 4),
+                "no_safe_action_share": round(self.none_safe / steps, 4)}
 
 
 def collisions_by_kind(episodes: list[dict]) -> dict[str, int]:

@@ -165,3 +165,27 @@ def test_the_circle_baseline_reads_no_depth_and_drives_the_tables_smallest_circl
     assert summary["checkpoint"] == "circle" and summary["turn_reversals_per_100_steps"] == 0
     left = next(i for i, a in enumerate(table.actions) if a.component == "w" and a.value == w)
     assert summary["action_share"][left] == 1.0
+
+
+def test_a_judging_planner_agrees_with_its_twin_and_sees_the_blind_circle_drive_into_a_state_with_no_escape(
+        tmp_path):
+    import dataclasses
+
+    from policy.env_setup import EnvSetup
+    from policy.evaluate import EvalConfig, evaluate
+    from twin.cli import main
+
+    # the planner baseline and its judge both remember 4 frames: the same planner, so they must agree
+    config = EvalConfig(scenes="real_a_two_boxes_wall", episodes=1, env=EnvSetup(max_steps=60),
+                        planner=PlannerConfig(memory_frames=4), judge_memory=4)
+    itself = evaluate("planner", config, progress=False)["judged"]
+    assert itself == {"memory_frames": 4, "steps": 60, "agreement": 1.0, "unsafe_choice_share": 0.0,
+                      "no_safe_action_share": itself["no_safe_action_share"]}
+    circle = evaluate("circle", config, progress=False)
+    judged, episode = circle["judged"], circle["per_episode"][0]
+    assert episode["collision"] and judged["steps"] == episode["length"]
+    assert judged["agreement"] < 0.5 and judged["no_safe_action_share"] > 0.2  # it drove where no escape was
+    assert "judged" not in evaluate("circle", dataclasses.replace(config, judge_memory=0), progress=False)
+    assert main(["eval", "circle", "--scenes", "real_a_two_boxes_wall", "--episodes", "1", "--max-steps", "60",
+                 "--judge-memory", "4", "--out", str(tmp_path)]) == 0
+    assert json.loads((tmp_path / "eval.json").read_text())["judged"] == judged
