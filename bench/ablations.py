@@ -351,7 +351,8 @@ def evaluate_again(results: dict, field: str, names: list[str], seeds: list[int]
         config = config_of(trial, run_dir)
         if config is None:
             continue
-        row = {**headline(evaluate(chosen_checkpoint(run_dir), config, progress=a.progress)),
+        summary = evaluate(chosen_checkpoint(run_dir), config, progress=a.progress)
+        row = {**headline(summary), **{k: summary[k] for k in ("judged",) if k in summary},
                "episodes": config.episodes}
         store_trial(a.results, key, {**trial, field: row})
         print(json.dumps({field: key, **row}), flush=True)
@@ -378,13 +379,39 @@ def training_scenes_config(trial: dict, run_dir: Path):
                       episodes=min(int(trial.get("eval_episodes", 20)), count))
 
 
+def judged_config(trial: dict, run_dir: Path):
+    """The trial's held-out evaluation with a depth planner that remembers as many frames as the policy sees
+    judging each decision: how often the policy leaves what its own input allows."""
+    from policy.env_setup import EnvSetup
+
+    return held_out(trial["family"], int(trial.get("eval_episodes", 20)),
+                    judge_memory=int(trial["train"].get("frame_stack", EnvSetup().frame_stack)))
+
+
 EVALUATED_AGAIN = {
     "unshielded": (unshielded_config, "without their shield", "the same weights with the shield off", "shielded"),
     "training_scenes": (training_scenes_config, "on their training scenes", "on its own training scenes",
                         "held out"),
+    "judged": (judged_config, "judged by a depth planner", "judged by a depth planner that remembers its frames",
+               "held out"),
 }
 """Row field -> (EvalConfig of a trial, None to skip; what the run says it did; the table's words for the
 figures; its words for the trial's held-out success they stand against)."""
+
+
+def judged_clause(rows: list[dict]) -> str:
+    """The judge's mean verdicts over evaluations that had one ("" when none did)."""
+    import numpy as np
+
+    verdicts = [r["judged"] for r in rows if "judged" in r]
+    if not verdicts:
+        return ""
+
+    def share(key: str) -> str:
+        return f"{np.mean([v[key] for v in verdicts]):.2f}"
+    return (f"; it took the planner's action in {share('agreement')} of its steps, an action the planner found "
+            f"no escape after where another had one in {share('unsafe_choice_share')}, and was where no action "
+            f"had one in {share('no_safe_action_share')}")
 
 
 def shift_table(results: dict) -> str:
@@ -524,7 +551,8 @@ def table(results: dict, blind: dict | None = None) -> str:
             if paired:
                 rows.append(f"\n{name}, {steps} steps, {evaluated} ({len(paired)} seed(s)): success "
                             f"{np.mean([t[field]['success_rate'] for t in paired]):.2f} against "
-                            f"{np.mean([t['success_rate'] for t in paired]):.2f} {against}")
+                            f"{np.mean([t['success_rate'] for t in paired]):.2f} {against}"
+                            + judged_clause([t[field] for t in paired]))
     if blind is not None:
         level = blind["success_rate"]
         at_default = [(name, trials) for (name, steps), trials in groups.items() if steps == DEFAULT_STEPS
@@ -591,6 +619,10 @@ def main() -> None:
     p.add_argument("--training-scenes", action="store_true",
                    help="evaluate the finished trials of --variants / --seeds / --steps on the scenes they trained "
                         "on (as many episodes as held out): failing to learn, or failing to generalise? Then stop")
+    p.add_argument("--judged", action="store_true",
+                   help="evaluate the finished trials of --variants / --seeds / --steps again on the held-out scenes "
+                        "with a depth planner that remembers the policy's frames judging every decision "
+                        "(agreement, unsafe choices), then stop")
     p.add_argument("--rerun-suspect", action="store_true",
                    help="train again from scratch each trial of --variants / --seeds / --steps that the table "
                         "marks with a double dagger (resumed before the fix of session 22), replacing its row")

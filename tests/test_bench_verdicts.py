@@ -172,6 +172,27 @@ def test_the_ablation_table_sets_success_on_the_training_scenes_beside_the_same_
     assert "shield off" not in text
 
 
+def test_the_ablation_table_gives_the_judging_planners_mean_verdicts_beside_the_judged_trials():
+    from ablations import judged_config, table
+
+    def row(seed: int, judged: dict | None) -> dict:
+        r = {"variant": "v", "seed": seed, "steps": 100, "success_rate": 0.5, "collisions_per_100m": 1.0,
+             "mean_distance_before_end_m": 10.0, "reward_mean": 5.0, "train_minutes": 1.0,
+             "family": "open_few", "scene_generator": "1.1", "agent": {}, "train": {}}
+        return r if judged is None else {**r, "judged": {"success_rate": 0.5, "judged": judged}}
+
+    verdicts = [{"memory_frames": 4, "steps": 900, "agreement": a, "unsafe_choice_share": u,
+                 "no_safe_action_share": n} for a, u, n in ((0.6, 0.1, 0.02), (0.8, 0.3, 0.04))]
+    text = table({"trials": {"a": row(0, verdicts[0]), "b": row(1, verdicts[1]), "c": row(2, None)}})
+    assert ("v, 100 steps, judged by a depth planner that remembers its frames (2 seed(s)): success 0.50 against "
+            "0.50 held out; it took the planner's action in 0.70 of its steps, an action the planner found no "
+            "escape after where another had one in 0.20, and was where no action had one in 0.03") in text
+    # the judge remembers what the policy sees
+    assert judged_config(row(0, None), Path()).judge_memory == 4
+    twelve = {**row(0, None), "train": {"frame_stack": 12}}
+    assert judged_config(twelve, Path()).judge_memory == 12 and judged_config(twelve, Path()).scene_seed == 1000
+
+
 def test_the_ablation_table_names_the_variants_not_measured_yet_and_those_short_of_three_seeds():
     from ablations import DEFAULT_STEPS, VARIANTS, table
 
