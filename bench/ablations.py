@@ -37,6 +37,7 @@ import itertools
 import json
 import os
 import shutil
+from collections import Counter
 from pathlib import Path
 
 from baselines import blind_floor, blind_sentence  # bench/baselines.py
@@ -409,9 +410,14 @@ def judged_clause(rows: list[dict]) -> str:
 
     def share(key: str) -> str:
         return f"{np.mean([v[key] for v in verdicts]):.2f}"
+    crashes = Counter()
+    for v in verdicts:
+        crashes.update(v.get("crashes", {}))
+    refused = (f"; {crashes['refused_escape']} of its {sum(crashes.values())} crashes came after it refused the "
+               f"planner's last escape" if sum(crashes.values()) else "")
     return (f"; it took the planner's action in {share('agreement')} of its steps, an action the planner found "
             f"no escape after where another had one in {share('unsafe_choice_share')}, and was where no action "
-            f"had one in {share('no_safe_action_share')}")
+            f"had one in {share('no_safe_action_share')}" + refused)
 
 
 def shift_table(results: dict) -> str:

@@ -181,8 +181,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                         "--safety-weight; default its own)")
     e.add_argument("--judge-memory", type=NONNEGATIVE_INT, default=0, metavar="FRAMES",
                    help="a depth planner remembering FRAMES frames judges every decision: the share that agree "
-                        "with it, and the share it found unsafe where a safe action was on offer (default 0: "
-                        "none; 4 sees what the paper's policy sees, 60 is the planner baseline)")
+                        "with it, the share it found unsafe where a safe action was on offer, and each crash by "
+                        "whether the policy had refused the planner's last escape (default 0: none; 4 sees what "
+                        "the paper's policy sees, 60 is the planner baseline)")
     e.add_argument("--video", action="store_true", help="also write OUT/episode.webm (default off)")
     e.add_argument("--out", type=Path, default=Path("out/eval"), help="output folder (default out/eval)")
     e.set_defaults(func=cmd_eval)

@@ -163,6 +163,8 @@ def evaluate_policy(policy_for: Callable[[TrackedNavEnv], Policy], contract: Obs
                          "success": bool(truncated and not terminated), "distance_m": distance,
                          "hit": info["collided_with"], "actions": actions.tolist(),
                          "turn_reversals": turn_reversals(turns)})
+        if judge is not None:
+            episodes[-1]["judged"] = judge.end_episode(episodes[-1]["collision"])
     if video is not None:
         video.close()
     repeated = repeated_episodes(episodes)
@@ -195,15 +197,19 @@ def evaluate_policy(policy_for: Callable[[TrackedNavEnv], Policy], contract: Obs
 
 class PlannerJudge:
     """Tallies, over the steps of every episode it watches, a depth planner's verdict on the policy's actions.
-    The planner sees what the policy sees and is told the command in force; it never acts."""
+    The planner sees what the policy sees and is told the command in force; it never acts. A crash is laid at
+    the policy's door when, in the last state where the planner saw an escape, the policy took another action."""
 
     def __init__(self, planner: PlannerConfig):
         self.planner = planner
         self.steps = self.agreed = self.unsafe = self.none_safe = 0
+        self.crashes = Counter()
+        self.episode: dict = {}
 
     def watch(self, act: Policy, env: TrackedNavEnv) -> Policy:
-        """`act`, with every decision judged by a fresh planner for `env`'s episode."""
+        """`act`, with every decision judged by a fresh planner for `env`'s episode (one episode at a time)."""
         planner = planner_for("planner", env, self.planner)
+        self.episode = {"unsafe_choices": 0, "last_escape_taken": None}
 
         def judged(obs: np.ndarray, info: dict) -> int:
             action = act(obs, info)
@@ -211,18 +217,31 @@ class PlannerJudge:
             self.steps += 1
             self.agreed += int(action == wanted)
             self.none_safe += int(not safe.any())
-            self.unsafe += int(safe.any() and not safe[action])
+            if safe.any():
+                self.unsafe += int(not safe[action])
+                self.episode["unsafe_choices"] += int(not safe[action])
+                self.episode["last_escape_taken"] = bool(safe[action])
             return action
 
         return judged
 
+    def end_episode(self, collided: bool) -> dict:
+        """The verdict on the episode just driven; a crash is counted by whether the policy had refused the
+        planner's last escape (`refused_escape`), took it and crashed all the same (`unforeseen`: what the
+        planner's view of the same frames did not foresee), or never had one (`no_escape_seen`)."""
+        if collided:
+            taken = self.episode["last_escape_taken"]
+            self.crashes["no_escape_seen" if taken is None else "unforeseen" if taken else "refused_escape"] += 1
+        return dict(self.episode)
+
     def summary(self) -> dict:
         """Shares of the steps judged: the planner's own action taken, an unsafe one taken where a safe one
-        was on offer, no action safe at all."""
+        was on offer, no action safe at all; and the crashes by verdict."""
         steps = max(self.steps, 1)
         return {"memory_frames": self.planner.memory_frames, "steps": self.steps,
                 "agreement": round(self.agreed / steps, 4), "unsafe_choice_share": round(self.unsafe / steps, 4),
-                "no_safe_action_share": round(self.none_safe / steps, 4)}
+                "no_safe_action_share": round(self.none_safe / steps, 4),
+                "crashes": {k: self.crashes[k] for k in ("refused_escape", "unforeseen", "no_escape_seen")}}
 
 
 def collisions_by_kind(episodes: list[dict]) -> dict[str, int]:

@@ -167,12 +167,13 @@ def test_the_circle_baseline_reads_no_depth_and_drives_the_tables_smallest_circl
     assert summary["action_share"][left] == 1.0
 
 
-def test_a_judging_planner_agrees_with_its_twin_and_sees_the_blind_circle_drive_into_a_state_with_no_escape(
+def test_a_judging_planner_agrees_with_its_twin_blames_a_dash_at_a_wall_on_the_policy_and_not_a_circles_crash(
         tmp_path):
     import dataclasses
 
     from policy.env_setup import EnvSetup
-    from policy.evaluate import EvalConfig, evaluate
+    from policy.evaluate import EvalConfig, evaluate, evaluate_policy
+    from scenes.contract import ActionTable
     from twin.cli import main
 
     # the planner baseline and its judge both remember 4 frames: the same planner, so they must agree
@@ -180,11 +181,22 @@ def test_a_judging_planner_agrees_with_its_twin_and_sees_the_blind_circle_drive_
                         planner=PlannerConfig(memory_frames=4), judge_memory=4)
     itself = evaluate("planner", config, progress=False)["judged"]
     assert itself == {"memory_frames": 4, "steps": 60, "agreement": 1.0, "unsafe_choice_share": 0.0,
-                      "no_safe_action_share": itself["no_safe_action_share"]}
+                      "no_safe_action_share": itself["no_safe_action_share"],
+                      "crashes": {"refused_escape": 0, "unforeseen": 0, "no_escape_seen": 0}}
+    # full speed straight at the boxes: the planner offered a turn away and the policy refused it
+    table = ActionTable()
+    fast = max((i for i, a in enumerate(table.actions) if a.component == "v"), key=lambda i: table.actions[i].value)
+    dash = evaluate_policy(lambda env: lambda obs, info: fast, None, config, progress=False)
+    assert dash["per_episode"][0]["collision"] and dash["judged"]["crashes"]["refused_escape"] == 1
+    assert dash["per_episode"][0]["judged"] == {"unsafe_choices": 1, "last_escape_taken": False}
+    # the blind circle never took an action the planner found unsafe, yet drove where no escape was: the
+    # crash came from what the planner's four frames did not show at its last escape
     circle = evaluate("circle", config, progress=False)
     judged, episode = circle["judged"], circle["per_episode"][0]
     assert episode["collision"] and judged["steps"] == episode["length"]
-    assert judged["agreement"] < 0.5 and judged["no_safe_action_share"] > 0.2  # it drove where no escape was
+    assert judged["agreement"] < 0.5 and judged["no_safe_action_share"] > 0.2
+    assert judged["crashes"] == {"refused_escape": 0, "unforeseen": 1, "no_escape_seen": 0}
+    assert episode["judged"] == {"unsafe_choices": 0, "last_escape_taken": True}
     assert "judged" not in evaluate("circle", dataclasses.replace(config, judge_memory=0), progress=False)
     assert main(["eval", "circle", "--scenes", "real_a_two_boxes_wall", "--episodes", "1", "--max-steps", "60",
                  "--judge-memory", "4", "--out", str(tmp_path)]) == 0
