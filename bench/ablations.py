@@ -413,8 +413,11 @@ def judged_clause(rows: list[dict]) -> str:
     crashes = Counter()
     for v in verdicts:
         crashes.update(v.get("crashes", {}))
+    leads = [n for v in verdicts for n in v.get("refused_escape_steps_before_crash", [])]
     refused = (f"; {crashes['refused_escape']} of its {sum(crashes.values())} crashes came after it refused the "
                f"planner's last escape" if sum(crashes.values()) else "")
+    if leads:
+        refused += f", a median of {np.median(leads):g} steps before the crash"
     return (f"; it took the planner's action in {share('agreement')} of its steps, an action the planner found "
             f"no escape after where another had one in {share('unsafe_choice_share')}, and was where no action "
             f"had one in {share('no_safe_action_share')}" + refused)

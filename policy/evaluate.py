@@ -204,23 +204,26 @@ class PlannerJudge:
         self.planner = planner
         self.steps = self.agreed = self.unsafe = self.none_safe = 0
         self.crashes = Counter()
+        self.refused_leads: list[int] = []  # control steps from each refused last escape to its crash
         self.episode: dict = {}
 
     def watch(self, act: Policy, env: TrackedNavEnv) -> Policy:
         """`act`, with every decision judged by a fresh planner for `env`'s episode (one episode at a time)."""
         planner = planner_for("planner", env, self.planner)
-        self.episode = {"unsafe_choices": 0, "last_escape_taken": None}
+        self.episode = {"steps": 0, "unsafe_choices": 0, "last_escape_at": None, "last_escape_taken": None}
 
         def judged(obs: np.ndarray, info: dict) -> int:
             action = act(obs, info)
             wanted, safe = planner(obs, info), planner.safe_actions
             self.steps += 1
+            self.episode["steps"] += 1
             self.agreed += int(action == wanted)
             self.none_safe += int(not safe.any())
             if safe.any():
                 self.unsafe += int(not safe[action])
                 self.episode["unsafe_choices"] += int(not safe[action])
                 self.episode["last_escape_taken"] = bool(safe[action])
+                self.episode["last_escape_at"] = self.episode["steps"]
             return action
 
         return judged
@@ -232,16 +235,20 @@ class PlannerJudge:
         if collided:
             taken = self.episode["last_escape_taken"]
             self.crashes["no_escape_seen" if taken is None else "unforeseen" if taken else "refused_escape"] += 1
+            if taken is False:
+                self.refused_leads.append(self.episode["steps"] - self.episode["last_escape_at"] + 1)
         return dict(self.episode)
 
     def summary(self) -> dict:
         """Shares of the steps judged: the planner's own action taken, an unsafe one taken where a safe one
-        was on offer, no action safe at all; and the crashes by verdict."""
+        was on offer, no action safe at all; the crashes by verdict, and how many control steps before its
+        crash each refused escape came (1: the step the crash followed)."""
         steps = max(self.steps, 1)
         return {"memory_frames": self.planner.memory_frames, "steps": self.steps,
                 "agreement": round(self.agreed / steps, 4), "unsafe_choice_share": round(self.unsafe / steps, 4),
                 "no_safe_action_share": round(self.none_safe / steps, 4),
-                "crashes": {k: self.crashes[k] for k in ("refused_escape", "unforeseen", "no_escape_seen")}}
+                "crashes": {k: self.crashes[k] for k in ("refused_escape", "unforeseen", "no_escape_seen")},
+                "refused_escape_steps_before_crash": sorted(self.refused_leads)}
 
 
 def collisions_by_kind(episodes: list[dict]) -> dict[str, int]:

@@ -182,13 +182,14 @@ def test_the_ablation_table_gives_the_judging_planners_mean_verdicts_beside_the_
         return r if judged is None else {**r, "judged": {"success_rate": 0.5, "judged": judged}}
 
     verdicts = [{"memory_frames": 4, "steps": 900, "agreement": a, "unsafe_choice_share": u,
-                 "no_safe_action_share": n, "crashes": {"refused_escape": r, "unforeseen": 1, "no_escape_seen": 0}}
-                for a, u, n, r in ((0.6, 0.1, 0.02, 3), (0.8, 0.3, 0.04, 2))]
+                 "no_safe_action_share": n, "crashes": {"refused_escape": r, "unforeseen": 1, "no_escape_seen": 0},
+                 "refused_escape_steps_before_crash": leads}
+                for a, u, n, r, leads in ((0.6, 0.1, 0.02, 3, [1, 2, 9]), (0.8, 0.3, 0.04, 2, [4, 5]))]
     text = table({"trials": {"a": row(0, verdicts[0]), "b": row(1, verdicts[1]), "c": row(2, None)}})
     assert ("v, 100 steps, judged by a depth planner that remembers its frames (2 seed(s)): success 0.50 against "
             "0.50 held out; it took the planner's action in 0.70 of its steps, an action the planner found no "
             "escape after where another had one in 0.20, and was where no action had one in 0.03; 5 of its 7 crashes "
-            "came after it refused the planner's last escape") in text
+            "came after it refused the planner's last escape, a median of 4 steps before the crash") in text
     # the judge remembers what the policy sees
     assert judged_config(row(0, None), Path()).judge_memory == 4
     twelve = {**row(0, None), "train": {"frame_stack": 12}}

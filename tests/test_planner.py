@@ -182,13 +182,17 @@ def test_a_judging_planner_agrees_with_its_twin_blames_a_dash_at_a_wall_on_the_p
     itself = evaluate("planner", config, progress=False)["judged"]
     assert itself == {"memory_frames": 4, "steps": 60, "agreement": 1.0, "unsafe_choice_share": 0.0,
                       "no_safe_action_share": itself["no_safe_action_share"],
-                      "crashes": {"refused_escape": 0, "unforeseen": 0, "no_escape_seen": 0}}
+                      "crashes": {"refused_escape": 0, "unforeseen": 0, "no_escape_seen": 0},
+                      "refused_escape_steps_before_crash": []}
     # full speed straight at the boxes: the planner offered a turn away and the policy refused it
     table = ActionTable()
     fast = max((i for i, a in enumerate(table.actions) if a.component == "v"), key=lambda i: table.actions[i].value)
     dash = evaluate_policy(lambda env: lambda obs, info: fast, None, config, progress=False)
     assert dash["per_episode"][0]["collision"] and dash["judged"]["crashes"]["refused_escape"] == 1
-    assert dash["per_episode"][0]["judged"] == {"unsafe_choices": 1, "last_escape_taken": False}
+    steps = dash["per_episode"][0]["length"]
+    assert dash["per_episode"][0]["judged"] == {"steps": steps, "unsafe_choices": 1, "last_escape_at": steps - 2,
+                                                "last_escape_taken": False}
+    assert dash["judged"]["refused_escape_steps_before_crash"] == [3]  # an escape 3 steps before the crash
     # the blind circle never took an action the planner found unsafe, yet drove where no escape was: the
     # crash came from what the planner's four frames did not show at its last escape
     circle = evaluate("circle", config, progress=False)
@@ -196,7 +200,8 @@ def test_a_judging_planner_agrees_with_its_twin_blames_a_dash_at_a_wall_on_the_p
     assert episode["collision"] and judged["steps"] == episode["length"]
     assert judged["agreement"] < 0.5 and judged["no_safe_action_share"] > 0.2
     assert judged["crashes"] == {"refused_escape": 0, "unforeseen": 1, "no_escape_seen": 0}
-    assert episode["judged"] == {"unsafe_choices": 0, "last_escape_taken": True}
+    assert episode["judged"]["unsafe_choices"] == 0 and episode["judged"]["last_escape_taken"]
+    assert judged["refused_escape_steps_before_crash"] == []
     assert "judged" not in evaluate("circle", dataclasses.replace(config, judge_memory=0), progress=False)
     assert main(["eval", "circle", "--scenes", "real_a_two_boxes_wall", "--episodes", "1", "--max-steps", "60",
                  "--judge-memory", "4", "--out", str(tmp_path)]) == 0
