@@ -99,6 +99,12 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
                                                  "td_weight": 0.0},
                                       {"teacher": "planner", "teacher_drive": 1.0, "teacher_memory": 4,
                                        "command_input": True}),
+    # ...with DrQ's random shift: the clone matches 97 % of its replay's labels but 73 % on its own greedy
+    # states; does augmentation close that gap, or is it the states themselves?
+    "tau0.01_plain_bc_command_mem4_shift4": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "imitation_weight": 1.0,
+                                                        "td_weight": 0.0, "augment_shift": 4},
+                                             {"teacher": "planner", "teacher_drive": 1.0, "teacher_memory": 4,
+                                              "command_input": True}),
     # The network also sees the command in force (v, w): an action sets one of them and keeps the other, so
     # four depth frames alone do not tell what an action will do.
     "tau0.01_plain_command": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"}, {"command_input": True}),
