@@ -359,7 +359,7 @@ def evaluate_again(results: dict, field: str, names: list[str], seeds: list[int]
         if config is None:
             continue
         summary = evaluate(chosen_checkpoint(run_dir), config, progress=a.progress)
-        row = {**headline(summary), **{k: summary[k] for k in ("judged",) if k in summary},
+        row = {**headline(summary), **({"judged": summary["judged"]} if "judged" in summary else {}),
                "episodes": config.episodes}
         store_trial(a.results, key, {**trial, field: row})
         print(json.dumps({field: key, **row}), flush=True)

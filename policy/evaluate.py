@@ -202,28 +202,25 @@ class PlannerJudge:
 
     def __init__(self, planner: PlannerConfig):
         self.planner = planner
-        self.steps = self.agreed = self.unsafe = self.none_safe = 0
-        self.crashes = Counter()
-        self.refused_leads: list[int] = []  # control steps from each refused last escape to its crash
-        self.episode: dict = {}
+        self.agreed = self.none_safe = 0  # over all steps; the rest is in each episode's verdict
+        self.episodes: list[dict] = []  # the verdicts, the last one of the episode being driven
 
     def watch(self, act: Policy, env: TrackedNavEnv) -> Policy:
         """`act`, with every decision judged by a fresh planner for `env`'s episode (one episode at a time)."""
         planner = planner_for("planner", env, self.planner)
-        self.episode = {"steps": 0, "unsafe_choices": 0, "last_escape_at": None, "last_escape_taken": None}
+        episode = {"steps": 0, "unsafe_choices": 0, "last_escape_at": None, "last_escape_taken": None}
+        self.episodes.append(episode)
 
         def judged(obs: np.ndarray, info: dict) -> int:
             action = act(obs, info)
             wanted, safe = planner(obs, info), planner.safe_actions
-            self.steps += 1
-            self.episode["steps"] += 1
+            episode["steps"] += 1
             self.agreed += int(action == wanted)
             self.none_safe += int(not safe.any())
             if safe.any():
-                self.unsafe += int(not safe[action])
-                self.episode["unsafe_choices"] += int(not safe[action])
-                self.episode["last_escape_taken"] = bool(safe[action])
-                self.episode["last_escape_at"] = self.episode["steps"]
+                episode["unsafe_choices"] += int(not safe[action])
+                episode["last_escape_taken"] = bool(safe[action])
+                episode["last_escape_at"] = episode["steps"]
             return action
 
         return judged
@@ -232,23 +229,25 @@ class PlannerJudge:
         """The verdict on the episode just driven; a crash is counted by whether the policy had refused the
         planner's last escape (`refused_escape`), took it and crashed all the same (`unforeseen`: what the
         planner's view of the same frames did not foresee), or never had one (`no_escape_seen`)."""
+        episode = self.episodes[-1]
         if collided:
-            taken = self.episode["last_escape_taken"]
-            self.crashes["no_escape_seen" if taken is None else "unforeseen" if taken else "refused_escape"] += 1
-            if taken is False:
-                self.refused_leads.append(self.episode["steps"] - self.episode["last_escape_at"] + 1)
-        return dict(self.episode)
+            taken = episode["last_escape_taken"]
+            episode["crash"] = "no_escape_seen" if taken is None else "unforeseen" if taken else "refused_escape"
+        return {k: v for k, v in episode.items() if k != "crash"}
 
     def summary(self) -> dict:
         """Shares of the steps judged: the planner's own action taken, an unsafe one taken where a safe one
         was on offer, no action safe at all; the crashes by verdict, and how many control steps before its
         crash each refused escape came (1: the step the crash followed)."""
-        steps = max(self.steps, 1)
-        return {"memory_frames": self.planner.memory_frames, "steps": self.steps,
-                "agreement": round(self.agreed / steps, 4), "unsafe_choice_share": round(self.unsafe / steps, 4),
+        steps = max(sum(e["steps"] for e in self.episodes), 1)
+        crashes = Counter(e["crash"] for e in self.episodes if "crash" in e)
+        return {"memory_frames": self.planner.memory_frames, "steps": sum(e["steps"] for e in self.episodes),
+                "agreement": round(self.agreed / steps, 4),
+                "unsafe_choice_share": round(sum(e["unsafe_choices"] for e in self.episodes) / steps, 4),
                 "no_safe_action_share": round(self.none_safe / steps, 4),
-                "crashes": {k: self.crashes[k] for k in ("refused_escape", "unforeseen", "no_escape_seen")},
-                "refused_escape_steps_before_crash": sorted(self.refused_leads)}
+                "crashes": {k: crashes[k] for k in ("refused_escape", "unforeseen", "no_escape_seen")},
+                "refused_escape_steps_before_crash": sorted(e["steps"] - e["last_escape_at"] + 1 for e in self.episodes
+                                                            if e.get("crash") == "refused_escape")}
 
 
 def collisions_by_kind(episodes: list[dict]) -> dict[str, int]:
