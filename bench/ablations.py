@@ -105,6 +105,13 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
                                                         "td_weight": 0.0, "augment_shift": 4},
                                              {"teacher": "planner", "teacher_drive": 1.0, "teacher_memory": 4,
                                               "command_input": True}),
+    # ...seeing 12 frames and taught by a planner that remembers 12 (90 % held out on its own, against 80 % for 4).
+    "tau0.01_plain_stack12_bc_command_mem12_shift4": ("lnd3qn", {"tau": 0.01, "aggregation": "plain",
+                                                                 "imitation_weight": 1.0, "td_weight": 0.0,
+                                                                 "augment_shift": 4},
+                                                      {"teacher": "planner", "teacher_drive": 1.0,
+                                                       "teacher_memory": 12, "frame_stack": 12,
+                                                       "command_input": True}),
     # The network also sees the command in force (v, w): an action sets one of them and keeps the other, so
     # four depth frames alone do not tell what an action will do.
     "tau0.01_plain_command": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"}, {"command_input": True}),
