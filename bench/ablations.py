@@ -402,12 +402,20 @@ def judged_config(trial: dict, run_dir: Path):
                     judge_memory=int(trial["train"].get("frame_stack", EnvSetup().frame_stack)))
 
 
+def judge_driving_config(trial: dict, run_dir: Path):
+    """judged_config with the judging planner driving: the policy's agreement on the planner's states, beside
+    its agreement on the states it drives into."""
+    return dataclasses.replace(judged_config(trial, run_dir), judge_drives=True)
+
+
 EVALUATED_AGAIN = {
     "unshielded": (unshielded_config, "without their shield", "the same weights with the shield off", "shielded"),
     "training_scenes": (training_scenes_config, "on their training scenes", "on its own training scenes",
                         "held out"),
     "judged": (judged_config, "judged by a depth planner", "judged by a depth planner that remembers its frames",
                "held out"),
+    "judge_driving": (judge_driving_config, "with the judging planner driving",
+                      "with the judging planner (its memory) driving and the policy only scored", "for the policy"),
 }
 """Row field -> (EvalConfig of a trial, None to skip; what the run says it did; the table's words for the
 figures; its words for the trial's held-out success they stand against)."""
@@ -431,6 +439,10 @@ def judged_clause(rows: list[dict]) -> str:
                f"planner's last escape" if sum(crashes.values()) else "")
     if leads:
         refused += f", a median of {np.median(leads):g} steps before the crash"
+    if all(v.get("driver") == "planner" for v in verdicts):
+        return (f"; the policy would have taken the planner's action in {share('agreement')} of the planner's "
+                f"steps, and one the planner found no escape after where another had one in "
+                f"{share('unsafe_choice_share')}")
     return (f"; it took the planner's action in {share('agreement')} of its steps, an action the planner found "
             f"no escape after where another had one in {share('unsafe_choice_share')}, and was where no action "
             f"had one in {share('no_safe_action_share')}" + refused)
@@ -645,6 +657,9 @@ def main() -> None:
                    help="evaluate the finished trials of --variants / --seeds / --steps again on the held-out scenes "
                         "with a depth planner that remembers the policy's frames judging every decision "
                         "(agreement, unsafe choices), then stop")
+    p.add_argument("--judge-driving", action="store_true",
+                   help="as --judged, but the judging planner drives and the policy's choices are only scored: its "
+                        "agreement on states its own driving did not lead to, then stop")
     p.add_argument("--rerun-suspect", action="store_true",
                    help="train again from scratch each trial of --variants / --seeds / --steps that the table "
                         "marks with a double dagger (resumed before the fix of session 22), replacing its row")

@@ -184,6 +184,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                         "with it, the share it found unsafe where a safe action was on offer, and each crash by "
                         "whether the policy had refused the planner's last escape (default 0: none; 4 sees what "
                         "the paper's policy sees, 60 is the planner baseline)")
+    e.add_argument("--judge-drives", action="store_true",
+                   help="with --judge-memory: the judging planner drives and the policy's choices are only "
+                        "scored, its agreement on states its own driving did not lead to (default off)")
     e.add_argument("--video", action="store_true", help="also write OUT/episode.webm (default off)")
     e.add_argument("--out", type=Path, default=Path("out/eval"), help="output folder (default out/eval)")
     e.set_defaults(func=cmd_eval)
@@ -329,7 +332,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     env = EnvSetup(max_steps=args.max_steps, sensor=args.sensor, randomize=args.randomize,
                    sensor_profile=args.sensor_profile)
     config = EvalConfig(scenes=args.scenes, scene_seed=args.scene_seed, episodes=args.episodes, env=env,
-                        seed=args.seed, shield=args.shield, judge_memory=args.judge_memory)
+                        seed=args.seed, shield=args.shield, judge_memory=args.judge_memory,
+                        judge_drives=args.judge_drives)
     args.out.mkdir(parents=True, exist_ok=True)
     summary = evaluate(args.checkpoint, config, video_path=args.out / "episode.webm" if args.video else None)
     write_summary(summary, args.out / "eval.json")

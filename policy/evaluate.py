@@ -57,6 +57,10 @@ class EvalConfig:
     policy reaches, and the summary's `judged` says how often the policy took the planner's action and how
     often one the planner found no safe escape after, where another had one: where a learner parts from what
     depth allows."""
+    judge_drives: bool = False
+    """The judging planner drives and the policy's choices are only scored: its agreement on states its own
+    driving did not lead to. Against the agreement when it drives, that splits a clone's misfit from the
+    compounding error of the states its own driving reaches."""
     shield: float | None = None
     """The shield (AgentConfig.shield) a policy with a safety head acts with here; None = the checkpoint's own,
     0 = none, so the same weights can be measured with and without it."""
@@ -66,6 +70,8 @@ class EvalConfig:
             raise ValueError(f"EvalConfig.episodes must be >= 1, got {self.episodes}")
         if self.judge_memory < 0:
             raise ValueError(f"EvalConfig.judge_memory must be >= 0, got {self.judge_memory}")
+        if self.judge_drives and not self.judge_memory:
+            raise ValueError("EvalConfig.judge_drives needs a judge: judge_memory (--judge-memory) >= 1")
         if self.shield is not None and not 0 <= self.shield < 1:
             raise ValueError(f"EvalConfig.shield must be in [0, 1), got {self.shield}")
 
@@ -134,8 +140,8 @@ def evaluate_policy(policy_for: Callable[[TrackedNavEnv], Policy], contract: Obs
     scenes = load_scenes(config.scenes, config.scene_seed, max(config.family_count, config.episodes))
     env_cfg = (config.env.for_contract(contract) if contract else config.env).env_config()
     episodes = []
-    judge = PlannerJudge(dataclasses.replace(config.planner, memory_frames=config.judge_memory,
-                                              warn_blind=False)) if config.judge_memory else None
+    judge = PlannerJudge(dataclasses.replace(config.planner, memory_frames=config.judge_memory, warn_blind=False),
+                         drives=config.judge_drives) if config.judge_memory else None
     video = None
     if video_path is not None:
         from twin.recording import VideoWriter
@@ -197,16 +203,19 @@ def evaluate_policy(policy_for: Callable[[TrackedNavEnv], Policy], contract: Obs
 
 class PlannerJudge:
     """Tallies, over the steps of every episode it watches, a depth planner's verdict on the policy's actions.
-    The planner sees what the policy sees and is told the command in force; it never acts. A crash is laid at
-    the policy's door when, in the last state where the planner saw an escape, the policy took another action."""
+    The planner sees what the policy sees and is told the command in force; it acts only when it `drives`,
+    and then the policy's choices are scored on the planner's states. A crash is laid at the driver's door
+    when, in the last state where the planner saw an escape, the driver took another action."""
 
-    def __init__(self, planner: PlannerConfig):
+    def __init__(self, planner: PlannerConfig, drives: bool = False):
         self.planner = planner
+        self.drives = drives
         self.agreed = self.none_safe = 0  # over all steps; the rest is in each episode's verdict
         self.episodes: list[dict] = []  # the verdicts, the last one of the episode being driven
 
     def watch(self, act: Policy, env: TrackedNavEnv) -> Policy:
-        """`act`, with every decision judged by a fresh planner for `env`'s episode (one episode at a time)."""
+        """`act`, with every decision judged by a fresh planner for `env`'s episode (one episode at a time);
+        when the judge drives, the planner's action is the one taken."""
         planner = planner_for("planner", env, self.planner)
         episode = {"steps": 0, "unsafe_choices": 0, "last_escape_at": None, "last_escape_taken": None}
         self.episodes.append(episode)
@@ -217,11 +226,12 @@ class PlannerJudge:
             episode["steps"] += 1
             self.agreed += int(action == wanted)
             self.none_safe += int(not safe.any())
+            driven = wanted if self.drives else action
             if safe.any():
                 episode["unsafe_choices"] += int(not safe[action])
-                episode["last_escape_taken"] = bool(safe[action])
+                episode["last_escape_taken"] = bool(safe[driven])
                 episode["last_escape_at"] = episode["steps"]
-            return action
+            return driven
 
         return judged
 
@@ -236,12 +246,13 @@ class PlannerJudge:
         return {k: v for k, v in episode.items() if k != "crash"}
 
     def summary(self) -> dict:
-        """Shares of the steps judged: the planner's own action taken, an unsafe one taken where a safe one
-        was on offer, no action safe at all; the crashes by verdict, and how many control steps before its
-        crash each refused escape came (1: the step the crash followed)."""
+        """Who drove, and shares of the steps judged: the policy chose the planner's own action, chose an unsafe
+        one where a safe one was on offer, no action was safe at all; the crashes by verdict, and how many
+        control steps before its crash each refused escape came (1: the step the crash followed)."""
         steps = max(sum(e["steps"] for e in self.episodes), 1)
         crashes = Counter(e["crash"] for e in self.episodes if "crash" in e)
-        return {"memory_frames": self.planner.memory_frames, "steps": sum(e["steps"] for e in self.episodes),
+        return {"memory_frames": self.planner.memory_frames, "driver": "planner" if self.drives else "policy",
+                "steps": sum(e["steps"] for e in self.episodes),
                 "agreement": round(self.agreed / steps, 4),
                 "unsafe_choice_share": round(sum(e["unsafe_choices"] for e in self.episodes) / steps, 4),
                 "no_safe_action_share": round(self.none_safe / steps, 4),

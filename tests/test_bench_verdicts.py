@@ -173,7 +173,7 @@ def test_the_ablation_table_sets_success_on_the_training_scenes_beside_the_same_
 
 
 def test_the_ablation_table_gives_the_judging_planners_mean_verdicts_beside_the_judged_trials():
-    from ablations import judged_config, table
+    from ablations import judge_driving_config, judged_config, table
 
     def row(seed: int, judged: dict | None) -> dict:
         r = {"variant": "v", "seed": seed, "steps": 100, "success_rate": 0.5, "collisions_per_100m": 1.0,
@@ -194,6 +194,13 @@ def test_the_ablation_table_gives_the_judging_planners_mean_verdicts_beside_the_
     assert judged_config(row(0, None), Path()).judge_memory == 4
     twelve = {**row(0, None), "train": {"frame_stack": 12}}
     assert judged_config(twelve, Path()).judge_memory == 12 and judged_config(twelve, Path()).scene_seed == 1000
+    # with the judge driving, the policy is only scored: the table says so, and lays no crash at its door
+    driven = {**row(0, None), "judge_driving": {"success_rate": 0.9, "judged": {**verdicts[0], "driver": "planner"}}}
+    assert ("v, 100 steps, with the judging planner (its memory) driving and the policy only scored (1 seed(s)): "
+            "success 0.90 against 0.50 for the policy; the policy would have taken the planner's action in 0.60 of "
+            "the planner's steps, and one the planner found no escape after where another had one in 0.10\n"
+            ) in table({"trials": {"a": driven}}) + "\n"
+    assert judge_driving_config(twelve, Path()).judge_drives and judge_driving_config(twelve, Path()).judge_memory == 12
 
 
 def test_the_ablation_table_names_the_variants_not_measured_yet_and_those_short_of_three_seeds():

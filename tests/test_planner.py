@@ -180,7 +180,7 @@ def test_a_judging_planner_agrees_with_its_twin_blames_a_dash_at_a_wall_on_the_p
     config = EvalConfig(scenes="real_a_two_boxes_wall", episodes=1, env=EnvSetup(max_steps=60),
                         planner=PlannerConfig(memory_frames=4), judge_memory=4)
     itself = evaluate("planner", config, progress=False)["judged"]
-    assert itself == {"memory_frames": 4, "steps": 60, "agreement": 1.0, "unsafe_choice_share": 0.0,
+    assert itself == {"memory_frames": 4, "driver": "policy", "steps": 60, "agreement": 1.0, "unsafe_choice_share": 0.0,
                       "no_safe_action_share": itself["no_safe_action_share"],
                       "crashes": {"refused_escape": 0, "unforeseen": 0, "no_escape_seen": 0},
                       "refused_escape_steps_before_crash": []}
@@ -206,3 +206,29 @@ def test_a_judging_planner_agrees_with_its_twin_blames_a_dash_at_a_wall_on_the_p
     assert main(["eval", "circle", "--scenes", "real_a_two_boxes_wall", "--episodes", "1", "--max-steps", "60",
                  "--judge-memory", "4", "--out", str(tmp_path)]) == 0
     assert json.loads((tmp_path / "eval.json").read_text())["judged"] == judged
+
+
+def test_a_driving_judge_takes_the_wheel_and_scores_the_policys_choices_on_the_planners_own_states():
+    import dataclasses
+
+    from policy.env_setup import EnvSetup
+    from policy.evaluate import EvalConfig, evaluate, evaluate_policy
+    from scenes.contract import ActionTable
+
+    planner_run = evaluate("planner", EvalConfig(scenes="real_a_two_boxes_wall", episodes=1,
+                                                 env=EnvSetup(max_steps=60), planner=PlannerConfig(memory_frames=4)),
+                           progress=False)
+    config = EvalConfig(scenes="real_a_two_boxes_wall", episodes=1, env=EnvSetup(max_steps=60), judge_memory=4,
+                        judge_drives=True)
+    table = ActionTable()
+    fast = max((i for i, a in enumerate(table.actions) if a.component == "v"), key=lambda i: table.actions[i].value)
+    # the full-speed dash crashes when it drives (the test above); driven by its judge, it drives the planner's
+    # episode, and agrees exactly where the planner chose full speed too
+    scored = evaluate_policy(lambda env: lambda obs, info: fast, None, config, progress=False)
+    ours, theirs = scored["per_episode"][0], planner_run["per_episode"][0]
+    assert (ours["length"], ours["collision"], ours["actions"]) == (theirs["length"], theirs["collision"],
+                                                                     theirs["actions"])
+    assert scored["judged"]["driver"] == "planner"
+    assert scored["judged"]["agreement"] == round(theirs["actions"][fast] / theirs["length"], 4) < 1.0
+    with pytest.raises(ValueError, match="judge_drives needs a judge"):
+        dataclasses.replace(config, judge_memory=0)
