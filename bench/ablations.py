@@ -415,7 +415,8 @@ EVALUATED_AGAIN = {
     "judged": (judged_config, "judged by a depth planner", "judged by a depth planner that remembers its frames",
                "held out"),
     "judge_driving": (judge_driving_config, "with the judging planner driving",
-                      "with the judging planner (its memory) driving and the policy only scored", "for the policy"),
+                      "driven by the judging planner (its memory; the success is the planner's) with the policy "
+                      "only scored", "when the policy drives"),
 }
 """Row field -> (EvalConfig of a trial, None to skip; what the run says it did; the table's words for the
 figures; its words for the trial's held-out success they stand against)."""
@@ -442,7 +443,7 @@ def judged_clause(rows: list[dict]) -> str:
     if all(v.get("driver") == "planner" for v in verdicts):
         return (f"; the policy would have taken the planner's action in {share('agreement')} of the planner's "
                 f"steps, and one the planner found no escape after where another had one in "
-                f"{share('unsafe_choice_share')}")
+                f"{share('unsafe_choice_share')}; no action had one in {share('no_safe_action_share')}")
     return (f"; it took the planner's action in {share('agreement')} of its steps, an action the planner found "
             f"no escape after where another had one in {share('unsafe_choice_share')}, and was where no action "
             f"had one in {share('no_safe_action_share')}" + refused)

@@ -186,7 +186,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                         "the paper's policy sees, 60 is the planner baseline)")
     e.add_argument("--judge-drives", action="store_true",
                    help="with --judge-memory: the judging planner drives and the policy's choices are only "
-                        "scored, its agreement on states its own driving did not lead to (default off)")
+                        "scored, its agreement on states its own driving did not lead to; success, collisions and "
+                        "the video are then the planner's (default off)")
     e.add_argument("--video", action="store_true", help="also write OUT/episode.webm (default off)")
     e.add_argument("--out", type=Path, default=Path("out/eval"), help="output folder (default out/eval)")
     e.set_defaults(func=cmd_eval)

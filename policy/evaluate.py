@@ -183,6 +183,8 @@ def evaluate_policy(policy_for: Callable[[TrackedNavEnv], Policy], contract: Obs
     control_dt = 1.0 / env_cfg.sim.control_hz
     return {
         "config": dataclasses.asdict(config),
+        # With the judge driving, every figure below but `judged` is the planner's, not the policy's.
+        "driver": "judging planner" if config.judge_drives else "policy",
         "contract": contract.to_dict() if contract else None,
         # Which generator (and version) drew the scenes: held-out figures compare only on the same one.
         "scene_generators": sorted({spec.generator.split(" ")[0] or "hand-written" for spec in scenes}),
@@ -204,8 +206,9 @@ def evaluate_policy(policy_for: Callable[[TrackedNavEnv], Policy], contract: Obs
 class PlannerJudge:
     """Tallies, over the steps of every episode it watches, a depth planner's verdict on the policy's actions.
     The planner sees what the policy sees and is told the command in force; it acts only when it `drives`,
-    and then the policy's choices are scored on the planner's states. A crash is laid at the driver's door
-    when, in the last state where the planner saw an escape, the driver took another action."""
+    and then the policy's choices are scored on the planner's states (and counted, as `policy_actions`).
+    When the policy drives, a crash is laid at its door when, in the last state where the planner saw an
+    escape, it took another action; the planner's own crashes get no verdict."""
 
     def __init__(self, planner: PlannerConfig, drives: bool = False):
         self.planner = planner
@@ -217,7 +220,9 @@ class PlannerJudge:
         """`act`, with every decision judged by a fresh planner for `env`'s episode (one episode at a time);
         when the judge drives, the planner's action is the one taken."""
         planner = planner_for("planner", env, self.planner)
-        episode = {"steps": 0, "unsafe_choices": 0, "last_escape_at": None, "last_escape_taken": None}
+        episode = {"steps": 0, "unsafe_choices": 0}
+        episode.update({"policy_actions": [0] * env.action_space.n} if self.drives else
+                       {"last_escape_at": None, "last_escape_taken": None})
         self.episodes.append(episode)
 
         def judged(obs: np.ndarray, info: dict) -> int:
@@ -226,12 +231,15 @@ class PlannerJudge:
             episode["steps"] += 1
             self.agreed += int(action == wanted)
             self.none_safe += int(not safe.any())
-            driven = wanted if self.drives else action
             if safe.any():
                 episode["unsafe_choices"] += int(not safe[action])
-                episode["last_escape_taken"] = bool(safe[driven])
+            if self.drives:
+                episode["policy_actions"][action] += 1
+                return wanted
+            if safe.any():
+                episode["last_escape_taken"] = bool(safe[action])
                 episode["last_escape_at"] = episode["steps"]
-            return driven
+            return action
 
         return judged
 
@@ -240,23 +248,27 @@ class PlannerJudge:
         planner's last escape (`refused_escape`), took it and crashed all the same (`unforeseen`: what the
         planner's view of the same frames did not foresee), or never had one (`no_escape_seen`)."""
         episode = self.episodes[-1]
-        if collided:
+        if collided and not self.drives:
             taken = episode["last_escape_taken"]
             episode["crash"] = "no_escape_seen" if taken is None else "unforeseen" if taken else "refused_escape"
         return {k: v for k, v in episode.items() if k != "crash"}
 
     def summary(self) -> dict:
         """Who drove, and shares of the steps judged: the policy chose the planner's own action, chose an unsafe
-        one where a safe one was on offer, no action was safe at all; the crashes by verdict, and how many
-        control steps before its crash each refused escape came (1: the step the crash followed)."""
+        one where a safe one was on offer, no action was safe at all. When the policy drove, the crashes by
+        verdict and how many control steps before its crash each refused escape came (1: the step the crash
+        followed); when the planner drove, the share of each action the policy chose."""
         steps = max(sum(e["steps"] for e in self.episodes), 1)
+        shares = {"memory_frames": self.planner.memory_frames, "driver": "planner" if self.drives else "policy",
+                  "steps": sum(e["steps"] for e in self.episodes),
+                  "agreement": round(self.agreed / steps, 4),
+                  "unsafe_choice_share": round(sum(e["unsafe_choices"] for e in self.episodes) / steps, 4),
+                  "no_safe_action_share": round(self.none_safe / steps, 4)}
+        if self.drives:  # the episode's own figures are the planner's; these are what the policy would have done
+            counts = np.sum([e["policy_actions"] for e in self.episodes], axis=0)
+            return {**shares, "policy_action_share": [round(float(c) / steps, 4) for c in counts]}
         crashes = Counter(e["crash"] for e in self.episodes if "crash" in e)
-        return {"memory_frames": self.planner.memory_frames, "driver": "planner" if self.drives else "policy",
-                "steps": sum(e["steps"] for e in self.episodes),
-                "agreement": round(self.agreed / steps, 4),
-                "unsafe_choice_share": round(sum(e["unsafe_choices"] for e in self.episodes) / steps, 4),
-                "no_safe_action_share": round(self.none_safe / steps, 4),
-                "crashes": {k: crashes[k] for k in ("refused_escape", "unforeseen", "no_escape_seen")},
+        return {**shares, "crashes": {k: crashes[k] for k in ("refused_escape", "unforeseen", "no_escape_seen")},
                 "refused_escape_steps_before_crash": sorted(e["steps"] - e["last_escape_at"] + 1 for e in self.episodes
                                                             if e.get("crash") == "refused_escape")}
 

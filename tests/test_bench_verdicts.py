@@ -196,9 +196,10 @@ def test_the_ablation_table_gives_the_judging_planners_mean_verdicts_beside_the_
     assert judged_config(twelve, Path()).judge_memory == 12 and judged_config(twelve, Path()).scene_seed == 1000
     # with the judge driving, the policy is only scored: the table says so, and lays no crash at its door
     driven = {**row(0, None), "judge_driving": {"success_rate": 0.9, "judged": {**verdicts[0], "driver": "planner"}}}
-    assert ("v, 100 steps, with the judging planner (its memory) driving and the policy only scored (1 seed(s)): "
-            "success 0.90 against 0.50 for the policy; the policy would have taken the planner's action in 0.60 of "
-            "the planner's steps, and one the planner found no escape after where another had one in 0.10\n"
+    assert ("v, 100 steps, driven by the judging planner (its memory; the success is the planner's) with the "
+            "policy only scored (1 seed(s)): success 0.90 against 0.50 when the policy drives; the policy would "
+            "have taken the planner's action in 0.60 of the planner's steps, and one the planner found no escape "
+            "after where another had one in 0.10; no action had one in 0.02\n"
             ) in table({"trials": {"a": driven}}) + "\n"
     assert judge_driving_config(twelve, Path()).judge_drives and judge_driving_config(twelve, Path()).judge_memory == 12
 

@@ -208,12 +208,13 @@ def test_a_judging_planner_agrees_with_its_twin_blames_a_dash_at_a_wall_on_the_p
     assert json.loads((tmp_path / "eval.json").read_text())["judged"] == judged
 
 
-def test_a_driving_judge_takes_the_wheel_and_scores_the_policys_choices_on_the_planners_own_states():
+def test_a_driving_judge_takes_the_wheel_and_scores_the_policys_choices_on_the_planners_own_states(tmp_path):
     import dataclasses
 
     from policy.env_setup import EnvSetup
     from policy.evaluate import EvalConfig, evaluate, evaluate_policy
     from scenes.contract import ActionTable
+    from twin.cli import main
 
     planner_run = evaluate("planner", EvalConfig(scenes="real_a_two_boxes_wall", episodes=1,
                                                  env=EnvSetup(max_steps=60), planner=PlannerConfig(memory_frames=4)),
@@ -228,7 +229,16 @@ def test_a_driving_judge_takes_the_wheel_and_scores_the_policys_choices_on_the_p
     ours, theirs = scored["per_episode"][0], planner_run["per_episode"][0]
     assert (ours["length"], ours["collision"], ours["actions"]) == (theirs["length"], theirs["collision"],
                                                                      theirs["actions"])
-    assert scored["judged"]["driver"] == "planner"
-    assert scored["judged"]["agreement"] == round(theirs["actions"][fast] / theirs["length"], 4) < 1.0
+    judged = scored["judged"]
+    assert scored["driver"] == "judging planner" and judged["driver"] == "planner"
+    assert judged["agreement"] == round(theirs["actions"][fast] / theirs["length"], 4) < 1.0
+    # its own choices are counted apart from the planner's, and the planner's crashes get no verdict
+    assert judged["policy_action_share"] == [1.0 if i == fast else 0.0 for i in range(len(table.actions))]
+    assert "crashes" not in judged and ours["judged"]["policy_actions"][fast] == ours["length"]
+    assert judged["unsafe_choice_share"] == round(ours["judged"]["unsafe_choices"] / ours["length"], 4)
+    assert main(["eval", "circle", "--scenes", "real_a_two_boxes_wall", "--episodes", "1", "--max-steps", "60",
+                 "--judge-memory", "4", "--judge-drives", "--out", str(tmp_path)]) == 0
+    written = json.loads((tmp_path / "eval.json").read_text())
+    assert written["driver"] == "judging planner" and written["per_episode"][0]["actions"] == theirs["actions"]
     with pytest.raises(ValueError, match="judge_drives needs a judge"):
         dataclasses.replace(config, judge_memory=0)
