@@ -432,6 +432,10 @@ def judged_clause(rows: list[dict]) -> str:
 
     def share(key: str) -> str:
         return f"{np.mean([v[key] for v in verdicts]):.2f}"
+    if all(v.get("driver") == "planner" for v in verdicts):  # the planner's crashes are not the policy's
+        return (f"; the policy would have taken the planner's action in {share('agreement')} of the planner's "
+                f"steps, and one the planner found no escape after where another had one in "
+                f"{share('unsafe_choice_share')}; no action had one in {share('no_safe_action_share')}")
     crashes = Counter()
     for v in verdicts:
         crashes.update(v.get("crashes", {}))
@@ -440,10 +444,6 @@ def judged_clause(rows: list[dict]) -> str:
                f"planner's last escape" if sum(crashes.values()) else "")
     if leads:
         refused += f", a median of {np.median(leads):g} steps before the crash"
-    if all(v.get("driver") == "planner" for v in verdicts):
-        return (f"; the policy would have taken the planner's action in {share('agreement')} of the planner's "
-                f"steps, and one the planner found no escape after where another had one in "
-                f"{share('unsafe_choice_share')}; no action had one in {share('no_safe_action_share')}")
     return (f"; it took the planner's action in {share('agreement')} of its steps, an action the planner found "
             f"no escape after where another had one in {share('unsafe_choice_share')}, and was where no action "
             f"had one in {share('no_safe_action_share')}" + refused)

@@ -233,12 +233,12 @@ class PlannerJudge:
             self.none_safe += int(not safe.any())
             if safe.any():
                 episode["unsafe_choices"] += int(not safe[action])
+                if not self.drives:
+                    episode["last_escape_taken"] = bool(safe[action])
+                    episode["last_escape_at"] = episode["steps"]
             if self.drives:
                 episode["policy_actions"][action] += 1
                 return wanted
-            if safe.any():
-                episode["last_escape_taken"] = bool(safe[action])
-                episode["last_escape_at"] = episode["steps"]
             return action
 
         return judged
@@ -258,15 +258,14 @@ class PlannerJudge:
         one where a safe one was on offer, no action was safe at all. When the policy drove, the crashes by
         verdict and how many control steps before its crash each refused escape came (1: the step the crash
         followed); when the planner drove, the share of each action the policy chose."""
-        steps = max(sum(e["steps"] for e in self.episodes), 1)
+        judged = sum(e["steps"] for e in self.episodes)
+        steps = max(judged, 1)
         shares = {"memory_frames": self.planner.memory_frames, "driver": "planner" if self.drives else "policy",
-                  "steps": sum(e["steps"] for e in self.episodes),
-                  "agreement": round(self.agreed / steps, 4),
+                  "steps": judged, "agreement": round(self.agreed / steps, 4),
                   "unsafe_choice_share": round(sum(e["unsafe_choices"] for e in self.episodes) / steps, 4),
                   "no_safe_action_share": round(self.none_safe / steps, 4)}
         if self.drives:  # the episode's own figures are the planner's; these are what the policy would have done
-            counts = np.sum([e["policy_actions"] for e in self.episodes], axis=0)
-            return {**shares, "policy_action_share": [round(float(c) / steps, 4) for c in counts]}
+            return {**shares, "policy_action_share": action_shares([e["policy_actions"] for e in self.episodes])}
         crashes = Counter(e["crash"] for e in self.episodes if "crash" in e)
         return {**shares, "crashes": {k: crashes[k] for k in ("refused_escape", "unforeseen", "no_escape_seen")},
                 "refused_escape_steps_before_crash": sorted(e["steps"] - e["last_escape_at"] + 1 for e in self.episodes
@@ -289,10 +288,16 @@ def turn_reversals(turn_rates: Sequence[float]) -> int:
 def driving_style(episodes: list[dict]) -> dict:
     """How a policy drives, over all steps of `episodes`: the share of each action it took, and its turn
     reversals per 100 steps (turn_reversals). Two policies of one success rate can fail differently."""
-    counts = np.sum([e["actions"] for e in episodes], axis=0)
-    steps = max(int(counts.sum()), 1)
-    return {"action_share": [round(float(c) / steps, 4) for c in counts],
+    steps = max(sum(sum(e["actions"]) for e in episodes), 1)
+    return {"action_share": action_shares([e["actions"] for e in episodes]),
             "turn_reversals_per_100_steps": 100.0 * sum(e["turn_reversals"] for e in episodes) / steps}
+
+
+def action_shares(counts: Sequence[Sequence[int]]) -> list[float]:
+    """The share of each action over episodes' per-action step counts, to 4 places."""
+    total = np.sum(counts, axis=0)
+    steps = max(int(total.sum()), 1)
+    return [round(float(c) / steps, 4) for c in total]
 
 
 def repeated_episodes(episodes: list[dict]) -> int:
