@@ -22,7 +22,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 from cyclonedds.core import DDSException, Listener, Policy, Qos, WaitSet
-from cyclonedds.domain import Domain, DomainParticipant
+from cyclonedds.domain import Domain
 from cyclonedds.idl import IdlStruct, make_idl_struct
 from cyclonedds.idl import annotations as idl_annotations
 from cyclonedds.idl import types as idl_types
@@ -39,6 +39,7 @@ from real.discovery import (
     DISCOVERY_INFO_TYPE,
     QOS_POLICY_NAMES,
     GraphWatcher,
+    join_domain,
     topic_findings,
 )
 from real.messages import TYPESTORE
@@ -47,9 +48,10 @@ from real.transport import Sample, TopicInfo, Transport
 log = logging.getLogger(__name__)
 
 CHECK_AFTER_S = 3.0
-"""Seconds after a new endpoint before the graph is checked for peers that cannot match it."""
-CHECK_EVERY_S = 10.0
-"""Seconds between later checks."""
+"""Seconds from a new endpoint on one of our topics (ours or a peer's) to the check for peers that cannot
+match it: long enough to hear the peer's node name."""
+POLL_EVERY_S = 0.5
+"""Seconds between looks at discovery for endpoints that came or went on our topics."""
 
 _BASE = {"bool": bool, "byte": idl_types.byte, "octet": idl_types.byte, "char": idl_types.uint8,
          "int8": idl_types.int8, "uint8": idl_types.uint8, "int16": idl_types.int16, "uint16": idl_types.uint16,
@@ -190,7 +192,7 @@ class DdsTransport(Transport):
         self._reject_log = RejectLog.for_domain(domain_id)
         self._rejected_before = dict(self._reject_log.read()) if self._reject_log else {}
         self._next_reject_read = 0.0
-        self.participant = DomainParticipant(domain_id)
+        self.participant = join_domain(domain_id)
         self._topics: dict[str, tuple[DdsTopic, str]] = {}
         self._writers: dict[str, DataWriter] = {}
         self._readers: dict[str, DataReader] = {}
@@ -200,7 +202,9 @@ class DdsTransport(Transport):
         self._names: dict[int, str] = {}  # entity handle -> ROS topic, for the listener
         self._watcher = None
         self._warned: set[tuple[str, str]] = set()
-        self._next_check = 0.0
+        self._next_check = 0.0  # 0: no check due
+        self._next_poll = 0.0
+        self._endpoints_seen: frozenset[str] = frozenset()  # keys of the endpoints on our topics
         self._info_writer = DataWriter(self.participant, DdsTopic(self.participant, DISCOVERY_INFO_TOPIC,
                                                                   raw_sample_type(DISCOVERY_INFO_TYPE)),
                                        qos=DISCOVERY_INFO_QOS)
@@ -224,7 +228,7 @@ class DdsTransport(Transport):
 
     def _incompatible(self, entity, status) -> None:
         if entity is None:  # reported while the endpoint is still being created: the graph check names it
-            self._next_check = time.monotonic()
+            self._schedule_check(0.0)
             return
         topic = self._names.get(entity._ref, "?")
         side = "subscription" if isinstance(entity, DataReader) else "publisher"
@@ -281,7 +285,6 @@ class DdsTransport(Transport):
             self._writers[topic.name] = writer
             self._names[writer._ref] = topic.name
             self._announce()
-            self._next_check = time.monotonic() + CHECK_AFTER_S
 
     def subscribe(self, topic: Topic, ros_type: str) -> None:
         if topic.name not in self._readers:
@@ -291,7 +294,6 @@ class DdsTransport(Transport):
             self._names[reader._ref] = topic.name
             self._waitset.attach(reader)
             self._announce()
-            self._next_check = time.monotonic() + CHECK_AFTER_S
 
     def publish_raw(self, topic: str, data: bytes, time_ns: int) -> None:
         writer = self._writers.get(topic)
@@ -330,9 +332,25 @@ class DdsTransport(Transport):
             out = self._take_all()
         return out
 
-    def _maybe_check(self) -> None:
-        if self._next_check and time.monotonic() >= self._next_check:
-            self._next_check = time.monotonic() + CHECK_EVERY_S
+    def _schedule_check(self, delay_s: float) -> None:
+        """A graph check in `delay_s` seconds, unless one is due sooner."""
+        due = time.monotonic() + delay_s
+        self._next_check = min(self._next_check, due) if self._next_check else due
+
+    def _maybe_check(self, closing: bool = False) -> None:
+        """Checks the graph CHECK_AFTER_S after endpoints came or went on our topics, however late a peer
+        joins; when `closing`, at once, so a peer seen just before the end is still checked."""
+        now = time.monotonic()
+        if (closing or now >= self._next_poll) and (self._readers or self._writers):
+            self._next_poll = now + POLL_EVERY_S
+            ours = set(self._readers) | set(self._writers)
+            seen = frozenset(e.key for topic, endpoints in self.discovery().graph().ros_topics().items()
+                             if topic in ours for e in endpoints)
+            if seen != self._endpoints_seen:
+                self._endpoints_seen = seen
+                self._schedule_check(CHECK_AFTER_S)
+        if self._next_check and (closing or now >= self._next_check):
+            self._next_check = 0.0
             self._check_graph()
 
     def _take_all(self) -> list[Sample]:
@@ -347,6 +365,7 @@ class DdsTransport(Transport):
         return out
 
     def close(self) -> None:
+        self._maybe_check(closing=True)
         for reader in self._readers.values():
             self._waitset.detach(reader)
         self._readers.clear()

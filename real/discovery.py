@@ -10,6 +10,7 @@ buffers too small for large images. `twin ros doctor` prints them; the live tran
 
 from __future__ import annotations
 
+import logging
 import re
 import time
 from collections.abc import Iterable
@@ -23,13 +24,15 @@ from cyclonedds.builtin import (
     BuiltinTopicDcpsPublication,
     BuiltinTopicDcpsSubscription,
 )
-from cyclonedds.core import InstanceState, Policy, Qos
+from cyclonedds.core import DDSException, InstanceState, Policy, Qos
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic as DdsTopic
 from cyclonedds.util import duration
 
 from real.messages import TYPESTORE
+
+log = logging.getLogger(__name__)
 
 DISCOVERY_INFO_TOPIC = "ros_discovery_info"
 DISCOVERY_INFO_TYPE = "rmw_dds_common/msg/ParticipantEntitiesInfo"
@@ -241,9 +244,46 @@ DISCOVERY_WAIT_S = 4.0
 """Long enough to hear node names: Fast DDS sends its transient-local history after its first heartbeat (3 s)."""
 
 
+SAFE_DOMAIN_MAX = 101
+"""The highest domain id ROS 2 calls safe on Linux: its well-known ports lie below the kernel's default
+ephemeral range (32768-60999)."""
+
+
+def domain_ports(domain_id: int) -> tuple[int, int]:
+    """The UDP ports every cyclonedds participant on a domain binds, shared: discovery and user-data multicast
+    (the DDSI-RTPS port mapping; its unicast ports are the kernel's pick)."""
+    base = 7400 + 250 * domain_id
+    return base, base + 1
+
+
+def ephemeral_ports(path: Path = Path("/proc/sys/net/ipv4/ip_local_port_range")) -> tuple[int, int] | None:
+    """The kernel's range for outgoing sockets' ports (None where it cannot be read)."""
+    try:
+        low, high = path.read_text().split()
+        return int(low), int(high)
+    except (OSError, ValueError):
+        return None
+
+
+def join_domain(domain_id: int) -> DomainParticipant:
+    """A cyclonedds participant on `domain_id`, or an OSError that names the domain and its ports."""
+    try:
+        return DomainParticipant(domain_id)
+    except DDSException as e:
+        ports = domain_ports(domain_id)
+        hint = (f"another program may hold UDP port {ports[0]} or {ports[1]} without sharing it (cyclonedds then "
+                f"prints 'address in use')")
+        ephemeral = ephemeral_ports()
+        if ephemeral and ephemeral[0] <= ports[1] and ports[0] <= ephemeral[1]:
+            hint += (f"; they lie in the kernel's ephemeral range {ephemeral[0]}-{ephemeral[1]}, where any "
+                     f"program's outgoing socket can take them: use a domain id of {SAFE_DOMAIN_MAX} or below, as "
+                     f"ROS 2 advises, or try again")
+        raise OSError(f"DDS domain {domain_id}: cyclonedds could not create a participant ({e}); {hint}") from None
+
+
 def discover(domain_id: int, wait_s: float = DISCOVERY_WAIT_S) -> DomainGraph:
     """A fresh participant on `domain_id`, listening for `wait_s` seconds: what is on that domain."""
-    participant = DomainParticipant(domain_id)
+    participant = join_domain(domain_id)
     watcher = GraphWatcher(participant, domain_id)
     time.sleep(max(wait_s, 0.0))
     graph = watcher.graph()
@@ -252,8 +292,16 @@ def discover(domain_id: int, wait_s: float = DISCOVERY_WAIT_S) -> DomainGraph:
 
 
 def scan_domains(domains: Iterable[int], wait_s: float = DISCOVERY_WAIT_S) -> dict[int, DomainGraph]:
-    """One listening participant per domain, all at once (each costs a few milliseconds)."""
-    watchers = {d: GraphWatcher(DomainParticipant(d), d) for d in dict.fromkeys(domains)}
+    """One listening participant per domain, all at once (each costs a few milliseconds). The first domain
+    must be joined; another that cannot be is left out with a warning."""
+    watchers = {}
+    for i, d in enumerate(dict.fromkeys(domains)):
+        try:
+            watchers[d] = GraphWatcher(join_domain(d), d)
+        except OSError as e:
+            if i == 0:
+                raise
+            log.warning("not scanned: %s", e)
     time.sleep(max(wait_s, 0.0))
     return {d: w.graph() for d, w in watchers.items()}
 

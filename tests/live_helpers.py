@@ -9,14 +9,17 @@ import sys
 import time
 from pathlib import Path
 
+from real.discovery import SAFE_DOMAIN_MAX
+
 TESTS = Path(__file__).parent
 PEER = TESTS / "peers" / "rclpy_peer.py"
 
 
 def domain() -> int:
-    """A DDS domain of this test alone (tests run one at a time in this process)."""
+    """A DDS domain of this test alone (tests run one at a time in this process), 1 to 101: the ports of a
+    higher one lie in the kernel's ephemeral range, where any outgoing socket can take them first."""
     domain.n = getattr(domain, "n", 0) + 1
-    return 100 + (os.getpid() * 7 + domain.n) % 100
+    return 1 + (os.getpid() * 7 + domain.n) % SAFE_DOMAIN_MAX
 
 
 def wait_until(predicate, timeout_s: float = 15.0, step_s: float = 0.05) -> bool:

@@ -248,3 +248,25 @@ def test_record_ends_when_a_matched_publisher_falls_silent_and_says_what_it_has(
     # The publisher is still matched (it never left) but sent nothing for 1 s: the bag is closed with its 5.
     assert stats.ended.startswith("nothing arrived for 1 s") and stats.per_topic == {odom.name: 5}
     assert BagReader(tmp_path / "bag").topics()[odom.name].count == 5
+
+
+def test_a_domain_whose_port_another_program_holds_is_a_one_line_error_and_a_scan_leaves_it_out(tmp_path):
+    import socket
+
+    from real.discovery import domain_ports
+
+    d, main = domain(), domain()
+    holder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # no SO_REUSEADDR: cyclonedds cannot share it
+    holder.bind(("0.0.0.0", domain_ports(d)[0]))
+    try:
+        rec = subprocess.run([sys.executable, "-m", "twin.cli", "record", str(tmp_path / "bag"), "--domain-id",
+                              str(d), "--duration", "1"], capture_output=True, text=True, timeout=120)
+        doctor = subprocess.run([sys.executable, "-m", "twin.cli", "ros", "doctor", "--domain-id", str(main),
+                                 "--scan", str(d), "--wait", "1"], capture_output=True, text=True, timeout=120)
+    finally:
+        holder.close()
+    assert rec.returncode == 2 and "Traceback" not in rec.stderr, rec.stderr
+    assert f"twin: DDS domain {d}: cyclonedds could not create a participant" in rec.stderr, rec.stderr
+    assert f"UDP port {domain_ports(d)[0]} or" in rec.stderr and not (tmp_path / "bag").exists(), rec.stderr
+    assert doctor.returncode == 0 and f"domain {main}: 0 participant(s)" in doctor.stdout, doctor.stdout
+    assert f"not scanned: DDS domain {d}" in doctor.stderr, doctor.stderr

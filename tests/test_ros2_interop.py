@@ -292,6 +292,27 @@ def test_the_doctor_flags_a_type_name_mismatch_a_qos_mismatch_and_a_topic_withou
                                        r"incompatible with our publisher \(RELIABILITY\))", sim_err), sim_err
 
 
+def test_a_reliable_subscriber_that_joins_late_is_still_warned_about_when_the_twin_closes(tmp_path, caplog):
+    from real.config import BridgeConfig
+    from real.dds import CHECK_AFTER_S, DdsTransport
+    from real.messages import DepthImage
+
+    d = domain()
+    transport = DdsTransport(d, "late_check")
+    transport.advertise(BridgeConfig(domain_id=d).depth, DepthImage.ROS_TYPE)  # best effort
+    end = time.monotonic() + CHECK_AFTER_S + 1  # past the check that a new endpoint of ours brings
+    while time.monotonic() < end:
+        transport.receive(0.05)
+    listener = Peer("listen", d, tmp_path / "seen.json", "--seconds", 3, "--qos", "default")  # reliable
+    assert wait_until(lambda: any(e.kind == "subscriber" for e in transport.discovery().graph().ros_topics()
+                                  .get(DEPTH, [])), 20), "the stock subscriber was never discovered"
+    transport.close()  # at once: no later check will come
+    listener.result()
+    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert any(re.search(rf"{DEPTH}: reliable subscriber .* cannot match best-effort publisher /late_check", w)
+               for w in warnings), warnings
+
+
 def test_reliable_sensors_reach_a_node_with_default_qos(tmp_path):
     d = domain()
     node = Peer("listen", d, tmp_path / "seen.json", "--seconds", 40, "--until-quiet", 3, "--qos", "default")
