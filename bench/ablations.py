@@ -105,6 +105,13 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
                                                         "td_weight": 0.0, "augment_shift": 4},
                                              {"teacher": "planner", "teacher_drive": 1.0, "teacher_memory": 4,
                                               "command_input": True}),
+    # ...and every action the planner found safe ranked a margin above every unsafe one: the label names one
+    # of several near-tied actions, and 17 of 31 crashes came after the clone refused the planner's escape.
+    "tau0.01_plain_bc_command_mem4_shift4_saferank1": ("lnd3qn", {"tau": 0.01, "aggregation": "plain",
+                                                                  "imitation_weight": 1.0, "td_weight": 0.0,
+                                                                  "augment_shift": 4, "safe_rank_weight": 1.0},
+                                                       {"teacher": "planner", "teacher_drive": 1.0,
+                                                        "teacher_memory": 4, "command_input": True}),
     # ...seeing 12 frames and taught by a planner that remembers 12 (90 % held out on its own, against 80 % for 4).
     "tau0.01_plain_stack12_bc_command_mem12_shift4": ("lnd3qn", {"tau": 0.01, "aggregation": "plain",
                                                                  "imitation_weight": 1.0, "td_weight": 0.0,

@@ -89,10 +89,20 @@ class AgentConfig:
     """Weight of a safety head's loss: beside the Q-values the network learns, per action, whether the teacher
     (TrainConfig.teacher) finds a safe escape after it, by binary cross-entropy on the teacher's verdicts in
     the states it labelled. 0 = no safety head, as in the paper."""
+    safe_rank_weight: float = 0.0
+    """Weight of a ranking loss on the teacher's per-action verdicts (TrainConfig.teacher), in states where it
+    found some actions safe and others not: every safe action's Q must lead every unsafe one's by
+    imitation_margin, max(0, max_unsafe Q + margin - min_safe Q). The imitation label names one of several
+    often near-tied actions; this asks that a second choice be safe too. 0 = none, as in the paper."""
     shield: float = 0.0
     """With a safety head: the policy, exploring and greedy, takes only actions whose predicted probability of
     a safe escape is at least this (where none is, the likeliest); 0 = no shield, the head only shapes the
     features that the Q-values share."""
+
+    @property
+    def learns_from_verdicts(self) -> bool:
+        """Whether a loss uses the teacher's per-action safety verdicts, so the replay must keep them."""
+        return self.safety_weight > 0 or self.safe_rank_weight > 0
 
     def __post_init__(self) -> None:
         checks = {"lr": self.lr > 0, "gamma": 0 <= self.gamma <= 1, "tau": 0 < self.tau <= 1,
@@ -106,14 +116,15 @@ class AgentConfig:
                   "average_decay": 0 <= self.average_decay < 1, "imitation_weight": self.imitation_weight >= 0,
                   "imitation_margin": self.imitation_margin >= 0,
                   "td_weight": self.td_weight >= 0 and (self.td_weight > 0 or self.imitation_weight > 0),
-                  "safety_weight": self.safety_weight >= 0,
+                  "safety_weight": self.safety_weight >= 0, "safe_rank_weight": self.safe_rank_weight >= 0,
                   "shield": 0 <= self.shield < 1 and (self.shield == 0 or self.safety_weight > 0)}
         bad = [name for name, ok in checks.items() if not ok]
         if bad:
             raise ValueError(f"AgentConfig.{bad[0]} is out of range: {getattr(self, bad[0])} (lr > 0, gamma and "
                              f"epsilons in [0, 1], tau in (0, 1], batch_size, epsilon_decay_steps and n_step >= 1, "
                              f"grad_clip, target_update_every, augment_shift, priority_alpha and the imitation's "
-                             f"weight and margin >= 0, td_weight >= 0 (> 0 without imitation), safety_weight >= 0, "
+                             f"weight and margin >= 0, td_weight >= 0 (> 0 without imitation), safety_weight and "
+                             f"safe_rank_weight >= 0, "
                              f"shield in [0, 1) and only with "
                              f"safety_weight > 0, reward_scale > 0, priority_beta in [0, 1], "
                              f"priority_beta_updates >= 1, "
@@ -400,6 +411,8 @@ class Agent:
         self.last_teacher_agreement = teacher_agreement(q, batch.labels)
         if self.config.imitation_weight > 0 and batch.labels is not None:
             loss = loss + self.config.imitation_weight * self.imitation_loss(q, batch.labels)
+        if self.config.safe_rank_weight > 0 and batch.safe is not None:
+            loss = loss + self.config.safe_rank_weight * self.safe_rank_loss(q, batch.safe)
         self.last_safety_accuracy = float("nan")
         if safety_logits is not None:
             loss = loss + self.config.safety_weight * self.safety_loss(safety_logits, batch)
@@ -431,6 +444,18 @@ class Agent:
         margins.scatter_(1, target[:, None], 0.0)
         gap = (q + margins).max(dim=1).values - q.gather(1, target[:, None]).squeeze(1)
         return (gap * labelled).mean()
+
+    def safe_rank_loss(self, q: torch.Tensor, safe: np.ndarray) -> torch.Tensor:
+        """max(0, max_unsafe Q + margin - min_safe Q), averaged over the whole batch; states whose actions the
+        teacher found all safe, all unsafe or did not judge count 0."""
+        safe_t = torch.from_numpy(safe).to(self.device)
+        mixed = safe_t.any(dim=1) & ~safe_t.all(dim=1)
+        if not bool(mixed.any()):
+            return q.new_zeros(())
+        best_unsafe = q.masked_fill(safe_t, float("-inf")).max(dim=1).values
+        worst_safe = q.masked_fill(~safe_t, float("inf")).min(dim=1).values
+        gap = torch.where(mixed, best_unsafe + self.config.imitation_margin - worst_safe, 0.0)
+        return gap.clamp(min=0.0).mean()
 
     def safety_loss(self, safety_logits: torch.Tensor, batch: Batch) -> torch.Tensor:
         """Binary cross-entropy of the safety head against the teacher's verdicts, averaged over actions and

@@ -88,6 +88,8 @@ def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", rand
                    help=field_help(*AGENT, "td_weight", "the preset's, 1; 0 with --teacher and --imitation-weight"))
     p.add_argument("--safety-weight", type=number(float, 0, None), default=None,
                    help=field_help(*AGENT, "safety_weight", "the preset's, 0; try 1 with --teacher"))
+    p.add_argument("--safe-rank-weight", type=number(float, 0, None), default=None,
+                   help=field_help(*AGENT, "safe_rank_weight", "the preset's, 0; try 1 with --teacher"))
     p.add_argument("--shield", type=number(float, 0, 1), default=None, metavar="PROBABILITY",
                    help=field_help(*AGENT, "shield", "the preset's, 0; try 0.5 with --safety-weight"))
     p.add_argument("--replay-capacity", type=COUNT, default=50_000, help=field_help(*TRAIN, "replay_capacity"))
@@ -268,7 +270,8 @@ def training_config(args: argparse.Namespace, **where) -> TrainConfig:
     overrides = {k: getattr(args, k) for k in ("tau", "lr", "gamma", "n_step", "target_update_every", "reward_scale",
                                                "augment_shift", "batch_size", "huber_delta", "grad_clip",
                                                "priority_alpha", "average_decay",
-                                               "imitation_weight", "td_weight", "safety_weight", "shield")
+                                               "imitation_weight", "td_weight", "safety_weight", "safe_rank_weight",
+                                               "shield")
                  if getattr(args, k) is not None}
     if args.aggregation is not None:
         from policy.agent import aggregation_network

@@ -110,6 +110,8 @@ class TrainConfig:
             raise ValueError("TrainConfig: agent.imitation_weight > 0 needs a teacher to label the states")
         if self.agent.safety_weight > 0 and not self.teacher:
             raise ValueError("TrainConfig: agent.safety_weight > 0 needs a teacher to judge each action's safety")
+        if self.agent.safe_rank_weight > 0 and not self.teacher:
+            raise ValueError("TrainConfig: agent.safe_rank_weight > 0 needs a teacher to judge each action's safety")
         if self.episodes == 0 and self.steps == 0:
             raise ValueError("TrainConfig: a budget is needed: episodes or steps > 0")
 

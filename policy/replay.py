@@ -21,7 +21,8 @@ sum tree is needed.
 
 With a teacher (TrainConfig.teacher), each frame also stores the teacher's action in the state that frame
 ends, and batches carry it as `labels` (the agent's imitation loss); a replay made with `safe_actions` also
-stores the teacher's per-action safety verdicts there, as `safe` (the agent's safety head).
+stores the teacher's per-action safety verdicts there, as `safe` (the agent's safety head and safe-rank
+loss).
 """
 
 from __future__ import annotations

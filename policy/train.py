@@ -85,7 +85,7 @@ class Trainer:
                            image_hw=obs_shape[1:], command_inputs=self.contract.command_inputs)
         self.replay = ParallelReplay(config.replay_capacity, lanes, obs_shape[1:], obs_shape[0],
                                      alpha=config.agent.priority_alpha, commands=self.contract.command,
-                                     safe_actions=n_actions if config.agent.safety_weight > 0 else 0)
+                                     safe_actions=n_actions if config.agent.learns_from_verdicts else 0)
         self.rng = np.random.default_rng([config.seed, 1])
         self.episode = 0
         self.env_steps = 0

@@ -64,6 +64,39 @@ def test_the_imitation_loss_is_dqfds_margin_loss_averaged_over_the_batch():
     assert float(agent.imitation_loss(q, np.full(4, NO_LABEL))) == 0.0
 
 
+def test_the_safe_rank_loss_asks_every_safe_action_to_lead_every_unsafe_one_by_the_margin():
+    agent = Agent(dataclasses.replace(preset("d3qn"), safe_rank_weight=1.0, imitation_margin=0.5), 3,
+                  device=torch.device("cpu"))
+    q = torch.tensor([[2.0, 1.0, 0.0],    # safe 0, 1 lead unsafe 2 by 1.0 > margin: 0
+                      [2.0, 0.2, 0.0],    # safe 0, 1; unsafe 2 is 0.2 below the worst safe: 0.5 - 0.2 = 0.3
+                      [3.0, 1.0, 0.0],    # safe 2 only; the best unsafe leads it by 3: 3.5
+                      [9.0, 0.0, 5.0],    # all safe: 0
+                      [9.0, 0.0, 5.0]])   # none safe (or not judged): 0
+    safe = np.array([[1, 1, 0], [1, 1, 0], [0, 0, 1], [1, 1, 1], [0, 0, 0]], bool)
+    assert float(agent.safe_rank_loss(q, safe)) == pytest.approx((0.0 + 0.3 + 3.5 + 0.0 + 0.0) / 5)
+    assert float(agent.safe_rank_loss(q, safe[[3, 4, 3, 4, 3]])) == 0.0
+
+
+def test_updates_with_the_safe_rank_loss_rank_every_safe_action_above_every_unsafe_one():
+    rng = np.random.default_rng(2)
+    window = rng.integers(500, 9000, (16, 5, 128, 160)).astype(np.uint16)
+    safe = rng.random((16, N_ACTIONS)) < 0.5
+    safe[:, 0], safe[:, 1] = True, False  # every state mixed
+    batch = Batch(window=window, actions=rng.integers(0, N_ACTIONS, 16), rewards=np.zeros(16, np.float32),
+                  terminals=np.zeros(16, np.float32), labels=np.zeros(16, np.int64), safe=safe)
+    ranked = []
+    for weight in (0.0, 10.0):
+        agent = Agent(dataclasses.replace(preset("d3qn", lr=1e-3), safe_rank_weight=weight), N_ACTIONS, seed=0,
+                      device=torch.device("cpu"))
+        for _ in range(150):
+            agent.update(batch)
+        with torch.no_grad():
+            q = agent.online(torch.from_numpy(window[:, :4].astype(np.float32) / 1000))
+        ranked.append(bool((q.masked_fill(~torch.from_numpy(safe), np.inf).min(1).values
+                            > q.masked_fill(torch.from_numpy(safe), -np.inf).max(1).values).all()))
+    assert ranked == [False, True]
+
+
 def test_updates_with_the_imitation_loss_make_the_teachers_action_the_greedy_one():
     rng = np.random.default_rng(0)
     window = rng.integers(500, 9000, (16, 5, 128, 160)).astype(np.uint16)
@@ -132,6 +165,18 @@ def test_training_with_a_teacher_fills_the_replay_with_labels_and_learns_from_th
     assert len(set(labels)) > 1 and len(trainer.losses) > 0
     agreement = [float(r["teacher_agreement"]) for r in read_log(tmp_path / "learning.csv")]
     assert agreement and all(0.0 <= a <= 1.0 for a in agreement)
+
+
+def test_training_with_the_safe_rank_loss_alone_keeps_the_teachers_verdicts_in_the_replay(tmp_path):
+    config = make_config(algo="lnd3qn", scenes="real_a_two_boxes_wall", steps=120, learning_starts=40,
+                         replay_capacity=500, max_steps=60, teacher="planner",
+                         agent_overrides={"safe_rank_weight": 1.0})
+    trainer = Trainer(config, tmp_path, progress=False)
+    trainer.train()
+    safe = trainer.replay.sample(256, np.random.default_rng(0)).safe
+    assert safe is not None and safe.shape == (256, N_ACTIONS) and safe.any() and len(trainer.losses) > 0
+    with pytest.raises(ValueError, match="safe_rank_weight > 0 needs a teacher"):
+        make_config(algo="lnd3qn", agent_overrides={"safe_rank_weight": 1.0})
 
 
 def test_the_teacher_drives_the_early_steps_and_hands_over_by_half_the_budget(tmp_path):
