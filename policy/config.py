@@ -108,10 +108,9 @@ class TrainConfig:
             raise ValueError("TrainConfig: teacher_drive > 0 needs a teacher to drive")
         if self.agent.imitation_weight > 0 and not self.teacher:
             raise ValueError("TrainConfig: agent.imitation_weight > 0 needs a teacher to label the states")
-        if self.agent.safety_weight > 0 and not self.teacher:
-            raise ValueError("TrainConfig: agent.safety_weight > 0 needs a teacher to judge each action's safety")
-        if self.agent.safe_rank_weight > 0 and not self.teacher:
-            raise ValueError("TrainConfig: agent.safe_rank_weight > 0 needs a teacher to judge each action's safety")
+        if self.agent.learns_from_verdicts and not self.teacher:
+            weight = "safety_weight" if self.agent.safety_weight > 0 else "safe_rank_weight"
+            raise ValueError(f"TrainConfig: agent.{weight} > 0 needs a teacher to judge each action's safety")
         if self.episodes == 0 and self.steps == 0:
             raise ValueError("TrainConfig: a budget is needed: episodes or steps > 0")
 

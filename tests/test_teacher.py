@@ -154,12 +154,17 @@ def test_the_wrapper_labels_each_state_with_an_independent_depth_planners_action
     assert env._planner.config.memory_frames == (memory_frames or PlannerConfig().memory_frames)
 
 
-def test_training_with_a_teacher_fills_the_replay_with_labels_and_learns_from_them(tmp_path):
-    config = make_config(algo="lnd3qn", scenes="real_a_two_boxes_wall", steps=160, learning_starts=40,
-                         replay_capacity=500, max_steps=60, teacher="planner",
-                         agent_overrides={"imitation_weight": 5.0})
+def trained_with_the_planner(tmp_path, steps: int, **agent_overrides) -> Trainer:
+    """A short training on the real twin, the planner teaching."""
+    config = make_config(algo="lnd3qn", scenes="real_a_two_boxes_wall", steps=steps, learning_starts=40,
+                         replay_capacity=500, max_steps=60, teacher="planner", agent_overrides=agent_overrides)
     trainer = Trainer(config, tmp_path, progress=False)
     trainer.train()
+    return trainer
+
+
+def test_training_with_a_teacher_fills_the_replay_with_labels_and_learns_from_them(tmp_path):
+    trainer = trained_with_the_planner(tmp_path, 160, imitation_weight=5.0)
     labels = trainer.replay.sample(256, np.random.default_rng(0)).labels
     assert labels.min() >= 0 and labels.max() < N_ACTIONS  # every state a transition leaves is labelled
     assert len(set(labels)) > 1 and len(trainer.losses) > 0
@@ -168,11 +173,7 @@ def test_training_with_a_teacher_fills_the_replay_with_labels_and_learns_from_th
 
 
 def test_training_with_the_safe_rank_loss_alone_keeps_the_teachers_verdicts_in_the_replay(tmp_path):
-    config = make_config(algo="lnd3qn", scenes="real_a_two_boxes_wall", steps=120, learning_starts=40,
-                         replay_capacity=500, max_steps=60, teacher="planner",
-                         agent_overrides={"safe_rank_weight": 1.0})
-    trainer = Trainer(config, tmp_path, progress=False)
-    trainer.train()
+    trainer = trained_with_the_planner(tmp_path, 120, safe_rank_weight=1.0)
     safe = trainer.replay.sample(256, np.random.default_rng(0)).safe
     assert safe is not None and safe.shape == (256, N_ACTIONS) and safe.any() and len(trainer.losses) > 0
     with pytest.raises(ValueError, match="safe_rank_weight > 0 needs a teacher"):
