@@ -112,6 +112,14 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
                                                                   "augment_shift": 4, "safe_rank_weight": 1.0},
                                                        {"teacher": "planner", "teacher_drive": 1.0,
                                                         "teacher_memory": 4, "command_input": True}),
+    # ...with a quarter of the hidden width (5120 x 128 instead of 5120 x 512 per stream): the mem4 clone fit 97 %
+    # of its replay's labels but 73 % on its own states; a quarter of the heads' parameters for the same states.
+    "tau0.01_plain_bc_command_mem4_shift4_saferank1_hidden128": ("lnd3qn", {"tau": 0.01, "aggregation": "plain",
+                                                                            "imitation_weight": 1.0, "td_weight": 0.0,
+                                                                            "augment_shift": 4,
+                                                                            "safe_rank_weight": 1.0, "hidden": 128},
+                                                                 {"teacher": "planner", "teacher_drive": 1.0,
+                                                                  "teacher_memory": 4, "command_input": True}),
     # ...seeing 12 frames and taught by a planner that remembers 12 (90 % held out on its own, against 80 % for 4).
     "tau0.01_plain_stack12_bc_command_mem12_shift4": ("lnd3qn", {"tau": 0.01, "aggregation": "plain",
                                                                  "imitation_weight": 1.0, "td_weight": 0.0,
@@ -172,7 +180,7 @@ when a resumed run learnt at once from a replay of a handful of transitions. Its
 PRESET_VARIANT = "tau0.01_plain"
 """The variant that is the recommended preset (policy.agent.RECOMMENDED): each row is paired with it seed by seed."""
 
-NETWORK_FIELDS = ("bfloat16", "sigma0")
+NETWORK_FIELDS = ("bfloat16", "sigma0", "hidden")
 """Variant keys that are NetworkConfig fields rather than AgentConfig ones."""
 
 
