@@ -112,6 +112,13 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
                                                                   "augment_shift": 4, "safe_rank_weight": 1.0},
                                                        {"teacher": "planner", "teacher_drive": 1.0,
                                                         "teacher_memory": 4, "command_input": True}),
+    # ...with a shift of up to 8 pixels: 4 took the clone from 0.25 to 0.48, while a quarter of the heads' width
+    # lost 0.18. Less capacity does not carry the fit to new states; does more augmentation?
+    "tau0.01_plain_bc_command_mem4_shift8_saferank1": ("lnd3qn", {"tau": 0.01, "aggregation": "plain",
+                                                                  "imitation_weight": 1.0, "td_weight": 0.0,
+                                                                  "augment_shift": 8, "safe_rank_weight": 1.0},
+                                                       {"teacher": "planner", "teacher_drive": 1.0,
+                                                        "teacher_memory": 4, "command_input": True}),
     # ...with a quarter of the hidden width (5120 x 128 instead of 5120 x 512 per stream): the mem4 clone fit 97 %
     # of its replay's labels but 73 % on its own states; a quarter of the heads' parameters for the same states.
     "tau0.01_plain_bc_command_mem4_shift4_saferank1_hidden128": ("lnd3qn", {"tau": 0.01, "aggregation": "plain",
