@@ -51,6 +51,13 @@ DEFAULT_STEPS = 15_000
 LEARNING_STARTS = 2000
 """Env steps each trial drives before its first update."""
 
+CLONE_AGENT = {"tau": 0.01, "aggregation": "plain", "imitation_weight": 1.0, "td_weight": 0.0}
+"""The behaviour clones' agent: the teacher's labels alone, no TD loss."""
+SAFE_RANK_CLONE_AGENT = {**CLONE_AGENT, "augment_shift": 4, "safe_rank_weight": 1.0}
+"""The best clone's agent: shift 4 and the safe-rank loss."""
+MEM4_CLONE_TRAINING = {"teacher": "planner", "teacher_drive": 1.0, "teacher_memory": 4, "command_input": True}
+"""DAgger from a planner that remembers the policy's 4 frames, the network seeing the command."""
+
 # name -> (algorithm, agent overrides, training overrides): what each row changes from the paper.
 VARIANTS: dict[str, tuple[str, dict, dict]] = {
     "paper": ("lnd3qn", {}, {}),
@@ -88,52 +95,32 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
                                                {"teacher": "planner", "frame_stack": 12, "teacher_drive": 1.0}),
     # Behaviour cloning, no TD loss: the planner drives at first and labels every state, and the agent learns
     # the labels alone (DAgger). What four frames (and the command) allow the network with a perfect signal.
-    "tau0.01_plain_bc": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "imitation_weight": 1.0, "td_weight": 0.0},
-                         {"teacher": "planner", "teacher_drive": 1.0}),
-    "tau0.01_plain_bc_command": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "imitation_weight": 1.0,
-                                            "td_weight": 0.0},
+    "tau0.01_plain_bc": ("lnd3qn", CLONE_AGENT, {"teacher": "planner", "teacher_drive": 1.0}),
+    "tau0.01_plain_bc_command": ("lnd3qn", CLONE_AGENT,
                                  {"teacher": "planner", "teacher_drive": 1.0, "command_input": True}),
     # The same, taught by a planner that remembers only the policy's 4 frames (80 % held out on its own):
     # its labels are a function of what the student sees, so a student can match them exactly.
-    "tau0.01_plain_bc_command_mem4": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "imitation_weight": 1.0,
-                                                 "td_weight": 0.0},
-                                      {"teacher": "planner", "teacher_drive": 1.0, "teacher_memory": 4,
-                                       "command_input": True}),
+    "tau0.01_plain_bc_command_mem4": ("lnd3qn", CLONE_AGENT, MEM4_CLONE_TRAINING),
     # ...with DrQ's random shift: the clone matches 97 % of its replay's labels but 73 % on its own greedy
     # states; does augmentation close that gap, or is it the states themselves?
-    "tau0.01_plain_bc_command_mem4_shift4": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "imitation_weight": 1.0,
-                                                        "td_weight": 0.0, "augment_shift": 4},
-                                             {"teacher": "planner", "teacher_drive": 1.0, "teacher_memory": 4,
-                                              "command_input": True}),
+    "tau0.01_plain_bc_command_mem4_shift4": ("lnd3qn", {**CLONE_AGENT, "augment_shift": 4}, MEM4_CLONE_TRAINING),
     # ...and every action the planner found safe ranked a margin above every unsafe one: the label names one
     # of several near-tied actions, and 17 of 31 crashes came after the clone refused the planner's escape.
-    "tau0.01_plain_bc_command_mem4_shift4_saferank1": ("lnd3qn", {"tau": 0.01, "aggregation": "plain",
-                                                                  "imitation_weight": 1.0, "td_weight": 0.0,
-                                                                  "augment_shift": 4, "safe_rank_weight": 1.0},
-                                                       {"teacher": "planner", "teacher_drive": 1.0,
-                                                        "teacher_memory": 4, "command_input": True}),
-    # ...with a shift of up to 8 pixels: 4 took the clone from 0.25 to 0.48, while a quarter of the heads' width
-    # lost 0.18. Less capacity does not carry the fit to new states; does more augmentation?
-    "tau0.01_plain_bc_command_mem4_shift8_saferank1": ("lnd3qn", {"tau": 0.01, "aggregation": "plain",
-                                                                  "imitation_weight": 1.0, "td_weight": 0.0,
-                                                                  "augment_shift": 8, "safe_rank_weight": 1.0},
-                                                       {"teacher": "planner", "teacher_drive": 1.0,
-                                                        "teacher_memory": 4, "command_input": True}),
+    "tau0.01_plain_bc_command_mem4_shift4_saferank1": ("lnd3qn", SAFE_RANK_CLONE_AGENT, MEM4_CLONE_TRAINING),
     # ...with a quarter of the hidden width (5120 x 128 instead of 5120 x 512 per stream): the mem4 clone fit 97 %
     # of its replay's labels but 73 % on its own states; a quarter of the heads' parameters for the same states.
-    "tau0.01_plain_bc_command_mem4_shift4_saferank1_hidden128": ("lnd3qn", {"tau": 0.01, "aggregation": "plain",
-                                                                            "imitation_weight": 1.0, "td_weight": 0.0,
-                                                                            "augment_shift": 4,
-                                                                            "safe_rank_weight": 1.0, "hidden": 128},
-                                                                 {"teacher": "planner", "teacher_drive": 1.0,
-                                                                  "teacher_memory": 4, "command_input": True}),
-    # ...seeing 12 frames and taught by a planner that remembers 12 (90 % held out on its own, against 80 % for 4).
-    "tau0.01_plain_stack12_bc_command_mem12_shift4": ("lnd3qn", {"tau": 0.01, "aggregation": "plain",
-                                                                 "imitation_weight": 1.0, "td_weight": 0.0,
-                                                                 "augment_shift": 4},
-                                                      {"teacher": "planner", "teacher_drive": 1.0,
-                                                       "teacher_memory": 12, "frame_stack": 12,
-                                                       "command_input": True}),
+    "tau0.01_plain_bc_command_mem4_shift4_saferank1_hidden128": ("lnd3qn", {**SAFE_RANK_CLONE_AGENT, "hidden": 128},
+                                                                 MEM4_CLONE_TRAINING),
+    # The safe-rank clone at full width with a shift of up to 8 pixels: 4 took the clone from 0.25 to 0.48,
+    # while a quarter of the heads' width lost 0.18. Less capacity does not carry the fit to new states; does
+    # more augmentation?
+    "tau0.01_plain_bc_command_mem4_shift8_saferank1": ("lnd3qn", {**SAFE_RANK_CLONE_AGENT, "augment_shift": 8},
+                                                       MEM4_CLONE_TRAINING),
+    # The shift-4 clone seeing 12 frames and taught by a planner that remembers 12 (90 % held out on its own,
+    # against 80 % for 4).
+    "tau0.01_plain_stack12_bc_command_mem12_shift4": ("lnd3qn", {**CLONE_AGENT, "augment_shift": 4},
+                                                      {**MEM4_CLONE_TRAINING, "teacher_memory": 12,
+                                                       "frame_stack": 12}),
     # The network also sees the command in force (v, w): an action sets one of them and keeps the other, so
     # four depth frames alone do not tell what an action will do.
     "tau0.01_plain_command": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"}, {"command_input": True}),
