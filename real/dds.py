@@ -21,7 +21,17 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
-from cyclonedds.core import DDSException, Listener, Policy, Qos, WaitSet
+from cyclonedds.core import (
+    DDSException,
+    InstanceState,
+    Listener,
+    Policy,
+    Qos,
+    ReadCondition,
+    SampleState,
+    ViewState,
+    WaitSet,
+)
 from cyclonedds.domain import Domain
 from cyclonedds.idl import IdlStruct, make_idl_struct
 from cyclonedds.idl import annotations as idl_annotations
@@ -196,6 +206,7 @@ class DdsTransport(Transport):
         self._topics: dict[str, tuple[DdsTopic, str]] = {}
         self._writers: dict[str, DataWriter] = {}
         self._readers: dict[str, DataReader] = {}
+        self._data_conditions: list[ReadCondition] = []
         self._waitset = WaitSet(self.participant)
         self._listener = Listener(on_requested_incompatible_qos=self._incompatible,
                                   on_offered_incompatible_qos=self._incompatible)
@@ -292,7 +303,11 @@ class DdsTransport(Transport):
                                 listener=self._listener)
             self._readers[topic.name] = reader
             self._names[reader._ref] = topic.name
-            self._waitset.attach(reader)
+            # The wait wakes on samples to take, not on the reader's status: a status such as "matched" stays
+            # raised, and waiting on it would return at once, so receive() would spin a core and starve threads.
+            condition = ReadCondition(reader, SampleState.Any | ViewState.Any | InstanceState.Any)
+            self._data_conditions.append(condition)
+            self._waitset.attach(condition)
             self._announce()
 
     def publish_raw(self, topic: str, data: bytes, time_ns: int) -> None:
@@ -366,8 +381,9 @@ class DdsTransport(Transport):
 
     def close(self) -> None:
         self._maybe_check(closing=True)
-        for reader in self._readers.values():
-            self._waitset.detach(reader)
+        for condition in self._data_conditions:
+            self._waitset.detach(condition)
+        self._data_conditions.clear()
         self._readers.clear()
         self._writers.clear()
         self._topics.clear()

@@ -250,6 +250,34 @@ def test_record_ends_when_a_matched_publisher_falls_silent_and_says_what_it_has(
     assert BagReader(tmp_path / "bag").topics()[odom.name].count == 5
 
 
+def test_receive_sleeps_until_a_sample_comes_instead_of_spinning_on_a_matched_reader():
+    import threading
+
+    d = domain()
+    odom = BridgeConfig().odom
+    tx = DdsTransport(d, "quiet_publisher")
+    tx.advertise(odom, Odometry.ROS_TYPE)
+    rx = DdsTransport(d, "waiting_reader")
+    rx.subscribe(odom, Odometry.ROS_TYPE)
+    assert wait_until(lambda: tx.matched(odom.name) > 0 and rx.matched(odom.name) > 0, 15)
+    # A matched reader whose status stays raised once woke the wait at once: ~90,000 calls a second, a core
+    # spun and a publishing thread in the same process starved of the GIL.
+    calls, end = 0, time.monotonic() + 0.5
+    while time.monotonic() < end:
+        assert rx.receive(0.1) == []
+        calls += 1
+    publisher = threading.Timer(0.3, lambda: tx.publish(odom, Odometry.planar(STAMP, 1.0, 0.0, 0.0), STAMP))
+    publisher.start()
+    started = time.monotonic()
+    got = rx.receive(10.0)
+    waited = time.monotonic() - started
+    publisher.join()
+    tx.close()
+    rx.close()
+    assert calls <= 10, calls
+    assert [s.time_ns for s in got] == [STAMP] and 0.2 < waited < 5.0, waited
+
+
 def test_a_domain_whose_port_another_program_holds_is_a_one_line_error_and_a_scan_leaves_it_out(tmp_path):
     import socket
 
