@@ -19,6 +19,7 @@ from pathlib import Path
 import torch
 
 from policy.agent import Agent, agent_config_from_dict
+from policy.networks import QEnsemble
 from scenes.atomic import atomic_path
 from scenes.contract import ObservationContract
 
@@ -72,7 +73,9 @@ class TrainedPolicy:
     contract: ObservationContract
     """What training fed it."""
     path: Path
-    """Where it came from."""
+    """Where it came from (an ensemble's first member)."""
+    members: tuple[Path, ...] = ()
+    """The checkpoints an ensemble averages (load_ensemble); empty for one checkpoint."""
 
 
 def policies_dir() -> Path:
@@ -129,6 +132,30 @@ def load_policy(checkpoint: str | Path, device: torch.device | None = None,
                               f"({str(e).splitlines()[0]})") from None
     agent.online.eval()
     return TrainedPolicy(agent, contract, path)
+
+
+def load_ensemble(checkpoints: list[str | Path], device: torch.device | None = None,
+                  shield: float | None = None) -> TrainedPolicy:
+    """One policy acting on the mean Q-values of several checkpoints (QEnsemble), e.g. one variant trained
+    on several seeds; a single checkpoint is load_policy's. The members must share the observation contract
+    and the shield; CheckpointError names the member that does not."""
+    policies = [load_policy(c, device, shield) for c in checkpoints]
+    if len(policies) == 1:
+        return policies[0]
+    first = policies[0]
+    expected = first.contract.to_dict()
+    for p in policies[1:]:
+        given = p.contract.to_dict()
+        differs = [k for k in expected if given.get(k) != expected[k]]
+        if differs:
+            raise CheckpointError(f"{p.path}: its observation contract differs from {first.path}'s in "
+                                  f"{', '.join(differs)}; an ensemble's members must see the same observation")
+        if p.agent.config.shield != first.agent.config.shield:
+            raise CheckpointError(f"{p.path}: acts with shield {p.agent.config.shield:g}, {first.path} with "
+                                  f"{first.agent.config.shield:g}; give one shield for all (twin eval --shield)")
+    agent = first.agent  # its config (shield) and device serve all; only its network is replaced
+    agent.online = QEnsemble([p.agent.online for p in policies]).eval()
+    return TrainedPolicy(agent, first.contract, first.path, tuple(p.path for p in policies))
 
 
 def acting_weights(agent_state: dict) -> dict:

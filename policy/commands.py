@@ -167,11 +167,14 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "OUT/episode.webm (VP9) of the first episode. The observation (frame stack, rate, depth range, "
                     "actions) is the checkpoint's; use a different --sensor (e.g. stereo) for the zero-shot "
                     "transfer test.")
-    e.add_argument("checkpoint", help="checkpoint.pt of a run, a shipped policy's name (assets/policies), or a "
-                                      "baseline: 'random' (uniform actions), 'circle' (blind: its tightest "
-                                      "circle, held), 'wander' (a reactive rule on depth), "
-                                      "'planner' (a roll-out planner on depth) or 'oracle' (the same planner on "
-                                      "the true map: what the scenes allow)")
+    e.add_argument("checkpoint", nargs="+",
+                   help="checkpoint.pt of a run, a shipped policy's name (assets/policies), or a "
+                        "baseline: 'random' (uniform actions), 'circle' (blind: its tightest "
+                        "circle, held), 'wander' (a reactive rule on depth), "
+                        "'planner' (a roll-out planner on depth) or 'oracle' (the same planner on "
+                        "the true map: what the scenes allow). Several checkpoints act as one policy on the "
+                        "mean of their Q-values (an ensemble, e.g. one variant's seeds); they must share the "
+                        "observation contract")
     e.add_argument("--scenes", default="open_few",
                    help="scene, file, folder or family (default open_few, generated with --scene-seed)")
     e.add_argument("--scene-seed", type=int, default=1000, help="seed for family scenes (default 1000: held out)")
@@ -327,6 +330,11 @@ def cmd_export_policy(args: argparse.Namespace) -> int:
     return 0
 
 
+def one_or_ensemble(checkpoints: list[str]) -> str | list[str]:
+    """`twin eval`'s positional checkpoints: one policy, or several acting as an ensemble."""
+    return checkpoints[0] if len(checkpoints) == 1 else checkpoints
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
     import json
 
@@ -339,7 +347,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
                         seed=args.seed, shield=args.shield, judge_memory=args.judge_memory,
                         judge_drives=args.judge_drives)
     args.out.mkdir(parents=True, exist_ok=True)
-    summary = evaluate(args.checkpoint, config, video_path=args.out / "episode.webm" if args.video else None)
+    video = args.out / "episode.webm" if args.video else None
+    summary = evaluate(one_or_ensemble(args.checkpoint), config, video_path=video)
     write_summary(summary, args.out / "eval.json")
     print(json.dumps({k: v for k, v in summary.items() if k not in ("per_episode", "config")}, indent=2))
     return 0

@@ -20,7 +20,7 @@ import numpy as np
 from tqdm import tqdm
 
 from policy.agent import Agent
-from policy.checkpoint import load_policy, resolve_policy
+from policy.checkpoint import load_ensemble, resolve_policy
 from policy.env_setup import EnvSetup, load_scenes
 from policy.planner import PLANNERS, PlannerConfig, planner_for
 from scenes.atomic import update_json_locked, write_json_atomic
@@ -87,15 +87,20 @@ REFERENCE_POLICIES = ("random", "circle")
 """The untrained policies set beside a trained one on the same episodes (twin report, a model card): uniform
 random actions, and the blind circle. Neither reads depth, so clean depth tells all there is."""
 
-def evaluate(checkpoint: str | Path | None, config: EvalConfig, progress: bool = True,
+def evaluate(checkpoint: str | Path | list[str | Path] | None, config: EvalConfig, progress: bool = True,
              video_path: Path | None = None) -> dict:
-    """Runs the episodes; `checkpoint` may also name a baseline (BASELINES; None is 'random')."""
-    baseline = "random" if checkpoint is None else str(checkpoint)
-    if baseline in BASELINES:
-        return {"checkpoint": baseline, **evaluate_agent(None, None, config, progress, video_path, baseline)}
-    policy = load_policy(checkpoint, shield=config.shield)
-    return {"checkpoint": str(checkpoint), **evaluate_agent(policy.agent, policy.contract, config, progress,
-                                                            video_path)}
+    """Runs the episodes; `checkpoint` may also name a baseline (BASELINES; None is 'random'), or be a list of
+    checkpoints acting as one policy on their mean Q-values (load_ensemble)."""
+    checkpoints = checkpoint if isinstance(checkpoint, list) else [checkpoint]
+    names = ["random" if c is None else str(c) for c in checkpoints]
+    baselines = [n for n in names if n in BASELINES]
+    if baselines and len(names) > 1:
+        raise ValueError(f"{baselines[0]!r} is a baseline: it acts alone, not in an ensemble of checkpoints")
+    if baselines:
+        return {"checkpoint": names[0], **evaluate_agent(None, None, config, progress, video_path, names[0])}
+    policy = load_ensemble(checkpoints, shield=config.shield)
+    return {"checkpoint": names[0] if len(names) == 1 else names,
+            **evaluate_agent(policy.agent, policy.contract, config, progress, video_path)}
 
 
 def baseline_policy(name: str, env: TrackedNavEnv, rng: np.random.Generator,

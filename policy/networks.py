@@ -231,3 +231,29 @@ class QNetwork(nn.Module):
     def reset_noise(self, generator: torch.Generator | None = None) -> None:
         for layer in self.noisy_layers():
             layer.reset_noise(generator)
+
+
+class QEnsemble(nn.Module):
+    """Acts with the mean of several trained Q-networks' outputs (Q-values and, where they have one, safety
+    logits): members trained on other seeds err on different unseen states, and the mean keeps what they
+    agree on. Acting only; nothing here learns. The members must share frames, size, actions and inputs."""
+
+    def __init__(self, members: list[QNetwork]):
+        super().__init__()
+        if not members:
+            raise ValueError("an ensemble needs at least one Q-network")
+        self.members = nn.ModuleList(members)
+        first = members[0]
+        self.config, self.command_inputs, self.n_actions = first.config, first.command_inputs, first.n_actions
+
+    def forward(self, depth: torch.Tensor, command: torch.Tensor | None = None,
+                with_safety: bool = False) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+        outputs = [member(depth, command, with_safety) for member in self.members]
+        if not with_safety:
+            return torch.stack(outputs).mean(dim=0)
+        return (torch.stack([q for q, _ in outputs]).mean(dim=0),
+                torch.stack([s for _, s in outputs]).mean(dim=0))
+
+    def reset_noise(self, generator: torch.Generator | None = None) -> None:
+        for member in self.members:
+            member.reset_noise(generator)

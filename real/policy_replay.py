@@ -128,14 +128,15 @@ def draw_strip(decisions: list[FrameDecision], seen: list[np.ndarray], actions: 
     return path
 
 
-def evaluate_recording(checkpoint: str | Path, recording: str | Path, out: Path, depth_topic: str | None = None,
-                       every_frame: bool | None = None, strip_frames: int = 12, reading=None,
-                       shield: float | None = None) -> dict:
-    """Replays the recording through the policy (with `shield` instead of its own, if given); writes
-    OUT/decisions.jsonl, OUT/summary.json, OUT/strip.png and returns the summary."""
-    from policy.checkpoint import load_policy
+def evaluate_recording(checkpoint: str | Path | list[str | Path], recording: str | Path, out: Path,
+                       depth_topic: str | None = None, every_frame: bool | None = None, strip_frames: int = 12,
+                       reading=None, shield: float | None = None) -> dict:
+    """Replays the recording through the policy (with `shield` instead of its own, if given; a list of
+    checkpoints acts on their mean Q-values); writes OUT/decisions.jsonl, OUT/summary.json, OUT/strip.png
+    and returns the summary."""
+    from policy.checkpoint import load_ensemble
 
-    policy = load_policy(checkpoint, shield=shield)
+    policy = load_ensemble(checkpoint if isinstance(checkpoint, list) else [checkpoint], shield=shield)
     frames = list(recorded_depth(recording, depth_topic, reading))
     if not frames:
         raise ValueError(f"{recording}: holds no depth frames")
@@ -146,7 +147,8 @@ def evaluate_recording(checkpoint: str | Path, recording: str | Path, out: Path,
     acted = [d.action for d in decisions if d.action is not None]
     labels = [a.label() for a in policy.contract.actions.actions]
     summary = {
-        "checkpoint": str(policy.path), "recording": str(recording), "frames_in_recording": len(frames),
+        "checkpoint": [str(p) for p in policy.members] if policy.members else str(policy.path),
+        "recording": str(recording), "frames_in_recording": len(frames),
         "decisions": len(decisions), "stops": len(decisions) - len(acted),
         "every_frame": stills, "rate_hz": policy.contract.rate_hz,
         "actions": {labels[a]: acted.count(a) for a in range(len(labels)) if acted.count(a)},
