@@ -383,6 +383,60 @@ def evaluate_again(results: dict, field: str, names: list[str], seeds: list[int]
     return done
 
 
+def ensemble_key(name: str, seeds: list[int], steps: int, family: str) -> str:
+    return f"{name}/s{'+'.join(map(str, seeds))}/{steps}/{family}"
+
+
+def evaluate_ensembles(names: list[str], seeds: list[int], a: argparse.Namespace) -> int:
+    """For each variant of `names`, its finished trials at `seeds` and --steps (run folders under --out) act as
+    one policy on the mean of their Q-values, on the held-out episodes; each member is evaluated alone on the
+    same episodes in the same run. Stores the row under the results' `ensembles`; returns how many it did."""
+    from policy.evaluate import evaluate, headline
+    from policy.validation import chosen_checkpoint
+
+    done = 0
+    for name in names:
+        key = ensemble_key(name, seeds, a.steps, a.family)
+        if key in load_results(a.results).get("ensembles", {}):
+            print(f"{key}: evaluated already; skipped", flush=True)
+            continue
+        run_dirs = [trial_dir(a.out, name, seed, a.steps) for seed in seeds]
+        unfinished = [d for d in run_dirs if not trial_finished(d) or not (d / "checkpoint.pt").exists()]
+        if unfinished:
+            print(f"{key}: {unfinished[0]} holds no finished trial; skipped", flush=True)
+            continue
+        config = held_out(a.family, a.eval_episodes)
+        checkpoints = [chosen_checkpoint(d) for d in run_dirs]
+        members = [{"seed": seed, "checkpoint": str(c), **headline(evaluate(c, config, progress=a.progress))}
+                   for seed, c in zip(seeds, checkpoints, strict=True)]
+        ensemble = headline(evaluate(checkpoints, config, progress=a.progress))
+        row = {"variant": name, "seeds": seeds, "steps": a.steps, "family": a.family, "eval_episodes": a.eval_episodes,
+               "command": f"python bench/ablations.py --ensemble --variants {name} --seeds "
+                          f"{','.join(map(str, seeds))} --steps {a.steps} --family {a.family} --out {a.out}",
+               "members": members, **ensemble, "scene_generator": generator_version(a.family)}
+        update_json_locked(a.results, lambda r, key=key, row=row: r.setdefault("ensembles", {}).__setitem__(key, row),
+                           empty=lambda: {"trials": {}})
+        print(json.dumps({"ensemble": key, **ensemble}), flush=True)
+        done += 1
+    return done
+
+
+def ensemble_table(results: dict) -> str:
+    """Markdown: each ensemble's held-out success and collisions beside its members' alone, on the same
+    episodes (rows of today's scene generator)."""
+    rows = [r for r in results.get("ensembles", {}).values() if on_todays_scenes(r)]
+    if not rows:
+        return ""
+    lines = ["| variant | steps | seeds | members alone | members' mean | ensemble | ensemble coll/100 m |",
+             "|---|---|---|---|---|---|---|"]
+    for r in sorted(rows, key=lambda r: (r["variant"], r["steps"], r["seeds"])):
+        alone = [m["success_rate"] for m in r["members"]]
+        lines.append(f"| {r['variant']} | {r['steps']} | {','.join(map(str, r['seeds']))} | "
+                     f"{', '.join(f'{x:.2f}' for x in alone)} | {sum(alone) / len(alone):.2f} | "
+                     f"{r['success_rate']:.2f} | {r['collisions_per_100m']:.2f} |")
+    return "\n".join(lines)
+
+
 def unshielded_config(trial: dict, run_dir: Path):
     """A shielded trial's held-out evaluation with its shield off (the same weights and episodes)."""
     if not trial["agent"].get("shield"):
@@ -673,13 +727,16 @@ def main() -> None:
     p.add_argument("--rerun-suspect", action="store_true",
                    help="train again from scratch each trial of --variants / --seeds / --steps that the table "
                         "marks with a double dagger (resumed before the fix of session 22), replacing its row")
+    p.add_argument("--ensemble", action="store_true",
+                   help="evaluate the finished trials of --variants at --seeds and --steps as one policy acting on "
+                        "the mean of their Q-values, beside each alone on the same held-out episodes, then stop")
     p.add_argument("--table", action="store_true", help="print the results table and stop")
     a = p.parse_args()
     if a.table:
         results = print_table(a)
-        shift = shift_table(results)
-        if shift:
-            print("\n" + shift)
+        for extra in (shift_table(results), ensemble_table(results)):
+            if extra:
+                print("\n" + extra)
         return
     if a.threads:
         import torch
@@ -697,6 +754,10 @@ def main() -> None:
     if a.sensor_shift:
         print(f"{sensor_shift(load_results(a.results), names, seeds, a)} trial(s) evaluated under every sensor model")
         print(shift_table(load_results(a.results)))
+        return
+    if a.ensemble:
+        print(f"{evaluate_ensembles(names, seeds, a)} ensemble(s) evaluated")
+        print(ensemble_table(load_results(a.results)))
         return
     field = next((f for f in EVALUATED_AGAIN if getattr(a, f)), None)
     if field:

@@ -351,3 +351,37 @@ def test_the_ablation_table_marks_trials_resumed_before_the_replay_fix_and_a_rer
     (finished / "checkpoint.pt").write_text("")
     set_aside(finished)  # an interrupted rerun stays, to resume
     assert (finished / "checkpoint.pt").exists()
+
+
+def test_an_ablation_ensemble_is_evaluated_beside_its_members_alone_stored_once_and_tabled(tmp_path):
+    import json
+    import subprocess
+
+    from ablations import trial_dir
+
+    from policy.config import make_config
+    from policy.run import finish_run
+
+    family, steps = "real_a_two_boxes_wall", 30
+    for seed in (0, 1):
+        finish_run(make_config(algo="lnd3qn", scenes=family, steps=steps, seed=seed, learning_starts=10**6,
+                               replay_capacity=500, max_steps=15),
+                   trial_dir(tmp_path / "out", "tau0.01_plain", seed, steps), progress=False)
+    results = tmp_path / "ablations.json"
+    run = [sys.executable, str(Path(__file__).parents[1] / "bench" / "ablations.py"), "--ensemble", "--variants",
+           "tau0.01_plain", "--steps", str(steps), "--family", family, "--eval-episodes", "1", "--quiet",
+           "--out", str(tmp_path / "out"), "--results", str(results)]
+    missing = subprocess.run([*run, "--seeds", "0,2"], capture_output=True, text=True, timeout=300)
+    assert missing.returncode == 0 and "holds no finished trial; skipped" in missing.stdout, missing.stderr
+    assert not results.exists()
+    done = subprocess.run([*run, "--seeds", "0,1"], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    row = json.loads(results.read_text())["ensembles"][f"tau0.01_plain/s0+1/{steps}/{family}"]
+    assert [m["seed"] for m in row["members"]] == [0, 1] and row["eval_episodes"] == 1
+    assert all(0.0 <= m["success_rate"] <= 1.0 for m in row["members"]) and "collisions_per_100m" in row
+    again = subprocess.run([*run, "--seeds", "0,1"], capture_output=True, text=True, timeout=300)
+    assert "evaluated already; skipped" in again.stdout
+    table = subprocess.run([*run[:2], "--table", "--results", str(results)], capture_output=True, text=True,
+                           timeout=120).stdout
+    alone = ", ".join(f"{m['success_rate']:.2f}" for m in row["members"])
+    assert f"| tau0.01_plain | {steps} | 0,1 | {alone} |" in table
