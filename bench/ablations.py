@@ -58,6 +58,9 @@ SAFE_RANK_CLONE_AGENT = {**CLONE_AGENT, "augment_shift": 4, "safe_rank_weight": 
 MEM4_CLONE_TRAINING = {"teacher": "planner", "teacher_drive": 1.0, "teacher_memory": 4, "command_input": True}
 """DAgger from a planner that remembers the policy's 4 frames, the network seeing the command."""
 
+RANGE_RANDOMISED_PROFILE = "randomization/profiles/realsense_range_randomised.yaml"
+"""The RealSense model's ranges with its nearest and farthest reading randomised too."""
+
 # name -> (algorithm, agent overrides, training overrides): what each row changes from the paper.
 VARIANTS: dict[str, tuple[str, dict, dict]] = {
     "paper": ("lnd3qn", {}, {}),
@@ -144,6 +147,11 @@ VARIANTS: dict[str, tuple[str, dict, dict]] = {
     # Trains on randomised RealSense depth (and lighting, materials, slip, persons): the sensor-shift runs.
     "tau0.01_plain_realsense_rand": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"},
                                      {"sensor": "realsense", "randomize": True}),
+    # ...with the sensor's range limits randomised too (nearest 0.2-0.6 m, farthest 4-10 m): the shipped policy
+    # kept 20 % under the Kinect model (0.5-4.5 m) but 50 % with the Kinect's far limit moved to 10 m.
+    "tau0.01_plain_realsense_rand_range": ("lnd3qn", {"tau": 0.01, "aggregation": "plain"},
+                                           {"sensor": "realsense", "randomize": True,
+                                            "sensor_profile": RANGE_RANDOMISED_PROFILE}),
     # Learning in float32 throughout: the update's trunk and hidden layers run in bfloat16 (3 significant
     # digits) for speed, and the greedy policy fails even on its own training scenes about half the time.
     "tau0.01_plain_fp32": ("lnd3qn", {"tau": 0.01, "aggregation": "plain", "bfloat16": False}, {}),

@@ -259,3 +259,26 @@ def test_the_default_edge_dropout_stays_per_pixel_at_high_resolution():
     right_edge = (out[220:500, 758:762] == 0).astype(np.uint8)
     runs = cv2.connectedComponentsWithStats(right_edge, connectivity=4)[2][1:, cv2.CC_STAT_AREA]
     assert 0.15 < right_edge.mean() < 0.45 and np.median(runs) <= 2
+
+
+def test_the_range_randomised_profile_keeps_the_realsense_ranges_and_draws_its_nearest_and_farthest_reading():
+    from pathlib import Path
+
+    from randomization.depth_models import REALSENSE_RANGES
+    from randomization.params import apply
+    from randomization.sensor_profile import load_profile
+
+    profile = Path(__file__).parents[1] / "randomization" / "profiles" / "realsense_range_randomised.yaml"
+    model, params, ranges = load_profile(profile)
+    assert model == "realsense" and params == {}
+    assert {k: ranges[k] for k in REALSENSE_RANGES} == dict(REALSENSE_RANGES)
+    limits = set()
+    for seed in range(4):
+        drawn = apply(RealSenseParams(**QUIET), draw(ranges, "reset", np.random.default_rng(seed)))
+        assert 0.2 <= drawn.min_depth <= 0.6 and 4.0 <= drawn.max_depth <= 10.0
+        limits.add(drawn.max_depth)
+        far = RealSenseModel(drawn).apply(flat(drawn.max_depth + 1.0), np.random.default_rng(seed))
+        assert far.max() <= drawn.max_depth and (far > 0).mean() < 0.2  # beyond the farthest reading: (almost) none
+        near = RealSenseModel(drawn).apply(flat(drawn.min_depth - 0.02), np.random.default_rng(seed))
+        assert not near.any()
+    assert len(limits) == 4
