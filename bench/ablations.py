@@ -302,6 +302,8 @@ def set_aside(run_dir: Path) -> None:
 def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
     """Trains (or resumes, or with --extend continues a shorter trial) one variant at one seed, evaluates
     it on the held-out scenes."""
+    import torch
+
     from policy.config import make_config
     from policy.evaluate import headline
     from policy.run import finish_run, training_minutes
@@ -317,11 +319,14 @@ def run_trial(name: str, seed: int, a: argparse.Namespace) -> dict:
     if minutes is None:  # finished before runs kept a clock
         timed_from = a.steps
     summary = evaluate_held_out(run_dir, a.family, a.eval_episodes, a.progress)
+    # Torch's thread count changes the order of float sums, and a trial diverges from its first update on:
+    # a rerun gives the row's figures only with the same count.
+    threads = torch.get_num_threads()
     command = (f"python bench/ablations.py --variants {name} --seeds {seed} --steps {a.steps} --family {a.family} "
-               f"--eval-episodes {a.eval_episodes}" + (" --extend" if base else ""))
+               f"--eval-episodes {a.eval_episodes} --threads {threads}" + (" --extend" if base else ""))
     version = generator_version(a.family)
-    row = {"variant": name, "seed": seed, "command": command, "algo": algo, "agent": agent, "train": training,
-           "steps": a.steps, "family": a.family, "eval_episodes": a.eval_episodes,
+    row = {"variant": name, "seed": seed, "command": command, "torch_threads": threads, "algo": algo, "agent": agent,
+           "train": training, "steps": a.steps, "family": a.family, "eval_episodes": a.eval_episodes,
            "train_minutes": minutes, **headline(summary), **selection(summary),
            "scene_generator": version, "train_scene_generator": version}
     if base:
