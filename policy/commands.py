@@ -330,11 +330,6 @@ def cmd_export_policy(args: argparse.Namespace) -> int:
     return 0
 
 
-def one_or_ensemble(checkpoints: list[str]) -> str | list[str]:
-    """`twin eval`'s positional checkpoints: one policy, or several acting as an ensemble."""
-    return checkpoints[0] if len(checkpoints) == 1 else checkpoints
-
-
 def cmd_eval(args: argparse.Namespace) -> int:
     import json
 
@@ -348,7 +343,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
                         judge_drives=args.judge_drives)
     args.out.mkdir(parents=True, exist_ok=True)
     video = args.out / "episode.webm" if args.video else None
-    summary = evaluate(one_or_ensemble(args.checkpoint), config, video_path=video)
+    summary = evaluate(args.checkpoint, config, video_path=video)
     write_summary(summary, args.out / "eval.json")
     print(json.dumps({k: v for k, v in summary.items() if k not in ("per_episode", "config")}, indent=2))
     return 0

@@ -89,14 +89,13 @@ def _eval_or_replay(evaluate_in_scenes, args: argparse.Namespace) -> int:
         return evaluate_in_scenes(args)
     import json
 
-    from policy.commands import one_or_ensemble
     from policy.evaluate import BASELINES
     from real.policy_replay import evaluate_recording
 
     baselines = [c for c in args.checkpoint if c in BASELINES]
     if baselines:
         raise ValueError(f"--recording needs a trained policy, not the baseline {baselines[0]!r}")
-    summary = evaluate_recording(one_or_ensemble(args.checkpoint), args.recording, args.out, args.depth_topic,
+    summary = evaluate_recording(args.checkpoint, args.recording, args.out, args.depth_topic,
                                  strip_frames=args.strip_frames, reading=depth_reading(args), shield=args.shield)
     print(json.dumps(summary, indent=2))
     return 0
