@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -91,6 +92,19 @@ def test_a_killed_actor_is_restarted_and_its_lost_transitions_reported(tmp_path)
     from policy.distributed import DistributedTrainer
 
     class KillOnce(DistributedTrainer):
+        # The step budget alone can end before a slow restart (a fresh twin on a loaded 2-core machine) has
+        # delivered, while the other actor races on; so the run also waits, at most 240 s, for its next chunk.
+        deadline = time.monotonic() + 240.0
+        chunks_at_restart: int | None = None
+
+        def _rearm(self, i, timeout_s=120.0):
+            super()._rearm(i, timeout_s)
+            self.chunks_at_restart = self.actor_chunks[i]
+
+        def done(self):
+            waiting = self.chunks_at_restart is not None and self.actor_chunks[0] <= self.chunks_at_restart
+            return super().done() and (not waiting or time.monotonic() > self.deadline)
+
         def episodes(self):
             killed = False
             for row in super().episodes():
@@ -104,4 +118,5 @@ def test_a_killed_actor_is_restarted_and_its_lost_transitions_reported(tmp_path)
     stats = json.loads((tmp_path / "actors.json").read_text())
     assert stats["actor_restarts"] >= 1 and stats["lost_transitions"] >= 20
     assert trainer.env_steps >= 600
-    assert stats["chunks_per_actor"][0] >= 2  # the restarted actor delivered again
+    assert trainer.chunks_at_restart is not None
+    assert stats["chunks_per_actor"][0] > trainer.chunks_at_restart  # the restarted actor delivered again
