@@ -184,6 +184,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--shield", type=number(float, 0, 1), default=None, metavar="PROBABILITY",
                    help="act with this shield instead of the policy's own (0: none; needs a policy trained with "
                         "--safety-weight; default its own)")
+    e.add_argument("--planner-shield", type=NONNEGATIVE_INT, default=0, metavar="FRAMES",
+                   help="a depth planner remembering FRAMES frames vetoes the policy's action where it finds no "
+                        "escape after it but one after another action; the policy then takes its best-valued "
+                        "action with an escape (a safety filter; the weights are unchanged; default 0: none; "
+                        "60 is the planner baseline's memory)")
     e.add_argument("--judge-memory", type=NONNEGATIVE_INT, default=0, metavar="FRAMES",
                    help="a depth planner remembering FRAMES frames judges every decision: the share that agree "
                         "with it, the share it found unsafe where a safe action was on offer, and each crash by "
@@ -339,8 +344,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     env = EnvSetup(max_steps=args.max_steps, sensor=args.sensor, randomize=args.randomize,
                    sensor_profile=args.sensor_profile)
     config = EvalConfig(scenes=args.scenes, scene_seed=args.scene_seed, episodes=args.episodes, env=env,
-                        seed=args.seed, shield=args.shield, judge_memory=args.judge_memory,
-                        judge_drives=args.judge_drives)
+                        seed=args.seed, shield=args.shield, planner_shield=args.planner_shield,
+                        judge_memory=args.judge_memory, judge_drives=args.judge_drives)
     args.out.mkdir(parents=True, exist_ok=True)
     video = args.out / "episode.webm" if args.video else None
     summary = evaluate(args.checkpoint, config, video_path=video)

@@ -23,6 +23,7 @@ from policy.agent import Agent
 from policy.checkpoint import load_ensemble, resolve_policy
 from policy.env_setup import EnvSetup, load_scenes
 from policy.planner import PLANNERS, PlannerConfig, planner_for
+from policy.planner_shield import ActionValues, PlannerShield
 from scenes.atomic import update_json_locked, write_json_atomic
 from scenes.contract import ObservationContract
 from twin.drive import Policy, circle_policy, wander_policy
@@ -64,12 +65,18 @@ class EvalConfig:
     shield: float | None = None
     """The shield (AgentConfig.shield) a policy with a safety head acts with here; None = the checkpoint's own,
     0 = none, so the same weights can be measured with and without it."""
+    planner_shield: int = 0
+    """A depth planner remembering this many frames (0 = none) vetoes the learned policy's action where it
+    finds no escape after it but one after another action (policy.planner_shield); the summary's
+    `planner_shield` says how often. A baseline has no Q-values to rank, so it cannot be shielded."""
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
             raise ValueError(f"EvalConfig.episodes must be >= 1, got {self.episodes}")
         if self.judge_memory < 0:
             raise ValueError(f"EvalConfig.judge_memory must be >= 0, got {self.judge_memory}")
+        if self.planner_shield < 0:
+            raise ValueError(f"EvalConfig.planner_shield must be >= 0, got {self.planner_shield}")
         if self.judge_drives and not self.judge_memory:
             raise ValueError("EvalConfig.judge_drives needs a judge: judge_memory (--judge-memory) >= 1")
         if self.shield is not None and not 0 <= self.shield < 1:
@@ -97,6 +104,9 @@ def evaluate(checkpoint: str | Path | list[str | Path] | None, config: EvalConfi
     if baselines and len(names) > 1:
         raise ValueError(f"{baselines[0]!r} is a baseline: it acts alone, not in an ensemble of checkpoints")
     if baselines:
+        if config.planner_shield:
+            raise ValueError(f"{baselines[0]!r} is a baseline: the planner shield ranks a learned policy's "
+                             "Q-values, and it has none (the planner baseline is the shield's planner driving)")
         return {"checkpoint": names[0], **evaluate_agent(None, None, config, progress, video_path, names[0])}
     policy = load_ensemble(checkpoints, shield=config.shield)
     return {"checkpoint": names[0] if len(names) == 1 else names,
@@ -118,12 +128,19 @@ def baseline_policy(name: str, env: TrackedNavEnv, rng: np.random.Generator,
     raise ValueError(f"unknown baseline {name!r}; use one of {', '.join(BASELINES)}")
 
 
-def agent_policy(agent: Agent, contract: ObservationContract | None) -> Policy:
-    """The agent's deterministic policy `(observation, info) -> action`, given the command in force from
-    info["command"] when its contract says it sees it."""
+def agent_values(agent: Agent, contract: ObservationContract | None) -> ActionValues:
+    """The agent's deterministic Q-values `(observation, info) -> (actions,)` (its own shield applied), given
+    the command in force from info["command"] when its contract says it sees it."""
     if contract is not None and contract.command:
-        return lambda obs, info: agent.act(obs, explore=False, command=contract.command_vector(*info["command"]))
-    return lambda obs, _info: agent.act(obs, explore=False)
+        return lambda obs, info: agent.q_values(obs[None], commands=np.asarray(
+            contract.command_vector(*info["command"]))[None])[0]
+    return lambda obs, _info: agent.q_values(obs[None])[0]
+
+
+def agent_policy(agent: Agent, contract: ObservationContract | None) -> Policy:
+    """The agent's deterministic policy `(observation, info) -> action`: the argmax of agent_values."""
+    values = agent_values(agent, contract)
+    return lambda obs, info: int(values(obs, info).argmax())
 
 
 def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, config: EvalConfig,
@@ -131,11 +148,16 @@ def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, co
     """Runs the episodes with an agent in memory (a training's validation uses it) acting deterministically
     on observations of `contract`; with `agent=None`, the BASELINES policy `baseline` acts."""
     rng = np.random.default_rng(config.seed)
+    shield = PlannerShield(dataclasses.replace(config.planner, memory_frames=config.planner_shield,
+                                               warn_blind=False)) if config.planner_shield and agent else None
 
     def policy_for(env: TrackedNavEnv) -> Policy:
+        if shield is not None:
+            return shield.guard(agent_values(agent, contract), env)
         return agent_policy(agent, contract) if agent else baseline_policy(baseline, env, rng, config.planner)
 
-    return evaluate_policy(policy_for, contract, config, progress, video_path)
+    summary = evaluate_policy(policy_for, contract, config, progress, video_path)
+    return {**summary, "planner_shield": shield.summary()} if shield is not None else summary
 
 
 def evaluate_policy(policy_for: Callable[[TrackedNavEnv], Policy], contract: ObservationContract | None,

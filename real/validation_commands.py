@@ -95,6 +95,9 @@ def _eval_or_replay(evaluate_in_scenes, args: argparse.Namespace) -> int:
     baselines = [c for c in args.checkpoint if c in BASELINES]
     if baselines:
         raise ValueError(f"--recording needs a trained policy, not the baseline {baselines[0]!r}")
+    if args.planner_shield:
+        raise ValueError("--planner-shield drives in scenes; on a recording the robot's commands are the "
+                         "recorded ones, so there is nothing to veto (leave --planner-shield out)")
     summary = evaluate_recording(args.checkpoint, args.recording, args.out, args.depth_topic,
                                  strip_frames=args.strip_frames, reading=depth_reading(args), shield=args.shield)
     print(json.dumps(summary, indent=2))

@@ -1,0 +1,64 @@
+"""The planner shield: a depth planner's veto on a learned policy's actions (`twin eval --planner-shield`)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from policy.env_setup import EnvSetup
+from policy.evaluate import EvalConfig, evaluate_policy
+from policy.planner import PlannerConfig
+from policy.planner_shield import PlannerShield
+from scenes.contract import ActionTable
+
+SCENE = dict(scenes="real_a_two_boxes_wall", episodes=1, env=EnvSetup(max_steps=60))
+
+
+def full_speed_first() -> tuple[int, np.ndarray]:
+    """Values that rank full speed straight ahead first and the rest in table order."""
+    table = ActionTable()
+    fast = max((i for i, a in enumerate(table.actions) if a.component == "v"), key=lambda i: table.actions[i].value)
+    values = -np.arange(len(table.actions), dtype=float)
+    values[fast] = 1.0
+    return fast, values
+
+
+def test_the_shield_turns_a_dash_at_the_boxes_away_where_unshielded_it_crashes():
+    fast, values = full_speed_first()
+    config = EvalConfig(**SCENE)
+    dash = evaluate_policy(lambda env: lambda obs, info: fast, None, config, progress=False)
+    assert dash["per_episode"][0]["collision"]  # the same dash as the judge's test: into the boxes
+    shield = PlannerShield(PlannerConfig(memory_frames=4, warn_blind=False))
+    guarded = evaluate_policy(lambda env: shield.guard(lambda obs, info: values, env), None, config, progress=False)
+    episode = guarded["per_episode"][0]
+    assert not episode["collision"] and episode["length"] == 60
+    summary = shield.summary()
+    assert summary["memory_frames"] == 4 and summary["steps"] == 60
+    # it vetoed some steps and only some: where full speed had an escape, the policy's own choice stood
+    assert 0 < summary["vetoed_share"] < 1
+    assert episode["actions"][fast] == round(60 * (1 - summary["vetoed_share"]))
+
+
+def test_where_the_planner_sees_no_escape_the_policys_own_action_stands():
+    from policy.agent import shielded
+
+    q = np.array([[0.0, 3.0, 1.0]])
+    assert shielded(q, np.zeros((1, 3)), 0.5).argmax() == 1  # nothing safe: no veto
+    assert shielded(q, np.array([[1.0, 0.0, 1.0]]), 0.5).argmax() == 2  # the best-valued safe action
+
+
+def test_a_shielded_checkpoint_reports_its_vetoes_and_a_shielded_baseline_is_a_clear_error(tmp_path, capsys):
+    from twin.cli import main
+
+    assert main(["eval", "lnd3qn_curriculum_randomised", "--scenes", "real_a_two_boxes_wall", "--episodes", "1",
+                 "--max-steps", "20", "--planner-shield", "4", "--out", str(tmp_path)]) == 0
+    written = json.loads((tmp_path / "eval.json").read_text())
+    assert written["planner_shield"]["memory_frames"] == 4
+    assert written["planner_shield"]["steps"] == written["per_episode"][0]["length"]
+    assert main(["eval", "circle", "--scenes", "real_a_two_boxes_wall", "--planner-shield", "4",
+                 "--out", str(tmp_path / "c")]) == 2
+    assert "'circle' is a baseline: the planner shield ranks a learned policy's Q-values" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="planner_shield must be >= 0"):
+        EvalConfig(planner_shield=-1)
