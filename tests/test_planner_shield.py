@@ -49,7 +49,8 @@ def test_where_the_planner_sees_no_escape_the_policys_own_action_stands():
     assert shielded(q, np.array([[1.0, 0.0, 1.0]]), 0.5).argmax() == 2  # the best-valued safe action
 
 
-def test_a_shielded_checkpoint_reports_its_vetoes_and_a_shielded_baseline_is_a_clear_error(tmp_path, capsys):
+def test_a_shielded_checkpoint_reports_its_vetoes_and_shielding_a_baseline_or_a_recording_is_an_error(
+        tmp_path, capsys):
     from twin.cli import main
 
     assert main(["eval", "lnd3qn_curriculum_randomised", "--scenes", "real_a_two_boxes_wall", "--episodes", "1",
@@ -60,5 +61,8 @@ def test_a_shielded_checkpoint_reports_its_vetoes_and_a_shielded_baseline_is_a_c
     assert main(["eval", "circle", "--scenes", "real_a_two_boxes_wall", "--planner-shield", "4",
                  "--out", str(tmp_path / "c")]) == 2
     assert "'circle' is a baseline: the planner shield ranks a learned policy's Q-values" in capsys.readouterr().err
+    assert main(["eval", "lnd3qn_curriculum_randomised", "--recording", "tum-sample", "--planner-shield", "4",
+                 "--out", str(tmp_path / "r")]) == 2
+    assert "--planner-shield drives in scenes; on a recording" in capsys.readouterr().err
     with pytest.raises(ValueError, match="planner_shield must be >= 0"):
         EvalConfig(planner_shield=-1)
