@@ -86,8 +86,9 @@ def test_a_checkpoint_that_sees_the_command_says_so_and_evaluation_feeds_it(comm
     policy = load_policy(command_checkpoint)
     assert policy.contract.command and policy.agent.online.command_inputs == 2
     fed = []
-    real_act = policy.agent.act
-    policy.agent.act = lambda obs, explore, command: fed.append(command) or real_act(obs, explore, command)
+    real_q_values = policy.agent.q_values  # what every deterministic decision in evaluation goes through
+    policy.agent.q_values = lambda obs, explore=False, commands=None: (fed.append(commands[0]) or
+                                                                        real_q_values(obs, explore, commands))
     summary = evaluate_agent(policy.agent, policy.contract, EvalConfig(scenes="real_a_two_boxes_wall", episodes=1,
                                                                        env=EnvSetup(max_steps=20)), progress=False)
     length = summary["per_episode"][0]["length"]
