@@ -104,9 +104,6 @@ def evaluate(checkpoint: str | Path | list[str | Path] | None, config: EvalConfi
     if baselines and len(names) > 1:
         raise ValueError(f"{baselines[0]!r} is a baseline: it acts alone, not in an ensemble of checkpoints")
     if baselines:
-        if config.planner_shield:
-            raise ValueError(f"{baselines[0]!r} is a baseline: the planner shield ranks a learned policy's "
-                             "Q-values, and it has none (the planner baseline is the shield's planner driving)")
         return {"checkpoint": names[0], **evaluate_agent(None, None, config, progress, video_path, names[0])}
     policy = load_ensemble(checkpoints, shield=config.shield)
     return {"checkpoint": names[0] if len(names) == 1 else names,
@@ -147,9 +144,11 @@ def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, co
                    progress: bool = True, video_path: Path | None = None, baseline: str = "random") -> dict:
     """Runs the episodes with an agent in memory (a training's validation uses it) acting deterministically
     on observations of `contract`; with `agent=None`, the BASELINES policy `baseline` acts."""
+    if config.planner_shield and agent is None:
+        raise ValueError(f"{baseline!r} is a baseline: the planner shield ranks a learned policy's Q-values, "
+                         "and it has none (the planner baseline is the shield's planner driving)")
     rng = np.random.default_rng(config.seed)
-    shield = PlannerShield(dataclasses.replace(config.planner, memory_frames=config.planner_shield,
-                                               warn_blind=False)) if config.planner_shield and agent else None
+    shield = PlannerShield(watching_planner(config, config.planner_shield)) if config.planner_shield else None
 
     def policy_for(env: TrackedNavEnv) -> Policy:
         if shield is not None:
@@ -160,6 +159,13 @@ def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, co
     return {**summary, "planner_shield": shield.summary()} if shield is not None else summary
 
 
+def watching_planner(config: EvalConfig, memory_frames: int) -> PlannerConfig:
+    """The planner config of a planner that watches the policy (the judge, the planner shield): the
+    evaluation's, with its own memory and no boxed-in warning (a policy that drives into walls makes that
+    no news)."""
+    return dataclasses.replace(config.planner, memory_frames=memory_frames, warn_blind=False)
+
+
 def evaluate_policy(policy_for: Callable[[TrackedNavEnv], Policy], contract: ObservationContract | None,
                     config: EvalConfig, progress: bool = True, video_path: Path | None = None) -> dict:
     """Runs the episodes with the policy `policy_for(env)` gives for each episode's env, on observations of
@@ -167,7 +173,7 @@ def evaluate_policy(policy_for: Callable[[TrackedNavEnv], Policy], contract: Obs
     scenes = load_scenes(config.scenes, config.scene_seed, max(config.family_count, config.episodes))
     env_cfg = (config.env.for_contract(contract) if contract else config.env).env_config()
     episodes = []
-    judge = PlannerJudge(dataclasses.replace(config.planner, memory_frames=config.judge_memory, warn_blind=False),
+    judge = PlannerJudge(watching_planner(config, config.judge_memory),
                          drives=config.judge_drives) if config.judge_memory else None
     video = None
     if video_path is not None:

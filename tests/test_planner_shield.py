@@ -41,7 +41,7 @@ def test_the_shield_turns_a_dash_at_the_boxes_away_where_unshielded_it_crashes()
     assert episode["actions"][fast] == round(60 * (1 - summary["vetoed_share"]))
 
 
-def test_where_the_planner_sees_no_escape_the_policys_own_action_stands():
+def test_the_shields_ranking_keeps_the_policys_argmax_when_nothing_is_safe_and_takes_the_best_safe_one():
     from policy.agent import shielded
 
     q = np.array([[0.0, 3.0, 1.0]])
