@@ -25,6 +25,19 @@ def add_env_setup_options(p: argparse.ArgumentParser, sensor: str = "clean", ran
     p.add_argument("--sensor-profile", default="", metavar="YAML", help=field_help(*ENV, "sensor_profile", "none"))
 
 
+def add_planner_shield_options(p: argparse.ArgumentParser) -> None:
+    """--planner-shield and --shield-clearance, for `twin eval` and `twin drive-policy`."""
+    p.add_argument("--planner-shield", type=NONNEGATIVE_INT, default=0, metavar="FRAMES",
+                   help="a depth planner remembering FRAMES frames vetoes the policy's action where it finds no "
+                        "escape after it but one after another action; the policy then takes its best-valued "
+                        "action with an escape (a safety filter; the weights are unchanged; default 0: none; "
+                        "60 is the planner baseline's memory)")
+    p.add_argument("--shield-clearance", type=number(float, 0, 10), default=0.0, metavar="METRES",
+                   help="with --planner-shield: an escape counts only if it keeps the robot this far from "
+                        "obstacles, where some action has one that roomy (default 0: any escape beyond the "
+                        "planner's 0.1 m margin)")
+
+
 def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", randomize: bool = False) -> None:
     """What a training run chooses besides its scenes and budget: `twin train` and `twin curriculum` share it."""
     p.add_argument("--algo", choices=("dqn", "ddqn", "d3qn", "lnd3qn"), default="lnd3qn",
@@ -184,11 +197,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--shield", type=number(float, 0, 1), default=None, metavar="PROBABILITY",
                    help="act with this shield instead of the policy's own (0: none; needs a policy trained with "
                         "--safety-weight; default its own)")
-    e.add_argument("--planner-shield", type=NONNEGATIVE_INT, default=0, metavar="FRAMES",
-                   help="a depth planner remembering FRAMES frames vetoes the policy's action where it finds no "
-                        "escape after it but one after another action; the policy then takes its best-valued "
-                        "action with an escape (a safety filter; the weights are unchanged; default 0: none; "
-                        "60 is the planner baseline's memory)")
+    add_planner_shield_options(e)
     e.add_argument("--judge-memory", type=NONNEGATIVE_INT, default=0, metavar="FRAMES",
                    help="a depth planner remembering FRAMES frames judges every decision: the share that agree "
                         "with it, the share it found unsafe where a safe action was on offer, and each crash by "
@@ -345,7 +354,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
                    sensor_profile=args.sensor_profile)
     config = EvalConfig(scenes=args.scenes, scene_seed=args.scene_seed, episodes=args.episodes, env=env,
                         seed=args.seed, shield=args.shield, planner_shield=args.planner_shield,
-                        judge_memory=args.judge_memory, judge_drives=args.judge_drives)
+                        shield_clearance_m=args.shield_clearance, judge_memory=args.judge_memory,
+                        judge_drives=args.judge_drives)
     args.out.mkdir(parents=True, exist_ok=True)
     video = args.out / "episode.webm" if args.video else None
     summary = evaluate(args.checkpoint, config, video_path=video)

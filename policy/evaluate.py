@@ -69,6 +69,9 @@ class EvalConfig:
     """A depth planner remembering this many frames (0 = none) vetoes the learned policy's action where it
     finds no escape after it but one after another action (policy.planner_shield); the summary's
     `planner_shield` says how often. A baseline has no Q-values to rank, so it cannot be shielded."""
+    shield_clearance_m: float = 0.0
+    """With planner_shield: an escape counts only if it keeps the footprint this far from obstacles (m), where
+    some action has one that roomy (PlannerShield); 0 = any escape beyond the planner's margin counts."""
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
@@ -77,6 +80,9 @@ class EvalConfig:
             raise ValueError(f"EvalConfig.judge_memory must be >= 0, got {self.judge_memory}")
         if self.planner_shield < 0:
             raise ValueError(f"EvalConfig.planner_shield must be >= 0, got {self.planner_shield}")
+        if self.shield_clearance_m < 0 or (self.shield_clearance_m and not self.planner_shield):
+            raise ValueError("EvalConfig.shield_clearance_m must be >= 0 and needs planner_shield "
+                             f"(--planner-shield) >= 1, got {self.shield_clearance_m}")
         if self.judge_drives and not self.judge_memory:
             raise ValueError("EvalConfig.judge_drives needs a judge: judge_memory (--judge-memory) >= 1")
         if self.shield is not None and not 0 <= self.shield < 1:
@@ -148,7 +154,8 @@ def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, co
         raise ValueError(f"{baseline!r} is a baseline: the planner shield ranks a learned policy's Q-values, "
                          "and it has none (the planner baseline is the shield's planner driving)")
     rng = np.random.default_rng(config.seed)
-    shield = PlannerShield(watching_planner(config, config.planner_shield)) if config.planner_shield else None
+    shield = (PlannerShield(watching_planner(config, config.planner_shield), config.shield_clearance_m)
+              if config.planner_shield else None)
 
     def policy_for(env: TrackedNavEnv) -> Policy:
         if shield is not None:

@@ -22,6 +22,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -30,6 +31,7 @@ from scenes.contract import ActionTable, Intrinsics
 from scenes.geometry import ClearanceMap
 from twin.env import TrackedNavEnv
 from twin.persons import BODY_RADIUS
+from twin.robot import default_urdf, read_geometry, urdf_optical_in_base
 from twin.track_drive import integrate_planar
 
 log = logging.getLogger(__name__)
@@ -103,6 +105,9 @@ class _RolloutPlanner:
         self._rollout_key = (actions, tuple(footprint), control_dt, cfg)
         self.safe_actions = np.zeros(len(actions), bool)
         """After a call: which actions kept an escape to the horizon (a teacher's per-action verdict)."""
+        self.escape_clearance = np.zeros(len(actions))
+        """After a call: per action, the footprint's smallest distance to an obstacle (m) along its roomiest
+        escape to the horizon; 0 where it kept none."""
 
     def __call__(self, observation: np.ndarray, info: dict) -> int:
         v, w = info["command"]
@@ -120,6 +125,7 @@ class _RolloutPlanner:
             self._boxed_in(info)
         cfg, best, best_key = self.config, 0, None
         self.safe_actions = np.zeros(len(self.actions), bool)
+        self.escape_clearance = np.zeros(len(self.actions))
         for index in range(len(self.actions)):
             # An action is as good as its best manoeuvre: the longest, then the one farthest from obstacles.
             escape = max(zip(survival[index], clearance[index], strict=True))
@@ -129,6 +135,7 @@ class _RolloutPlanner:
             key = (escape[0] >= horizon - 1e-9, escape[0], min(survival[index, 0], cfg.hold_s)
                    + cfg.reward_weight * reward + cfg.clearance_weight * min(escape[1], cfg.clearance_cap_m))
             self.safe_actions[index] = key[0]
+            self.escape_clearance[index] = escape[1] if key[0] else 0.0
             if best_key is None or key > best_key:
                 best, best_key = index, key
         return best
@@ -215,6 +222,15 @@ class DepthPlanner(_RolloutPlanner):
         robot, sim = env.sim.robot, env.config.sim
         return cls(env.config.actions, sim.camera.policy_intrinsics(), robot.optical_in_base(),
                    (robot.geometry.length, robot.geometry.width), 1.0 / sim.control_hz, config)
+
+    @classmethod
+    def for_robot(cls, actions: ActionTable, intrinsics: Intrinsics, control_dt: float,
+                  config: PlannerConfig | None = None, urdf: Path | None = None) -> DepthPlanner:
+        """The planner for the robot of `urdf` (default the twin's) with its head at rest, seeing through
+        `intrinsics` (a live camera's, at the policy's frame size): a live node's, with no twin built."""
+        geometry = read_geometry(str(urdf or default_urdf()))
+        return cls(actions, intrinsics, urdf_optical_in_base(urdf), (geometry.length, geometry.width), control_dt,
+                   config)
 
     @property
     def obstacle_points(self) -> np.ndarray:

@@ -3,6 +3,9 @@
 In every state a depth planner (policy.planner.DepthPlanner) sees the same frames and the command in force,
 and rolls each action out. The policy's action stands unless the planner found no escape after it while it
 found one after another action; then the policy takes its best-valued action among those with an escape.
+With a clearance, an escape must keep the footprint that far from every obstacle to count, where some action
+has such a roomy one; otherwise any escape counts. The planner's own margin (0.1 m) lets a policy pick the
+action that grazes a wall, and the next frame, a few centimetres closer, can leave it no escape at all.
 Where the planner finds none at all (boxed in, or blinded: active stereo's phantom points block every
 manoeuvre), the policy's own action stands, so the shield falls back to the policy and never to a guess.
 This is shielding as in safe RL (a safety filter at deployment); the learned weights are unchanged, so the
@@ -16,7 +19,7 @@ from collections.abc import Callable
 import numpy as np
 
 from policy.agent import shielded
-from policy.planner import PlannerConfig, planner_for
+from policy.planner import DepthPlanner, PlannerConfig, planner_for
 from twin.drive import Policy
 from twin.env import TrackedNavEnv
 
@@ -27,31 +30,43 @@ ActionValues = Callable[[np.ndarray, dict], np.ndarray]
 class PlannerShield:
     """Guards one episode at a time and tallies, over all, the steps it vetoed and those with no escape."""
 
-    def __init__(self, planner: PlannerConfig):
-        self.planner = planner
-        self.steps = self.vetoed = self.none_safe = 0
+    def __init__(self, planner: PlannerConfig, clearance_m: float = 0.0):
+        if clearance_m < 0:
+            raise ValueError(f"PlannerShield's clearance must be >= 0 m, got {clearance_m}")
+        self.planner, self.clearance_m = planner, clearance_m
+        self.steps = self.vetoed = self.none_safe = self.none_roomy = 0
+        self.last_clearances = np.zeros(0)
+        """The planner's escape clearance per action (m) at the last step guarded; 0 where none."""
 
     def guard(self, values: ActionValues, env: TrackedNavEnv) -> Policy:
         """The policy that takes the argmax of `values` unless the shield vetoes it, with a fresh planner for
         `env`'s episode."""
         planner = planner_for("planner", env, self.planner)
+        return lambda obs, info: self.choose(values(obs, info), planner, obs, info)
 
-        def act(obs: np.ndarray, info: dict) -> int:
-            q = np.asarray(values(obs, info), dtype=np.float64)[None]
-            planner(obs, info)
-            safe = planner.safe_actions
-            # where nothing is safe, every action is equally so and the policy's own argmax stands
-            action = int(shielded(q, safe[None].astype(np.float64), 0.5).argmax(axis=1)[0])
-            self.steps += 1
-            self.vetoed += int(action != int(q.argmax()))
-            self.none_safe += int(not safe.any())
-            return action
-
-        return act
+    def choose(self, values: np.ndarray, planner: DepthPlanner, obs: np.ndarray, info: dict) -> int:
+        """The action for one state: `planner` (one episode's, or a live node's) plans on `obs` and the
+        command in force (info: "command", and "step", 0 at a start), and `values` (one per action) rank what
+        it allows."""
+        q = np.asarray(values, dtype=np.float64)[None]
+        planner(obs, info)
+        safe = planner.safe_actions
+        self.last_clearances = planner.escape_clearance.copy()
+        roomy = safe & (planner.escape_clearance >= self.clearance_m)
+        allowed = roomy if roomy.any() else safe
+        # where nothing is safe, every action is equally so and the policy's own argmax stands
+        action = int(shielded(q, allowed[None].astype(np.float64), 0.5).argmax(axis=1)[0])
+        self.steps += 1
+        self.vetoed += int(action != int(q.argmax()))
+        self.none_safe += int(not safe.any())
+        self.none_roomy += int(safe.any() and not roomy.any())
+        return action
 
     def summary(self) -> dict:
-        """The planner's memory, and the shares of the steps where it vetoed the policy's action and where it
-        saw no escape after any action (the policy's own action stood)."""
+        """The planner's memory and the clearance asked for, and the shares of the steps where it vetoed the
+        policy's action, where it saw no escape after any action (the policy's own action stood) and where it
+        saw escapes but none as roomy as the clearance (any escape counted)."""
         steps = max(self.steps, 1)
-        return {"memory_frames": self.planner.memory_frames, "steps": self.steps,
-                "vetoed_share": round(self.vetoed / steps, 4), "no_safe_action_share": round(self.none_safe / steps, 4)}
+        return {"memory_frames": self.planner.memory_frames, "clearance_m": self.clearance_m, "steps": self.steps,
+                "vetoed_share": round(self.vetoed / steps, 4), "no_safe_action_share": round(self.none_safe / steps, 4),
+                "no_roomy_escape_share": round(self.none_roomy / steps, 4)}

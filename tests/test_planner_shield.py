@@ -41,6 +41,37 @@ def test_the_shield_turns_a_dash_at_the_boxes_away_where_unshielded_it_crashes()
     assert episode["actions"][fast] == round(60 * (1 - summary["vetoed_share"]))
 
 
+def test_a_clearance_vetoes_an_action_whose_every_escape_grazes_an_obstacle_while_a_roomier_one_is_on_offer():
+    from policy.env_setup import load_scenes
+    from twin.env import TrackedNavEnv
+
+    fast, values = full_speed_first()
+    env = TrackedNavEnv(load_scenes("real_a_two_boxes_wall", 0, 1)[0], EnvSetup(max_steps=60).env_config())
+    try:
+        obs, info = env.reset(seed=0)
+        probe = PlannerShield(PlannerConfig(memory_frames=1, warn_blind=False))
+        for _ in range(40):  # dash at the boxes until full speed's escapes are tighter than another action's
+            probe.guard(lambda o, i: values, env)(obs, info)
+            room = probe.last_clearances
+            if 0 < room[fast] < room.max():
+                break
+            obs, _, terminated, _, info = env.step(fast)
+            assert not terminated
+        else:
+            pytest.fail("the dash never reached a state where full speed had a tighter escape than another action")
+        between = (room[fast] + room.max()) / 2
+        chosen = {c: PlannerShield(PlannerConfig(memory_frames=1, warn_blind=False), c).guard(
+            lambda o, i: values, env)(obs, info) for c in (0.0, between)}
+    finally:
+        env.close()
+    assert chosen[0.0] == fast  # full speed keeps an escape: no veto
+    assert chosen[between] != fast and room[chosen[between]] >= between  # the best-valued roomy one
+    with pytest.raises(ValueError, match="clearance must be >= 0"):
+        PlannerShield(PlannerConfig(), clearance_m=-0.1)
+    with pytest.raises(ValueError, match="needs planner_shield"):
+        EvalConfig(shield_clearance_m=0.2)
+
+
 def test_the_shields_ranking_keeps_the_policys_argmax_when_nothing_is_safe_and_takes_the_best_safe_one():
     from policy.agent import shielded
 
