@@ -317,8 +317,14 @@ class Agent:
     def greedy_decisions(self, obs: np.ndarray, commands: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(actions (N,), Q-values (N, actions)) of the deterministic policy from one forward pass: the actions
         it takes (its shield included) beside the network's own Q-values, which a shield does not shift."""
+        ranking, q = self.ranked_values(obs, commands)
+        return ranking.argmax(axis=1), q
+
+    def ranked_values(self, obs: np.ndarray, commands: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(the deterministic policy's ranking: its Q-values with its shield applied, the network's own Q-values),
+        both (N, actions), from one forward pass; another filter (a planner shield) ranks by the first."""
         q, safe = self._forward(obs, False, commands)
-        return (q if safe is None else shielded(q, safe, self.config.shield)).argmax(axis=1), q
+        return (q if safe is None else shielded(q, safe, self.config.shield)), q
 
     @torch.no_grad()
     def _forward(self, obs: np.ndarray, explore: bool,

@@ -7,6 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from policy.commands import add_planner_shield_options
 from real.validation_commands import add_depth_reading_options
 from twin.options import NONNEGATIVE, NONNEGATIVE_INT, POSITIVE, SENSORS, field_help
 
@@ -181,6 +182,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     pol.add_argument("--log", type=Path, default=Path("out/drive_policy/decisions.jsonl"),
                      help="decision log, JSON lines (default out/drive_policy/decisions.jsonl)")
     pol.add_argument("--cmd-vel-stamped", action="store_true", help="publish TwistStamped on /cmd_vel")
+    add_planner_shield_options(pol)
     pol.set_defaults(func=cmd_drive_policy)
 
 
@@ -506,7 +508,8 @@ def cmd_drive_policy(args: argparse.Namespace) -> int:
             cmd.append("--cmd-vel-stamped")
         sim = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
     args.log.parent.mkdir(parents=True, exist_ok=True)
-    config = PolicyNodeConfig(depth_timeout_s=args.depth_timeout, bridge=bridge)
+    config = PolicyNodeConfig(depth_timeout_s=args.depth_timeout, bridge=bridge, planner_shield=args.planner_shield,
+                              shield_clearance_m=args.shield_clearance)
     try:
         with open_live(args.transport, bridge.domain_id, "tracktwin_policy") as transport:
             node = PolicyNode(policy, transport, config, decision_log=args.log)
@@ -523,6 +526,7 @@ def cmd_drive_policy(args: argparse.Namespace) -> int:
             out, _ = sim.communicate(timeout=120)
             print(out.strip())
     moving = sum(d.reason == "policy" for d in decisions)
-    print(f"drive-policy: {len(decisions)} decisions, {moving} by the policy, {len(decisions) - moving} stops; "
-          f"log: {args.log}")
+    vetoed = f", {sum(bool(d.vetoed) for d in decisions)} vetoed by the planner shield" if args.planner_shield else ""
+    print(f"drive-policy: {len(decisions)} decisions, {moving} by the policy{vetoed}, {len(decisions) - moving} "
+          f"stops; log: {args.log}")
     return 0

@@ -5,6 +5,11 @@ Depth goes through the same preprocessing as in training (scenes.contract), one 
 reset), the network picks an action, and the action table turns it into /cmd_vel, keeping the other
 component exactly as in the twin. A watchdog sends zero velocity while depth is stale or invalid.
 Every decision is logged as one JSON line: stamp, Q-values, action, command and why.
+
+With a planner shield (`--planner-shield FRAMES`, policy.planner_shield) a depth planner plans on the same
+frames, through the camera's own CameraInfo scaled to the policy's frame size and the URDF's camera mount,
+and vetoes an action it sees no escape after where another has one. The robot is held still until the
+first CameraInfo: a planner on guessed intrinsics would misplace every obstacle.
 """
 
 from __future__ import annotations
@@ -18,8 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
+from policy.planner import DepthPlanner, PlannerConfig
+from policy.planner_shield import PlannerShield
 from real.config import BridgeConfig
-from real.messages import Decoder, DepthImage, Twist, TwistStamped
+from real.messages import CameraInfo, Decoder, DepthImage, Twist, TwistStamped
 from real.transport import Transport, silence_report
 
 log = logging.getLogger(__name__)
@@ -38,6 +45,19 @@ class PolicyNodeConfig:
     """A frame with fewer valid pixels than this is invalid: the robot is stopped."""
     bridge: BridgeConfig = field(default_factory=BridgeConfig)
     """Topics and QoS."""
+    planner_shield: int = 0
+    """A depth planner remembering this many frames vetoes the policy's action where it sees no escape after
+    it but one after another (policy.planner_shield); 0 = none."""
+    shield_clearance_m: float = 0.0
+    """With planner_shield: an escape counts only if it keeps this far from obstacles (m), where some action
+    has one that roomy."""
+
+    def __post_init__(self) -> None:
+        if self.planner_shield < 0:
+            raise ValueError(f"PolicyNodeConfig.planner_shield must be >= 0, got {self.planner_shield}")
+        if self.shield_clearance_m < 0 or (self.shield_clearance_m and not self.planner_shield):
+            raise ValueError("PolicyNodeConfig.shield_clearance_m (--shield-clearance) must be >= 0 and needs "
+                             f"planner_shield (--planner-shield) >= 1, got {self.shield_clearance_m}")
 
 
 @dataclass
@@ -58,6 +78,8 @@ class Decision:
     """Commanded angular velocity (rad/s)."""
     reason: str
     """policy, or why the robot was stopped."""
+    vetoed: bool | None = None
+    """With a planner shield: whether it replaced the policy's own choice (None: no shield, or stopped)."""
 
 
 class StackedPolicy:
@@ -68,24 +90,40 @@ class StackedPolicy:
     def __init__(self, policy):
         self.agent, self.contract, self.actions = policy.agent, policy.contract, policy.contract.actions
         self.stack: deque[np.ndarray] = deque(maxlen=self.contract.frames)
+        self.shield: tuple[PlannerShield, DepthPlanner] | None = None
+        """A planner shield and the planner it plans with (set_shield); None = the policy alone."""
+        self.vetoed: bool | None = None
+        """Whether the planner shield replaced the last decision's action (None without one)."""
         self.reset()
 
+    def set_shield(self, shield: PlannerShield, planner: DepthPlanner) -> None:
+        """From the next decision on, `shield` vets each action with `planner` (its memory starts afresh)."""
+        self.shield, self.steps = (shield, planner), 0
+
     def reset(self) -> None:
-        """A new start: the stack is rebuilt from the next frame, the command is the table's initial one."""
+        """A new start: the stack is rebuilt from the next frame, the command is the table's initial one, a
+        shield's planner forgets what it saw."""
         self.stack.clear()
         self.v, self.w = self.actions.initial_v, self.actions.initial_w
+        self.steps = 0
 
     def decide(self, frame: np.ndarray) -> tuple[int, np.ndarray]:
         """(action, the network's own Q-values) for the newest preprocessed frame; updates (v, w). The action is
-        the policy's, its shield included, so it need not be the Q-values' argmax."""
+        the policy's, its shields included, so it need not be the Q-values' argmax."""
         if not self.stack:
             self.stack.extend([frame] * self.contract.frames)
         else:
             self.stack.append(frame)
+        stack = np.stack(self.stack)
         # A policy that sees the command in force gets the one its last decision left (the running command).
         command = self.contract.command_vector(self.v, self.w)[None] if self.contract.command else None
-        actions, q = self.agent.greedy_decisions(np.stack(self.stack)[None], commands=command)
-        action = int(actions[0])
+        ranking, q = self.agent.ranked_values(stack[None], commands=command)
+        action = int(ranking[0].argmax())
+        if self.shield is not None:
+            shield, planner = self.shield
+            chosen = shield.choose(ranking[0], planner, stack, {"command": (self.v, self.w), "step": self.steps})
+            action, self.vetoed = chosen, chosen != action
+        self.steps += 1
         self.v, self.w = self.actions.apply(action, self.v, self.w)
         return action, q[0]
 
@@ -100,6 +138,13 @@ class PolicyNode:
         self.config = c = config or PolicyNodeConfig()
         b = c.bridge
         transport.subscribe(b.depth, DepthImage.ROS_TYPE)
+        self.shield = None
+        if c.planner_shield:
+            self.shield = PlannerShield(PlannerConfig(memory_frames=c.planner_shield, warn_blind=False),
+                                        c.shield_clearance_m)
+            transport.subscribe(b.camera_info, CameraInfo.ROS_TYPE)
+        self.camera: CameraInfo | None = None
+        """The newest CameraInfo, which the shield's planner sees through."""
         transport.advertise(b.cmd_vel, TwistStamped.ROS_TYPE if b.cmd_vel_stamped else Twist.ROS_TYPE)
         self.latest: np.ndarray | None = None
         self.latest_stamp: int | None = None
@@ -127,10 +172,25 @@ class PolicyNode:
         self.latest = self.contract.preprocess(metres)
         self.latest_stamp = img.stamp_ns
 
+    def on_camera_info(self, sample) -> None:
+        """A shield's planner is (re)built when the intrinsics first arrive or change."""
+        info = self.decoder.decode(sample)
+        if info is None or self.shield is None:
+            return
+        if self.camera is None or info.intrinsics() != self.camera.intrinsics():
+            height, width = self.contract.size
+            intrinsics = info.intrinsics().scaled(width, height)
+            self.policy.set_shield(self.shield, DepthPlanner.for_robot(
+                self.contract.actions, intrinsics, 1.0 / self.contract.rate_hz, self.shield.planner))
+        self.camera = info
+
     def poll(self, timeout_s: float) -> None:
+        b = self.config.bridge
         for s in self.transport.receive(timeout_s) or []:
-            if s.topic == self.config.bridge.depth.name:
+            if s.topic == b.depth.name:
                 self.on_depth(s)
+            elif s.topic == b.camera_info.name:
+                self.on_camera_info(s)
 
     # --- decisions --------------------------------------------------------------------------------
     def tick(self) -> Decision:
@@ -142,21 +202,28 @@ class PolicyNode:
             decision = self._stop("stale depth")
         elif self.latest_invalid or self.latest is None:
             decision = self._stop("invalid depth")
+        elif self.shield is not None and self.camera is None:
+            decision = self._stop("no camera_info")
         else:
             action, q = self.policy.decide(self.latest)
             decision = Decision(time.time_ns(), self.latest_stamp, action, [round(float(x), 4) for x in q],
-                                self.policy.v, self.policy.w, "policy")
+                                self.policy.v, self.policy.w, "policy", self.policy.vetoed)
         self._send(decision)
         return decision
 
     def _stop(self, reason: str) -> Decision:
         now = time.monotonic()
-        if reason in ("no depth", "stale depth") and now >= self._next_report:
+        b = self.config.bridge
+        if reason in ("no depth", "stale depth", "no camera_info") and now >= self._next_report:
             self._next_report = now + self.config.silence_report_s
-            b = self.config.bridge
-            since = now - (self.latest_received if self.latest_received > -np.inf else self._started)
-            log.warning("%s: no depth for %.0f s, the robot is held still. %s", b.depth.name, since,
-                        silence_report(b.depth.name, DepthImage.ROS_TYPE, self.transport.graph(), b.domain_id))
+            topic, ros_type = ((b.camera_info.name, CameraInfo.ROS_TYPE) if reason == "no camera_info"
+                               else (b.depth.name, DepthImage.ROS_TYPE))
+            since = now - (self.latest_received if reason != "no camera_info" and self.latest_received > -np.inf
+                           else self._started)
+            what = "no CameraInfo (the planner shield needs the intrinsics)" if reason == "no camera_info" \
+                else "no depth"
+            log.warning("%s: %s for %.0f s, the robot is held still. %s", topic, what, since,
+                        silence_report(topic, ros_type, self.transport.graph(), b.domain_id))
         self.policy.reset()  # a new start rebuilds the stack
         return Decision(time.time_ns(), self.latest_stamp, None, None, 0.0, 0.0, reason)
 

@@ -102,8 +102,8 @@ def test_the_ros_policy_node_feeds_its_running_command(command_checkpoint):
 
     stacked = StackedPolicy(load_policy(command_checkpoint))
     seen = []
-    real_decisions = stacked.agent.greedy_decisions
-    stacked.agent.greedy_decisions = lambda obs, commands: seen.append(commands) or real_decisions(obs, commands)
+    real_values = stacked.agent.ranked_values
+    stacked.agent.ranked_values = lambda obs, commands: seen.append(commands) or real_values(obs, commands)
     v0, w0 = stacked.v, stacked.w
     stacked.decide(np.full((128, 160), 2.0, np.float32))
     stacked.decide(np.full((128, 160), 2.0, np.float32))

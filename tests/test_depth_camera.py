@@ -118,3 +118,13 @@ def test_turning_the_robot_turns_the_view():
     k = sim.cameras["policy"].intrinsics
     assert sim.depth()[int(k.cy) - 5, int(k.cx)] == 0.0  # facing away from the wall, 6 m of floor then sky
     sim.close()
+
+
+def test_the_urdf_alone_places_the_camera_where_the_sapien_robot_carries_it(wall_sim):
+    from twin.robot import urdf_optical_in_base
+
+    for pan, tilt in ((0.0, 0.0), (0.3, 0.4)):
+        wall_sim.robot.set_head(pan, tilt)
+        np.testing.assert_allclose(urdf_optical_in_base(pan=pan, tilt=tilt), wall_sim.robot.optical_in_base(),
+                                   atol=1e-5)
+    wall_sim.reset()

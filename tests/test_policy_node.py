@@ -20,10 +20,11 @@ from policy.agent import Agent, preset
 from policy.checkpoint import TrainedPolicy
 from real.config import BridgeConfig
 from real.dds import DdsTransport
-from real.messages import DepthImage, Twist, deserialize, serialize
+from real.messages import CameraInfo, DepthImage, Twist, deserialize, serialize
 from real.policy_node import PolicyNode, PolicyNodeConfig
 from real.transport import Sample
-from scenes.contract import ObservationContract, preprocess_depth
+from scenes.contract import D435_DEPTH, Intrinsics, ObservationContract, preprocess_depth
+from twin.robot import urdf_optical_in_base
 
 
 def policy() -> TrainedPolicy:
@@ -99,19 +100,86 @@ def test_the_stack_restarts_after_a_stop_as_the_env_fills_it_at_reset(node):
     assert (node.policy.stack[-1] == node.latest).all() and (node.policy.stack[0] == first).all()
 
 
-def test_drive_policy_sim_drives_the_twin_in_another_process(tmp_path):
+def test_drive_policy_sim_drives_the_twin_in_another_process_with_a_planner_shield_on_its_camera_info(tmp_path):
     ckpt = tmp_path / "checkpoint.pt"
     torch.save({"agent": agent().state_dict()}, ckpt)
     log = tmp_path / "decisions.jsonl"
     run = subprocess.run([sys.executable, "-m", "twin.cli", "drive-policy", str(ckpt), "--sim",
-                          "real_a_two_boxes_wall", "--duration", "4", "--log", str(log)],
+                          "real_a_two_boxes_wall", "--duration", "4", "--log", str(log), "--planner-shield", "4"],
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
     decisions = [json.loads(x) for x in log.read_text().splitlines()]
     assert len(decisions) >= 19 and decisions[-1]["reason"] == "shutdown"  # 5 Hz for 4 s, then a stop
     # An untrained policy may well drive into the wall: then the depth is too close to be valid and the
     # watchdog stops it, which is also what this checks.
-    assert {d["reason"] for d in decisions} <= {"policy", "invalid depth", "stale depth", "shutdown"}
-    assert sum(d["reason"] == "policy" for d in decisions) >= 5
+    assert {d["reason"] for d in decisions} <= {"policy", "invalid depth", "stale depth", "no camera_info",
+                                                "shutdown"}
+    policy_decisions = [d for d in decisions if d["reason"] == "policy"]
+    assert len(policy_decisions) >= 5
+    # the twin's CameraInfo reached the shield over DDS: every decision by the policy was vetted
+    assert all(isinstance(d["vetoed"], bool) for d in policy_decisions)
+    assert "vetoed by the planner shield" in run.stdout
     received = int(re.search(r"(\d+) commands", run.stdout).group(1))
     assert received >= 15, run.stdout
+
+
+def wall(distance_m: float) -> Sample:
+    """A flat wall square to the camera's view, `distance_m` ahead of its lens, filling the frame."""
+    data = serialize(DepthImage.from_metres(np.full((480, 848), distance_m, np.float32), STAMP, "cam"))
+    return Sample("/camera/depth/image_rect_raw", DepthImage.ROS_TYPE, data, STAMP)
+
+
+def camera_info(intrinsics) -> Sample:
+    data = serialize(CameraInfo.from_intrinsics(intrinsics, STAMP, "cam"))
+    return Sample("/camera/depth/camera_info", CameraInfo.ROS_TYPE, data, STAMP)
+
+
+@pytest.fixture()
+def shielded_node(tmp_path):
+    d = domain()
+    transport = DdsTransport(d)
+    n = PolicyNode(policy(), transport, PolicyNodeConfig(bridge=BridgeConfig(domain_id=d), planner_shield=4),
+                   decision_log=tmp_path / "decisions.jsonl")
+    table = n.contract.actions.actions
+    fast = max((i for i, a in enumerate(table) if a.component == "v"), key=lambda i: table[i].value)
+    ranking = -np.arange(len(table), dtype=float)[None]
+    ranking[0, fast] = 1.0  # full speed ahead first, whatever the depth shows
+    n.policy.agent.ranked_values = lambda obs, commands=None: (ranking, ranking)
+    yield n, fast
+    n.close()
+    transport.close()
+
+
+def test_a_planner_shield_holds_the_robot_until_camera_info_then_vetoes_a_dash_at_a_near_wall(shielded_node):
+    node, fast = shielded_node
+    node.on_depth(wall(1.0))
+    assert node.tick().reason == "no camera_info"  # no intrinsics: the planner cannot place the wall
+    node.on_camera_info(camera_info(D435_DEPTH))
+    node.on_depth(wall(1.0))  # fresh: building the planner took longer than the stale-depth timeout
+    dash = node.tick()
+    assert dash.reason == "policy" and dash.vetoed and dash.action != fast
+    assert dash.q_values[fast] == max(dash.q_values)  # the log keeps the network's own values
+    node.policy.reset()  # a new start: the planner forgets the near wall
+    node.on_depth(wall(8.0))
+    open_road = node.tick()
+    assert open_road.reason == "policy" and open_road.action == fast and open_road.vetoed is False
+
+
+def test_the_shields_planner_sees_through_the_cameras_own_intrinsics(shielded_node):
+    node, _ = shielded_node
+    for fx in (430.0, 215.0):  # a narrower lens, then a wider one: the wall spans wider
+        node.on_camera_info(camera_info(Intrinsics(848, 480, fx, fx, 424.0, 240.0)))
+        node.policy.reset()
+        node.on_depth(wall(1.0))
+        node.tick()
+        planner = node.policy.shield[1]
+        points = planner.obstacle_points
+        lens = urdf_optical_in_base()[0, 3]
+        half_width = 1.0 * 424.0 / fx  # at 1 m depth, the frame's edge columns
+        assert np.allclose(points[:, 0], 1.0 + lens, atol=0.05)
+        assert abs(np.abs(points[:, 1]).max() - half_width) < 0.1
+
+
+def test_a_shield_clearance_without_a_shield_is_refused():
+    with pytest.raises(ValueError, match="needs planner_shield"):
+        PolicyNodeConfig(shield_clearance_m=0.2)

@@ -62,6 +62,16 @@ def read_geometry(urdf: str) -> RobotGeometry:
                          road_wheel_radius=road_r, pan_limits=limits("pan_joint"), tilt_limits=limits("tilt_joint"))
 
 
+def urdf_optical_in_base(urdf: Path | None = None, pan: float = 0.0, tilt: float = 0.0) -> np.ndarray:
+    """4x4 pose of the depth optical frame in base_link with the head at (pan, tilt), read from the URDF alone
+    (no SAPIEN scene): for a live node that needs the camera mount but renders nothing."""
+    import yourdfpy
+
+    robot = yourdfpy.URDF.load(str(urdf or default_urdf()), build_scene_graph=True, load_meshes=False)
+    robot.update_cfg({"pan_joint": pan, "tilt_joint": tilt})
+    return np.asarray(robot.get_transform(OPTICAL_FRAME, "base_link"), float)
+
+
 def planar_quat(yaw: float) -> list[float]:
     """SAPIEN quaternion (w, x, y, z) for a rotation about z."""
     return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
