@@ -11,9 +11,11 @@ from twin.options import COUNT, NONNEGATIVE_INT, POSITIVE, SENSORS, field_help, 
 TRAIN = ("policy.config", "TrainConfig")
 ENV = ("policy.env_setup", "EnvSetup")
 AGENT = ("policy.agent", "AgentConfig")
+SHIELD = ("policy.planner_shield", "ShieldConfig")
 
 if TYPE_CHECKING:
     from policy.config import TrainConfig
+    from policy.planner_shield import ShieldConfig
 
 
 def add_env_setup_options(p: argparse.ArgumentParser, sensor: str = "clean", randomize: bool = False) -> None:
@@ -26,16 +28,29 @@ def add_env_setup_options(p: argparse.ArgumentParser, sensor: str = "clean", ran
 
 
 def add_planner_shield_options(p: argparse.ArgumentParser) -> None:
-    """--planner-shield and --shield-clearance, for `twin eval` and `twin drive-policy`."""
+    """--planner-shield, --shield-clearance and --shield-min-views (policy.planner_shield.ShieldConfig), for
+    `twin eval` and `twin drive-policy`; `shield_config` reads them."""
     p.add_argument("--planner-shield", type=NONNEGATIVE_INT, default=0, metavar="FRAMES",
                    help="a depth planner remembering FRAMES frames vetoes the policy's action where it finds no "
                         "escape after it but one after another action; the policy then takes its best-valued "
                         "action with an escape (a safety filter; the weights are unchanged; default 0: none; "
                         "60 is the planner baseline's memory)")
-    p.add_argument("--shield-clearance", type=number(float, 0, 10), default=0.0, metavar="METRES",
-                   help="with --planner-shield: an escape counts only if it keeps the robot this far from "
-                        "obstacles, where some action has one that roomy (default 0: any escape beyond the "
-                        "planner's 0.1 m margin)")
+    p.add_argument("--shield-clearance", type=number(float, 0, 10), default=None, metavar="METRES",
+                   help="with --planner-shield: " + field_help(*SHIELD, "clearance_m"))
+    p.add_argument("--shield-min-views", type=COUNT, default=None, metavar="N",
+                   help="with --planner-shield: " + field_help(*SHIELD, "min_views"))
+
+
+def shield_config(args: argparse.Namespace) -> ShieldConfig | None:
+    """The ShieldConfig that add_planner_shield_options' options ask for; None without --planner-shield."""
+    from policy.planner_shield import ShieldConfig
+
+    tuned = {"clearance_m": args.shield_clearance, "min_views": args.shield_min_views}
+    if not args.planner_shield:
+        if any(v is not None for v in tuned.values()):
+            raise ValueError("--shield-clearance and --shield-min-views need --planner-shield FRAMES")
+        return None
+    return ShieldConfig(args.planner_shield, **{k: v for k, v in tuned.items() if v is not None})
 
 
 def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", randomize: bool = False) -> None:
@@ -353,9 +368,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     env = EnvSetup(max_steps=args.max_steps, sensor=args.sensor, randomize=args.randomize,
                    sensor_profile=args.sensor_profile)
     config = EvalConfig(scenes=args.scenes, scene_seed=args.scene_seed, episodes=args.episodes, env=env,
-                        seed=args.seed, shield=args.shield, planner_shield=args.planner_shield,
-                        shield_clearance_m=args.shield_clearance, judge_memory=args.judge_memory,
-                        judge_drives=args.judge_drives)
+                        seed=args.seed, shield=args.shield, planner_shield=shield_config(args),
+                        judge_memory=args.judge_memory, judge_drives=args.judge_drives)
     args.out.mkdir(parents=True, exist_ok=True)
     video = args.out / "episode.webm" if args.video else None
     summary = evaluate(args.checkpoint, config, video_path=video)

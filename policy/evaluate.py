@@ -23,7 +23,7 @@ from policy.agent import Agent
 from policy.checkpoint import load_ensemble, resolve_policy
 from policy.env_setup import EnvSetup, load_scenes
 from policy.planner import PLANNERS, PlannerConfig, planner_for
-from policy.planner_shield import ActionValues, PlannerShield
+from policy.planner_shield import ActionValues, PlannerShield, ShieldConfig
 from scenes.atomic import update_json_locked, write_json_atomic
 from scenes.contract import ObservationContract
 from twin.drive import Policy, circle_policy, wander_policy
@@ -65,24 +65,16 @@ class EvalConfig:
     shield: float | None = None
     """The shield (AgentConfig.shield) a policy with a safety head acts with here; None = the checkpoint's own,
     0 = none, so the same weights can be measured with and without it."""
-    planner_shield: int = 0
-    """A depth planner remembering this many frames (0 = none) vetoes the learned policy's action where it
-    finds no escape after it but one after another action (policy.planner_shield); the summary's
-    `planner_shield` says how often. A baseline has no Q-values to rank, so it cannot be shielded."""
-    shield_clearance_m: float = 0.0
-    """With planner_shield: an escape counts only if it keeps the footprint this far from obstacles (m), where
-    some action has one that roomy (PlannerShield); 0 = any escape beyond the planner's margin counts."""
+    planner_shield: ShieldConfig | None = None
+    """A depth planner vetoes the learned policy's action where it finds no escape after it but one after
+    another action (policy.planner_shield); the summary's `planner_shield` says how often. None = none. A
+    baseline has no Q-values to rank, so it cannot be shielded."""
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
             raise ValueError(f"EvalConfig.episodes must be >= 1, got {self.episodes}")
         if self.judge_memory < 0:
             raise ValueError(f"EvalConfig.judge_memory must be >= 0, got {self.judge_memory}")
-        if self.planner_shield < 0:
-            raise ValueError(f"EvalConfig.planner_shield must be >= 0, got {self.planner_shield}")
-        if self.shield_clearance_m < 0 or (self.shield_clearance_m and not self.planner_shield):
-            raise ValueError("EvalConfig.shield_clearance_m must be >= 0 and needs planner_shield "
-                             f"(--planner-shield) >= 1, got {self.shield_clearance_m}")
         if self.judge_drives and not self.judge_memory:
             raise ValueError("EvalConfig.judge_drives needs a judge: judge_memory (--judge-memory) >= 1")
         if self.shield is not None and not 0 <= self.shield < 1:
@@ -154,8 +146,7 @@ def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, co
         raise ValueError(f"{baseline!r} is a baseline: the planner shield ranks a learned policy's Q-values, "
                          "and it has none (the planner baseline is the shield's planner driving)")
     rng = np.random.default_rng(config.seed)
-    shield = (PlannerShield(watching_planner(config, config.planner_shield), config.shield_clearance_m)
-              if config.planner_shield else None)
+    shield = PlannerShield(config.planner_shield, config.planner) if config.planner_shield else None
 
     def policy_for(env: TrackedNavEnv) -> Policy:
         if shield is not None:
@@ -167,9 +158,8 @@ def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, co
 
 
 def watching_planner(config: EvalConfig, memory_frames: int) -> PlannerConfig:
-    """The planner config of a planner that watches the policy (the judge, the planner shield): the
-    evaluation's, with its own memory and no boxed-in warning (a policy that drives into walls makes that
-    no news)."""
+    """The planner config of the judge: the evaluation's, with its own memory and no boxed-in warning (a
+    policy that drives into walls makes that no news)."""
     return dataclasses.replace(config.planner, memory_frames=memory_frames, warn_blind=False)
 
 

@@ -71,6 +71,12 @@ class PlannerConfig:
     """Depth points higher than this pass over the robot (m)."""
     memory_frames: int = 60
     """Frames whose obstacle points the depth planner remembers, the newest included."""
+    min_views: int = 1
+    """A remembered cell is an obstacle only where at least this many of those frames showed a point in it;
+    the newest frame's points count at once. Noise (a RealSense's flying pixels at silhouettes) puts points
+    in free space that no two frames agree on, and 60 frames of them box a robot in: on validation scenes
+    under the RealSense model, 3 views cut the steps where the planner saw no escape while clean depth
+    showed one from 18 % to 0.1 %. 1 = every point counts (the planner baseline's and teacher's figures)."""
     cell_m: float = 0.05
     """The depth planner's obstacle points fall into cells of this size (m)."""
     pixel_stride: int = 2
@@ -83,8 +89,8 @@ class PlannerConfig:
         if not 0 < self.rollout_dt <= self.horizon_s:
             raise ValueError(f"PlannerConfig needs 0 < rollout_dt <= horizon_s, got {self.rollout_dt}, "
                              f"{self.horizon_s}")
-        if min(self.memory_frames, self.pixel_stride) < 1 or self.cell_m <= 0:
-            raise ValueError("PlannerConfig.memory_frames and pixel_stride must be >= 1, cell_m > 0")
+        if min(self.memory_frames, self.pixel_stride, self.min_views) < 1 or self.cell_m <= 0:
+            raise ValueError("PlannerConfig.memory_frames, pixel_stride and min_views must be >= 1, cell_m > 0")
 
 
 REPEAT = -1
@@ -234,8 +240,16 @@ class DepthPlanner(_RolloutPlanner):
 
     @property
     def obstacle_points(self) -> np.ndarray:
-        """(N, 2) the remembered obstacle points in the robot's frame (x forward, y left, metres)."""
-        return self._thin(np.concatenate(self._memory)) if self._memory else np.zeros((0, 2))
+        """(N, 2) the remembered obstacle points in the robot's frame (x forward, y left, metres): one per cell
+        that `min_views` frames agree on or the newest frame shows."""
+        if not self._memory:
+            return np.zeros((0, 2))
+        if self.config.min_views == 1:
+            return self._thin(np.concatenate(self._memory))
+        cells = [self._cells(points) for points in self._memory]
+        seen, views = np.unique(np.concatenate(cells), axis=0, return_counts=True)
+        agreed = np.unique(np.concatenate([seen[views >= self.config.min_views], cells[-1]]), axis=0)
+        return (agreed + 0.5) * self.config.cell_m
 
     def _observe(self, observation: np.ndarray, info: dict) -> None:
         """Moves the remembered points by the last step's dead reckoning and adds the newest frame's."""
@@ -270,8 +284,11 @@ class DepthPlanner(_RolloutPlanner):
 
     def _thin(self, points: np.ndarray) -> np.ndarray:
         """One point per occupied cell, at the cell's centre."""
-        cell = self.config.cell_m
-        return (np.unique(np.floor(points / cell).astype(np.int64), axis=0) + 0.5) * cell
+        return (self._cells(points) + 0.5) * self.config.cell_m
+
+    def _cells(self, points: np.ndarray) -> np.ndarray:
+        """(M, 2) the integer cells `points` fall into, each once."""
+        return np.unique(np.floor(points / self.config.cell_m).astype(np.int64), axis=0)
 
     def _occupancy(self, points: np.ndarray) -> np.ndarray:
         """Distance (m) from each cell of a square grid around the robot to the nearest remembered point."""

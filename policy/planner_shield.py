@@ -14,7 +14,9 @@ same checkpoint is measured with and without it.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -27,13 +29,37 @@ ActionValues = Callable[[np.ndarray, dict], np.ndarray]
 """(observation, info) -> one value per action (a learned policy's Q-values): the shield's ranking."""
 
 
+@dataclass(frozen=True)
+class ShieldConfig:
+    """A planner shield: what its depth planner remembers, and what counts as an escape."""
+
+    memory_frames: int = 60
+    """Depth frames the planner remembers, the newest included (60: the planner baseline's)."""
+    clearance_m: float = 0.0
+    """An escape counts only if it keeps the footprint this far from obstacles (m), where some action has one
+    that roomy; 0 = any escape beyond the planner's 0.1 m margin."""
+    min_views: int = 3
+    """A remembered cell is an obstacle only where this many frames agree (PlannerConfig.min_views): sensor
+    noise would otherwise box the robot in, and the policy's own action would stand unvetted."""
+
+    def __post_init__(self) -> None:
+        if min(self.memory_frames, self.min_views) < 1 or self.clearance_m < 0:
+            raise ValueError(f"ShieldConfig needs memory_frames >= 1, min_views >= 1 and clearance_m >= 0, got "
+                             f"{self.memory_frames}, {self.min_views}, {self.clearance_m}")
+
+    def planner(self, base: PlannerConfig | None = None) -> PlannerConfig:
+        """`base` (default PlannerConfig()) with this memory and these views, and no boxed-in warning (a policy
+        that drives into walls makes that no news)."""
+        return dataclasses.replace(base or PlannerConfig(), memory_frames=self.memory_frames,
+                                   min_views=self.min_views, warn_blind=False)
+
+
 class PlannerShield:
     """Guards one episode at a time and tallies, over all, the steps it vetoed and those with no escape."""
 
-    def __init__(self, planner: PlannerConfig, clearance_m: float = 0.0):
-        if clearance_m < 0:
-            raise ValueError(f"PlannerShield's clearance must be >= 0 m, got {clearance_m}")
-        self.planner, self.clearance_m = planner, clearance_m
+    def __init__(self, config: ShieldConfig, planner: PlannerConfig | None = None):
+        self.config, self.planner = config, config.planner(planner)
+        self.clearance_m = config.clearance_m
         self.steps = self.vetoed = self.none_safe = self.none_roomy = 0
         self.last_clearances = np.zeros(0)
         """The planner's escape clearance per action (m) at the last step guarded; 0 where none."""
@@ -63,10 +89,10 @@ class PlannerShield:
         return action
 
     def summary(self) -> dict:
-        """The planner's memory and the clearance asked for, and the shares of the steps where it vetoed the
+        """The shield's config, and the shares of the steps where it vetoed the
         policy's action, where it saw no escape after any action (the policy's own action stood) and where it
         saw escapes but none as roomy as the clearance (any escape counted)."""
         steps = max(self.steps, 1)
-        return {"memory_frames": self.planner.memory_frames, "clearance_m": self.clearance_m, "steps": self.steps,
+        return {**dataclasses.asdict(self.config), "steps": self.steps,
                 "vetoed_share": round(self.vetoed / steps, 4), "no_safe_action_share": round(self.none_safe / steps, 4),
                 "no_roomy_escape_share": round(self.none_roomy / steps, 4)}

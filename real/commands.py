@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from policy.commands import add_planner_shield_options
+from policy.commands import add_planner_shield_options, shield_config
 from real.validation_commands import add_depth_reading_options
 from twin.options import NONNEGATIVE, NONNEGATIVE_INT, POSITIVE, SENSORS, field_help
 
@@ -508,8 +508,7 @@ def cmd_drive_policy(args: argparse.Namespace) -> int:
             cmd.append("--cmd-vel-stamped")
         sim = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
     args.log.parent.mkdir(parents=True, exist_ok=True)
-    config = PolicyNodeConfig(depth_timeout_s=args.depth_timeout, bridge=bridge, planner_shield=args.planner_shield,
-                              shield_clearance_m=args.shield_clearance)
+    config = PolicyNodeConfig(depth_timeout_s=args.depth_timeout, bridge=bridge, planner_shield=shield_config(args))
     try:
         with open_live(args.transport, bridge.domain_id, "tracktwin_policy") as transport:
             node = PolicyNode(policy, transport, config, decision_log=args.log)

@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from policy.planner import DepthPlanner, PlannerConfig
-from policy.planner_shield import PlannerShield
+from policy.planner import DepthPlanner
+from policy.planner_shield import PlannerShield, ShieldConfig
 from real.config import BridgeConfig
 from real.messages import CameraInfo, Decoder, DepthImage, Twist, TwistStamped
 from real.transport import Transport, silence_report
@@ -45,19 +45,9 @@ class PolicyNodeConfig:
     """A frame with fewer valid pixels than this is invalid: the robot is stopped."""
     bridge: BridgeConfig = field(default_factory=BridgeConfig)
     """Topics and QoS."""
-    planner_shield: int = 0
-    """A depth planner remembering this many frames vetoes the policy's action where it sees no escape after
-    it but one after another (policy.planner_shield); 0 = none."""
-    shield_clearance_m: float = 0.0
-    """With planner_shield: an escape counts only if it keeps this far from obstacles (m), where some action
-    has one that roomy."""
-
-    def __post_init__(self) -> None:
-        if self.planner_shield < 0:
-            raise ValueError(f"PolicyNodeConfig.planner_shield must be >= 0, got {self.planner_shield}")
-        if self.shield_clearance_m < 0 or (self.shield_clearance_m and not self.planner_shield):
-            raise ValueError("PolicyNodeConfig.shield_clearance_m (--shield-clearance) must be >= 0 and needs "
-                             f"planner_shield (--planner-shield) >= 1, got {self.shield_clearance_m}")
+    planner_shield: ShieldConfig | None = None
+    """A depth planner vetoes the policy's action where it sees no escape after it but one after another
+    (policy.planner_shield); None = none."""
 
 
 @dataclass
@@ -140,8 +130,7 @@ class PolicyNode:
         transport.subscribe(b.depth, DepthImage.ROS_TYPE)
         self.shield = None
         if c.planner_shield:
-            self.shield = PlannerShield(PlannerConfig(memory_frames=c.planner_shield, warn_blind=False),
-                                        c.shield_clearance_m)
+            self.shield = PlannerShield(c.planner_shield)
             transport.subscribe(b.camera_info, CameraInfo.ROS_TYPE)
         self.camera: CameraInfo | None = None
         """The newest CameraInfo, which the shield's planner sees through."""

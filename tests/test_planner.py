@@ -52,6 +52,37 @@ def test_the_depth_planners_obstacle_points_lie_on_the_scenes_obstacles_and_foll
     env.close()
 
 
+def test_remembered_points_too_few_frames_agree_on_are_dropped_while_the_newest_frames_count_at_once():
+    spec = boxes_and_wall()
+    truth = ClearanceMap(spec)
+    env = TrackedNavEnv(spec)
+    obs, info = env.reset(seed=0)
+    planners = {views: DepthPlanner.for_env(env, PlannerConfig(min_views=views)) for views in (1, 3)}
+    env.close()
+    rng = np.random.default_rng(0)
+
+    def speckled(row: int, col: int) -> np.ndarray:
+        """The frame with a 3x3 speckle 1.5 m away (flying pixels) at (row, col): 0.2-0.4 m above the floor."""
+        frame = obs.copy()
+        frame[-1, row:row + 3, col:col + 3] = 1.5
+        return frame
+
+    for step in range(6):  # standing still; a speckle somewhere new in each frame
+        frame = speckled(int(rng.integers(48, 56)), int(rng.integers(10, 150)))
+        for planner in planners.values():
+            planner(frame, {**info, "step": step, "command": (0.0, 0.0)})
+    def off_obstacles(points: np.ndarray) -> np.ndarray:
+        return truth.points_distance(to_world(points, info["pose"])) > 0.15
+
+    off = {views: off_obstacles(p.obstacle_points) for views, p in planners.items()}
+    assert off[1].sum() >= 5  # every frame's speckle stays in the memory of a planner that trusts one view
+    # ... the speckles that only the newest frame shows count at once: it is all the planner has seen there
+    newest = planners[3]._obstacle_points(frame[-1])
+    assert off[3].sum() == off_obstacles(planners[3]._thin(newest)).sum() > 0
+    seen = to_world(planners[3].obstacle_points, info["pose"])
+    assert (np.hypot(*(seen - (2.5, 0.8)).T) < 0.4).sum() >= 5  # the boxes, which every frame shows, stay
+
+
 @pytest.mark.parametrize("planner_type", [DepthPlanner, MapPlanner])
 def test_a_planner_keeps_the_robot_off_the_walls_of_a_small_room_where_full_speed_crashes(planner_type):
     room = open_floor(walls=[wall_ahead(2.0)], size=(5.0, 5.0), start=Pose2D(-0.5, 0.0, 0.0))

@@ -9,8 +9,7 @@ import pytest
 
 from policy.env_setup import EnvSetup
 from policy.evaluate import EvalConfig, evaluate_policy
-from policy.planner import PlannerConfig
-from policy.planner_shield import PlannerShield
+from policy.planner_shield import PlannerShield, ShieldConfig
 from scenes.contract import ActionTable
 
 SCENE = dict(scenes="real_a_two_boxes_wall", episodes=1, env=EnvSetup(max_steps=60))
@@ -30,7 +29,7 @@ def test_the_shield_turns_a_dash_at_the_boxes_away_where_unshielded_it_crashes()
     config = EvalConfig(**SCENE)
     dash = evaluate_policy(lambda env: lambda obs, info: fast, None, config, progress=False)
     assert dash["per_episode"][0]["collision"]  # the same dash as the judge's test: into the boxes
-    shield = PlannerShield(PlannerConfig(memory_frames=4, warn_blind=False))
+    shield = PlannerShield(ShieldConfig(memory_frames=4))
     guarded = evaluate_policy(lambda env: shield.guard(lambda obs, info: values, env), None, config, progress=False)
     episode = guarded["per_episode"][0]
     assert not episode["collision"] and episode["length"] == 60
@@ -49,7 +48,7 @@ def test_a_clearance_vetoes_an_action_whose_every_escape_grazes_an_obstacle_whil
     env = TrackedNavEnv(load_scenes("real_a_two_boxes_wall", 0, 1)[0], EnvSetup(max_steps=60).env_config())
     try:
         obs, info = env.reset(seed=0)
-        probe = PlannerShield(PlannerConfig(memory_frames=1, warn_blind=False))
+        probe = PlannerShield(ShieldConfig(memory_frames=1, min_views=1))
         for _ in range(40):  # dash at the boxes until full speed's escapes are tighter than another action's
             probe.guard(lambda o, i: values, env)(obs, info)
             room = probe.last_clearances
@@ -60,16 +59,14 @@ def test_a_clearance_vetoes_an_action_whose_every_escape_grazes_an_obstacle_whil
         else:
             pytest.fail("the dash never reached a state where full speed had a tighter escape than another action")
         between = (room[fast] + room.max()) / 2
-        chosen = {c: PlannerShield(PlannerConfig(memory_frames=1, warn_blind=False), c).guard(
+        chosen = {c: PlannerShield(ShieldConfig(memory_frames=1, clearance_m=c, min_views=1)).guard(
             lambda o, i: values, env)(obs, info) for c in (0.0, between)}
     finally:
         env.close()
     assert chosen[0.0] == fast  # full speed keeps an escape: no veto
     assert chosen[between] != fast and room[chosen[between]] >= between  # the best-valued roomy one
-    with pytest.raises(ValueError, match="clearance must be >= 0"):
-        PlannerShield(PlannerConfig(), clearance_m=-0.1)
-    with pytest.raises(ValueError, match="needs planner_shield"):
-        EvalConfig(shield_clearance_m=0.2)
+    with pytest.raises(ValueError, match="clearance_m >= 0"):
+        ShieldConfig(clearance_m=-0.1)
 
 
 def test_the_shields_ranking_keeps_the_policys_argmax_when_nothing_is_safe_and_takes_the_best_safe_one():
@@ -95,5 +92,6 @@ def test_a_shielded_checkpoint_reports_its_vetoes_and_shielding_a_baseline_or_a_
     assert main(["eval", "lnd3qn_curriculum_randomised", "--recording", "tum-sample", "--planner-shield", "4",
                  "--out", str(tmp_path / "r")]) == 2
     assert "--planner-shield drives in scenes; on a recording" in capsys.readouterr().err
-    with pytest.raises(ValueError, match="planner_shield must be >= 0"):
-        EvalConfig(planner_shield=-1)
+    assert main(["eval", "lnd3qn_curriculum_randomised", "--shield-clearance", "0.2",
+                 "--out", str(tmp_path / "x")]) == 2
+    assert "--shield-clearance and --shield-min-views need --planner-shield" in capsys.readouterr().err

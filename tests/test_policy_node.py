@@ -18,6 +18,7 @@ from samples import STAMP, depth_m
 
 from policy.agent import Agent, preset
 from policy.checkpoint import TrainedPolicy
+from policy.planner_shield import ShieldConfig
 from real.config import BridgeConfig
 from real.dds import DdsTransport
 from real.messages import CameraInfo, DepthImage, Twist, deserialize, serialize
@@ -138,8 +139,8 @@ def camera_info(intrinsics) -> Sample:
 def shielded_node(tmp_path):
     d = domain()
     transport = DdsTransport(d)
-    n = PolicyNode(policy(), transport, PolicyNodeConfig(bridge=BridgeConfig(domain_id=d), planner_shield=4),
-                   decision_log=tmp_path / "decisions.jsonl")
+    config = PolicyNodeConfig(bridge=BridgeConfig(domain_id=d), planner_shield=ShieldConfig(4))
+    n = PolicyNode(policy(), transport, config, decision_log=tmp_path / "decisions.jsonl")
     table = n.contract.actions.actions
     fast = max((i for i, a in enumerate(table) if a.component == "v"), key=lambda i: table[i].value)
     ranking = -np.arange(len(table), dtype=float)[None]
@@ -179,7 +180,3 @@ def test_the_shields_planner_sees_through_the_cameras_own_intrinsics(shielded_no
         assert np.allclose(points[:, 0], 1.0 + lens, atol=0.05)
         assert abs(np.abs(points[:, 1]).max() - half_width) < 0.1
 
-
-def test_a_shield_clearance_without_a_shield_is_refused():
-    with pytest.raises(ValueError, match="needs planner_shield"):
-        PolicyNodeConfig(shield_clearance_m=0.2)
