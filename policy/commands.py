@@ -35,10 +35,13 @@ def add_planner_shield_options(p: argparse.ArgumentParser) -> None:
                         "escape after it but one after another action; the policy then takes its best-valued "
                         "action with an escape (a safety filter; the weights are unchanged; default 0: none; "
                         "60 is the planner baseline's memory)")
+    def with_shield(field: str) -> str:
+        text = field_help(*SHIELD, field)
+        return f"with --planner-shield: {text[0].lower()}{text[1:]}"
+
     p.add_argument("--shield-clearance", type=number(float, 0, 10), default=None, metavar="METRES",
-                   help="with --planner-shield: " + field_help(*SHIELD, "clearance_m"))
-    p.add_argument("--shield-min-views", type=COUNT, default=None, metavar="N",
-                   help="with --planner-shield: " + field_help(*SHIELD, "min_views"))
+                   help=with_shield("clearance_m"))
+    p.add_argument("--shield-min-views", type=COUNT, default=None, metavar="N", help=with_shield("min_views"))
 
 
 def shield_config(args: argparse.Namespace) -> ShieldConfig | None:
