@@ -71,12 +71,12 @@ class PlannerConfig:
     """Depth points higher than this pass over the robot (m)."""
     memory_frames: int = 60
     """Frames whose obstacle points the depth planner remembers, the newest included."""
-    min_views: int = 1
-    """A remembered cell is an obstacle only where at least this many of those frames showed a point in it;
-    the newest frame's points count at once. Noise (a RealSense's flying pixels at silhouettes) puts points
-    in free space that no two frames agree on, and 60 frames of them box a robot in: on validation scenes
-    under the RealSense model, 3 views cut the steps where the planner saw no escape while clean depth
-    showed one from 18 % to 0.1 %. 1 = every point counts (the planner baseline's and teacher's figures)."""
+    see_through_m: float = 0.0
+    """A remembered point is forgotten once the newest frame sees more than this far (m) past it, through
+    where it was. Sensor noise (a RealSense's flying pixels at silhouettes) puts points in free space, and 60
+    frames of them box a robot in; what the camera no longer sees (an obstacle beside the robot) is kept,
+    and a walking person's old places are dropped as the camera sees past them. 0 = every point is kept for
+    the whole memory (the planner baseline's and teacher's figures)."""
     cell_m: float = 0.05
     """The depth planner's obstacle points fall into cells of this size (m)."""
     pixel_stride: int = 2
@@ -89,8 +89,9 @@ class PlannerConfig:
         if not 0 < self.rollout_dt <= self.horizon_s:
             raise ValueError(f"PlannerConfig needs 0 < rollout_dt <= horizon_s, got {self.rollout_dt}, "
                              f"{self.horizon_s}")
-        if min(self.memory_frames, self.pixel_stride, self.min_views) < 1 or self.cell_m <= 0:
-            raise ValueError("PlannerConfig.memory_frames, pixel_stride and min_views must be >= 1, cell_m > 0")
+        if min(self.memory_frames, self.pixel_stride) < 1 or self.cell_m <= 0 or self.see_through_m < 0:
+            raise ValueError("PlannerConfig.memory_frames and pixel_stride must be >= 1, cell_m > 0, "
+                             "see_through_m >= 0")
 
 
 REPEAT = -1
@@ -114,6 +115,8 @@ class _RolloutPlanner:
         self.escape_clearance = np.zeros(len(actions))
         """After a call: per action, the footprint's smallest distance to an obstacle (m) along its roomiest
         escape to the horizon; 0 where it kept none."""
+        self.escape_seconds = np.zeros(len(actions))
+        """After a call: per action, how long its longest manoeuvre lasts (s; the horizon where it escapes)."""
 
     def __call__(self, observation: np.ndarray, info: dict) -> int:
         v, w = info["command"]
@@ -132,6 +135,7 @@ class _RolloutPlanner:
         cfg, best, best_key = self.config, 0, None
         self.safe_actions = np.zeros(len(self.actions), bool)
         self.escape_clearance = np.zeros(len(self.actions))
+        self.escape_seconds = np.zeros(len(self.actions))
         for index in range(len(self.actions)):
             # An action is as good as its best manoeuvre: the longest, then the one farthest from obstacles.
             escape = max(zip(survival[index], clearance[index], strict=True))
@@ -142,6 +146,7 @@ class _RolloutPlanner:
                    + cfg.reward_weight * reward + cfg.clearance_weight * min(escape[1], cfg.clearance_cap_m))
             self.safe_actions[index] = key[0]
             self.escape_clearance[index] = escape[1] if key[0] else 0.0
+            self.escape_seconds[index] = escape[0]
             if best_key is None or key > best_key:
                 best, best_key = index, key
         return best
@@ -216,7 +221,7 @@ class DepthPlanner(_RolloutPlanner):
         rays = np.stack([(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy,
                          np.ones(u.shape)], axis=-1).reshape(-1, 3)
         self._rays = rays @ optical_in_base[:3, :3].T
-        self._camera = optical_in_base[:3, 3]
+        self._camera, self._rotation, self._intrinsics = optical_in_base[:3, 3], optical_in_base[:3, :3], intrinsics
         fastest = max(abs(a.value) for a in actions.actions if a.component == "v")
         self._reach = fastest * cfg.horizon_s + float(np.hypot(*self._half)) + cfg.margin_m + cfg.cell_m
         self._memory: list[np.ndarray] = []
@@ -240,29 +245,39 @@ class DepthPlanner(_RolloutPlanner):
 
     @property
     def obstacle_points(self) -> np.ndarray:
-        """(N, 2) the remembered obstacle points in the robot's frame (x forward, y left, metres): one per cell
-        that `min_views` frames agree on or the newest frame shows."""
-        if not self._memory:
-            return np.zeros((0, 2))
-        if self.config.min_views == 1:
-            return self._thin(np.concatenate(self._memory))
-        cells = [self._cells(points) for points in self._memory]
-        seen, views = np.unique(np.concatenate(cells), axis=0, return_counts=True)
-        agreed = np.unique(np.concatenate([seen[views >= self.config.min_views], cells[-1]]), axis=0)
-        return (agreed + 0.5) * self.config.cell_m
+        """(N, 2) the remembered obstacle points in the robot's frame (x forward, y left, metres)."""
+        return self._thin(np.concatenate(self._memory))[:, :2] if self._memory else np.zeros((0, 2))
 
     def _observe(self, observation: np.ndarray, info: dict) -> None:
-        """Moves the remembered points by the last step's dead reckoning and adds the newest frame's."""
+        """Moves the remembered points by the last step's dead reckoning, forgets those the newest frame sees
+        through (see_through_m) and adds the newest frame's."""
         if info.get("step", 0) == 0:
             self._memory.clear()
             self._episode += 1
         elif self._memory:
             v, w = info["command"]
-            x, y, yaw = integrate_planar(0.0, 0.0, 0.0, v, w, self.control_dt)
-            self._memory = [_place_inverse(p, (x, y, yaw)) for p in self._memory]
+            moved = integrate_planar(0.0, 0.0, 0.0, v, w, self.control_dt)
+            self._memory = [np.concatenate([_place_inverse(p[:, :2], moved), p[:, 2:]], axis=1)
+                            for p in self._memory]
+            if self.config.see_through_m > 0:
+                self._memory = [p[~self._seen_through(p, observation[-1])] for p in self._memory]
         self._memory.append(self._thin(self._obstacle_points(observation[-1])))
         del self._memory[:-self.config.memory_frames]
         self._grid = self._occupancy(self.obstacle_points)
+
+    def _seen_through(self, points: np.ndarray, frame: np.ndarray) -> np.ndarray:
+        """Which (N, 3) base-frame points `frame` shows valid depth more than see_through_m beyond."""
+        local = (points - self._camera) @ self._rotation  # into the optical frame: z is the depth
+        k, z = self._intrinsics, local[:, 2]
+        ahead = z > 1e-3
+        u = np.full(len(points), -1)
+        v = np.full(len(points), -1)
+        u[ahead] = np.round(k.fx * local[ahead, 0] / z[ahead] + k.cx)
+        v[ahead] = np.round(k.fy * local[ahead, 1] / z[ahead] + k.cy)
+        inside = ahead & (u >= 0) & (u < frame.shape[1]) & (v >= 0) & (v < frame.shape[0])
+        seen = np.zeros(len(points))
+        seen[inside] = frame[v[inside], u[inside]]
+        return inside & (seen > 0) & (seen > z + self.config.see_through_m)
 
     def _boxed_in(self, info: dict) -> None:
         # Once per episode: with clear ground around, this means phantom points near the robot (active
@@ -275,20 +290,18 @@ class DepthPlanner(_RolloutPlanner):
                         self.config.margin_m)
 
     def _obstacle_points(self, frame: np.ndarray) -> np.ndarray:
-        """(N, 2) base-frame (x forward, y left) points of the obstacles `frame` shows."""
+        """(N, 3) base-frame (x forward, y left, z up) points of the obstacles `frame` shows."""
         cfg = self.config
         depth = frame[np.ix_(self._rows, self._cols)].reshape(-1)
         valid = depth > 0
         points = self._camera + self._rays[valid] * depth[valid, None]
-        return points[(points[:, 2] > cfg.min_height) & (points[:, 2] < cfg.max_height), :2]
+        return points[(points[:, 2] > cfg.min_height) & (points[:, 2] < cfg.max_height)]
 
     def _thin(self, points: np.ndarray) -> np.ndarray:
-        """One point per occupied cell, at the cell's centre."""
-        return (self._cells(points) + 0.5) * self.config.cell_m
-
-    def _cells(self, points: np.ndarray) -> np.ndarray:
-        """(M, 2) the integer cells `points` fall into, each once."""
-        return np.unique(np.floor(points / self.config.cell_m).astype(np.int64), axis=0)
+        """One (x, y, z) point per occupied floor cell, at the cell's centre, at the height of one it holds."""
+        cell = self.config.cell_m
+        cells, first = np.unique(np.floor(points[:, :2] / cell).astype(np.int64), axis=0, return_index=True)
+        return np.concatenate([(cells + 0.5) * cell, points[first, 2:]], axis=1)
 
     def _occupancy(self, points: np.ndarray) -> np.ndarray:
         """Distance (m) from each cell of a square grid around the robot to the nearest remembered point."""

@@ -6,8 +6,9 @@ found one after another action; then the policy takes its best-valued action amo
 With a clearance, an escape must keep the footprint that far from every obstacle to count, where some action
 has such a roomy one; otherwise any escape counts. The planner's own margin (0.1 m) lets a policy pick the
 action that grazes a wall, and the next frame, a few centimetres closer, can leave it no escape at all.
-Where the planner finds none at all (boxed in, or blinded: active stereo's phantom points block every
-manoeuvre), the policy's own action stands, so the shield falls back to the policy and never to a guess.
+Where the planner finds none at all, the policy takes its best-valued action among those whose manoeuvres
+last longest; where every manoeuvre is blocked at once (boxed in, or blinded: active stereo's phantom points),
+they all tie and the policy's own action stands, so a blinded shield falls back to the policy, not a guess.
 This is shielding as in safe RL (a safety filter at deployment); the learned weights are unchanged, so the
 same checkpoint is measured with and without it.
 """
@@ -35,23 +36,26 @@ class ShieldConfig:
 
     memory_frames: int = 60
     """Depth frames the planner remembers, the newest included (60: the planner baseline's)."""
-    clearance_m: float = 0.0
+    clearance_m: float = 0.3
     """An escape counts only if it keeps the footprint this far from obstacles (m), where some action has one
-    that roomy; 0 = any escape beyond the planner's 0.1 m margin."""
-    min_views: int = 3
-    """A remembered cell is an obstacle only where this many frames agree (PlannerConfig.min_views): sensor
-    noise would otherwise box the robot in, and the policy's own action would stand unvetted."""
+    that roomy; 0 = any escape beyond the planner's 0.1 m margin. 0.3 did best on validation scenes (scene seed
+    500, no see-through; bench/results/planner_shield.json): 0.85 clean and 0.75 RealSense, against 0.75 and 0.70
+    at 0."""
+    see_through_m: float = 0.2
+    """A remembered point is forgotten once the newest frame sees this far (m) past it (PlannerConfig.
+    see_through_m; 0 = never): sensor noise would otherwise box the robot in, and the policy's own action would
+    stand unvetted."""
 
     def __post_init__(self) -> None:
-        if min(self.memory_frames, self.min_views) < 1 or self.clearance_m < 0:
-            raise ValueError(f"ShieldConfig needs memory_frames >= 1, min_views >= 1 and clearance_m >= 0, got "
-                             f"{self.memory_frames}, {self.min_views}, {self.clearance_m}")
+        if self.memory_frames < 1 or min(self.clearance_m, self.see_through_m) < 0:
+            raise ValueError(f"ShieldConfig needs memory_frames >= 1, clearance_m >= 0 and see_through_m >= 0, "
+                             f"got {self.memory_frames}, {self.clearance_m}, {self.see_through_m}")
 
     def planner(self, base: PlannerConfig | None = None) -> PlannerConfig:
-        """`base` (default PlannerConfig()) with this memory and these views, and no boxed-in warning (a policy
+        """`base` (default PlannerConfig()) with this memory and forgetting, and no boxed-in warning (a policy
         that drives into walls makes that no news)."""
         return dataclasses.replace(base or PlannerConfig(), memory_frames=self.memory_frames,
-                                   min_views=self.min_views, warn_blind=False)
+                                   see_through_m=self.see_through_m, warn_blind=False)
 
 
 class PlannerShield:
@@ -79,8 +83,9 @@ class PlannerShield:
         safe = planner.safe_actions
         self.last_clearances = planner.escape_clearance.copy()
         roomy = safe & (planner.escape_clearance >= self.clearance_m)
-        allowed = roomy if roomy.any() else safe
-        # where nothing is safe, every action is equally so and the policy's own argmax stands
+        # where nothing is safe, the actions whose manoeuvres last longest; boxed in, those are all of them
+        longest = planner.escape_seconds >= planner.escape_seconds.max() - 1e-9
+        allowed = roomy if roomy.any() else safe if safe.any() else longest
         action = int(shielded(q, allowed[None].astype(np.float64), 0.5).argmax(axis=1)[0])
         self.steps += 1
         self.vetoed += int(action != int(q.argmax()))

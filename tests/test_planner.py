@@ -52,35 +52,31 @@ def test_the_depth_planners_obstacle_points_lie_on_the_scenes_obstacles_and_foll
     env.close()
 
 
-def test_remembered_points_too_few_frames_agree_on_are_dropped_while_the_newest_frames_count_at_once():
+def test_remembered_points_the_newest_frame_sees_through_are_forgotten_and_those_out_of_its_view_kept():
     spec = boxes_and_wall()
     truth = ClearanceMap(spec)
     env = TrackedNavEnv(spec)
     obs, info = env.reset(seed=0)
-    planners = {views: DepthPlanner.for_env(env, PlannerConfig(min_views=views)) for views in (1, 3)}
+    planners = {m: DepthPlanner.for_env(env, PlannerConfig(see_through_m=m)) for m in (0.0, 0.2)}
+    control_dt = 1.0 / env.config.sim.control_hz
     env.close()
-    rng = np.random.default_rng(0)
+    speckled = obs.copy()
+    speckled[-1, 50:53, 80:83] = 1.5  # flying pixels 1.5 m ahead, 0.2-0.4 m up, where the wall is 5 m away
+    for planner in planners.values():
+        planner(speckled, {**info, "step": 0, "command": (0.0, 0.0)})
+        planner(obs, {**info, "step": 1, "command": (0.0, 0.0)})  # standing still, the next frame is clean
 
-    def speckled(row: int, col: int) -> np.ndarray:
-        """The frame with a 3x3 speckle 1.5 m away (flying pixels) at (row, col): 0.2-0.4 m above the floor."""
-        frame = obs.copy()
-        frame[-1, row:row + 3, col:col + 3] = 1.5
-        return frame
+    def off_obstacles(points: np.ndarray) -> int:
+        return int((truth.points_distance(to_world(points, info["pose"])) > 0.15).sum())
 
-    for step in range(6):  # standing still; a speckle somewhere new in each frame
-        frame = speckled(int(rng.integers(48, 56)), int(rng.integers(10, 150)))
-        for planner in planners.values():
-            planner(frame, {**info, "step": step, "command": (0.0, 0.0)})
-    def off_obstacles(points: np.ndarray) -> np.ndarray:
-        return truth.points_distance(to_world(points, info["pose"])) > 0.15
-
-    off = {views: off_obstacles(p.obstacle_points) for views, p in planners.items()}
-    assert off[1].sum() >= 5  # every frame's speckle stays in the memory of a planner that trusts one view
-    # ... the speckles that only the newest frame shows count at once: it is all the planner has seen there
-    newest = planners[3]._obstacle_points(frame[-1])
-    assert off[3].sum() == off_obstacles(planners[3]._thin(newest)).sum() > 0
-    seen = to_world(planners[3].obstacle_points, info["pose"])
-    assert (np.hypot(*(seen - (2.5, 0.8)).T) < 0.4).sum() >= 5  # the boxes, which every frame shows, stay
+    assert off_obstacles(planners[0.0].obstacle_points) > 0  # kept for the whole memory
+    assert off_obstacles(planners[0.2].obstacle_points) == 0  # the clean frame saw the wall through it
+    # A quarter turn left in one step, to a frame of nothing within 9 m: the box ahead-left is now on the
+    # right, out of view, and is kept (no frame saw through it).
+    carving = planners[0.2]
+    carving(np.full_like(obs, 9.0), {**info, "step": 2, "command": (0.0, np.pi / 2 / control_dt)})
+    beside = np.hypot(*(carving.obstacle_points - (0.8, -2.5)).T) < 0.4
+    assert beside.sum() >= 5
 
 
 @pytest.mark.parametrize("planner_type", [DepthPlanner, MapPlanner])

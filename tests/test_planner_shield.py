@@ -48,7 +48,7 @@ def test_a_clearance_vetoes_an_action_whose_every_escape_grazes_an_obstacle_whil
     env = TrackedNavEnv(load_scenes("real_a_two_boxes_wall", 0, 1)[0], EnvSetup(max_steps=60).env_config())
     try:
         obs, info = env.reset(seed=0)
-        probe = PlannerShield(ShieldConfig(memory_frames=1, min_views=1))
+        probe = PlannerShield(ShieldConfig(memory_frames=1, see_through_m=0))
         for _ in range(40):  # dash at the boxes until full speed's escapes are tighter than another action's
             probe.guard(lambda o, i: values, env)(obs, info)
             room = probe.last_clearances
@@ -59,7 +59,7 @@ def test_a_clearance_vetoes_an_action_whose_every_escape_grazes_an_obstacle_whil
         else:
             pytest.fail("the dash never reached a state where full speed had a tighter escape than another action")
         between = (room[fast] + room.max()) / 2
-        chosen = {c: PlannerShield(ShieldConfig(memory_frames=1, clearance_m=c, min_views=1)).guard(
+        chosen = {c: PlannerShield(ShieldConfig(memory_frames=1, clearance_m=c, see_through_m=0)).guard(
             lambda o, i: values, env)(obs, info) for c in (0.0, between)}
     finally:
         env.close()
@@ -67,6 +67,35 @@ def test_a_clearance_vetoes_an_action_whose_every_escape_grazes_an_obstacle_whil
     assert chosen[between] != fast and room[chosen[between]] >= between  # the best-valued roomy one
     with pytest.raises(ValueError, match="clearance_m >= 0"):
         ShieldConfig(clearance_m=-0.1)
+
+
+class PlannerVerdicts:
+    """A stand-in for a depth planner's per-action verdicts on one state (what PlannerShield.choose reads), so
+    the shield's ranking can be pinned case by case; the real planner's are pinned in tests/test_planner.py."""
+
+    def __init__(self, safe, clearance, seconds):
+        self.safe_actions, self.escape_clearance = np.array(safe, bool), np.array(clearance, float)
+        self.escape_seconds = np.array(seconds, float)
+
+    def __call__(self, obs, info):
+        return int(self.escape_seconds.argmax())
+
+
+def test_the_shield_prefers_roomy_escapes_then_any_then_the_longest_lasting_and_boxed_in_leaves_the_policy_be():
+    shield = PlannerShield(ShieldConfig(clearance_m=0.3))
+    values = np.array([3.0, 2.0, 1.0, 0.0])  # the policy ranks action 0 first
+    cases = [  # (safe, clearance, seconds) -> action
+        (([1, 1, 1, 0], [0.1, 0.2, 0.4, 0], [16, 16, 16, 2]), 2),  # only action 2's escape is roomy
+        (([0, 1, 1, 0], [0, 0.1, 0.2, 0], [4, 16, 16, 2]), 1),  # none roomy: the best-valued safe one
+        (([0, 0, 0, 0], [0, 0, 0, 0], [1.2, 3.4, 3.4, 0.2]), 1),  # none safe: the best of the longest lasting
+        (([0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, 0]), 0),  # boxed in (or blinded): the policy's own action
+        (([1, 1, 1, 1], [0.5, 0.5, 0.5, 0.5], [16, 16, 16, 16]), 0),  # all roomy: no veto
+    ]
+    for verdicts, expected in cases:
+        assert shield.choose(values, PlannerVerdicts(*verdicts), np.zeros((1, 4, 4)), {}) == expected, verdicts
+    summary = shield.summary()
+    assert summary["steps"] == 5 and summary["vetoed_share"] == 0.6
+    assert summary["no_safe_action_share"] == 0.4 and summary["no_roomy_escape_share"] == 0.2
 
 
 def test_the_shields_ranking_keeps_the_policys_argmax_when_nothing_is_safe_and_takes_the_best_safe_one():
@@ -94,4 +123,4 @@ def test_a_shielded_checkpoint_reports_its_vetoes_and_shielding_a_baseline_or_a_
     assert "--planner-shield drives in scenes; on a recording" in capsys.readouterr().err
     assert main(["eval", "lnd3qn_curriculum_randomised", "--shield-clearance", "0.2",
                  "--out", str(tmp_path / "x")]) == 2
-    assert "--shield-clearance and --shield-min-views need --planner-shield" in capsys.readouterr().err
+    assert "--shield-clearance and --shield-see-through need --planner-shield" in capsys.readouterr().err
