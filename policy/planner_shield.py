@@ -1,4 +1,4 @@
-"""A depth planner's veto on a learned policy's actions (`twin eval --planner-shield FRAMES`).
+"""A depth planner's veto on a learned policy's actions (`twin eval` and `twin drive-policy --planner-shield`).
 
 In every state a depth planner (policy.planner.DepthPlanner) sees the same frames and the command in force,
 and rolls each action out. The policy's action stands unless the planner found no escape after it while it
@@ -63,10 +63,7 @@ class PlannerShield:
 
     def __init__(self, config: ShieldConfig, planner: PlannerConfig | None = None):
         self.config, self.planner = config, config.planner(planner)
-        self.clearance_m = config.clearance_m
         self.steps = self.vetoed = self.none_safe = self.none_roomy = 0
-        self.last_clearances = np.zeros(0)
-        """The planner's escape clearance per action (m) at the last step guarded; 0 where none."""
 
     def guard(self, values: ActionValues, env: TrackedNavEnv) -> Policy:
         """The policy that takes the argmax of `values` unless the shield vetoes it, with a fresh planner for
@@ -81,8 +78,7 @@ class PlannerShield:
         q = np.asarray(values, dtype=np.float64)[None]
         planner(obs, info)
         safe = planner.safe_actions
-        self.last_clearances = planner.escape_clearance.copy()
-        roomy = safe & (planner.escape_clearance >= self.clearance_m)
+        roomy = safe & (planner.escape_clearance >= self.config.clearance_m)
         # where nothing is safe, the actions whose manoeuvres last longest; boxed in, those are all of them
         longest = planner.escape_seconds >= planner.escape_seconds.max() - 1e-9
         allowed = roomy if roomy.any() else safe if safe.any() else longest
@@ -94,9 +90,9 @@ class PlannerShield:
         return action
 
     def summary(self) -> dict:
-        """The shield's config, and the shares of the steps where it vetoed the
-        policy's action, where it saw no escape after any action (the policy's own action stood) and where it
-        saw escapes but none as roomy as the clearance (any escape counted)."""
+        """The shield's config, and the shares of the steps where it vetoed the policy's action, where it saw no
+        escape after any action (the longest-lasting ones were allowed) and where it saw escapes but none as
+        roomy as the clearance (any escape counted)."""
         steps = max(self.steps, 1)
         return {**dataclasses.asdict(self.config), "steps": self.steps,
                 "vetoed_share": round(self.vetoed / steps, 4), "no_safe_action_share": round(self.none_safe / steps, 4),

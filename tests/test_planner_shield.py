@@ -9,6 +9,7 @@ import pytest
 
 from policy.env_setup import EnvSetup
 from policy.evaluate import EvalConfig, evaluate_policy
+from policy.planner import DepthPlanner
 from policy.planner_shield import PlannerShield, ShieldConfig
 from scenes.contract import ActionTable
 
@@ -48,10 +49,11 @@ def test_a_clearance_vetoes_an_action_whose_every_escape_grazes_an_obstacle_whil
     env = TrackedNavEnv(load_scenes("real_a_two_boxes_wall", 0, 1)[0], EnvSetup(max_steps=60).env_config())
     try:
         obs, info = env.reset(seed=0)
-        probe = PlannerShield(ShieldConfig(memory_frames=1, see_through_m=0))
+        one_frame = ShieldConfig(memory_frames=1, see_through_m=0).planner()
         for _ in range(40):  # dash at the boxes until full speed's escapes are tighter than another action's
-            probe.guard(lambda o, i: values, env)(obs, info)
-            room = probe.last_clearances
+            probe = DepthPlanner.for_env(env, one_frame)
+            probe(obs, info)
+            room = probe.escape_clearance
             if 0 < room[fast] < room.max():
                 break
             obs, _, terminated, _, info = env.step(fast)
