@@ -68,3 +68,8 @@ class Peer:
         code, _, err = finish(self.proc, timeout_s)
         assert code == 0, f"rclpy peer failed ({code}): {err}"
         return json.loads(self.out.read_text())
+
+    def stop(self) -> None:
+        """End it now, for a peer that only has to be there (what it saw is not read)."""
+        self.proc.terminate()
+        finish(self.proc, 30)

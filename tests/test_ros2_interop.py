@@ -219,7 +219,8 @@ def test_follow_live_publishes_twin_depth_and_error_at_each_real_stamp_with_a_ro
     assert min(values) < 0.005 and max(values) > 0.03  # the exact frames, then the 0.25 m farther ones
 
 
-def test_drive_policy_drives_a_stock_rclpy_robot_and_stops_when_its_depth_stops(tmp_path):
+def test_drive_policy_drives_a_stock_rclpy_robot_behind_a_planner_shield_and_stops_when_its_depth_stops(
+        tmp_path):
     from policy.agent import Agent, preset
 
     ckpt = tmp_path / "checkpoint.pt"
@@ -228,20 +229,24 @@ def test_drive_policy_drives_a_stock_rclpy_robot_and_stops_when_its_depth_stops(
     np.savez(tmp_path / "wall.npz", depth_mm=frames, k=np.array([[215.0, 0, 212], [0, 215.0, 120], [0, 0, 1]]))
     d = domain()
     log = tmp_path / "decisions.jsonl"
-    policy = twin("drive-policy", ckpt, "--domain-id", d, "--duration", 10, "--log", log)
+    policy = twin("drive-policy", ckpt, "--domain-id", d, "--duration", 10, "--log", log, "--planner-shield", 4)
     robot = Peer("camera", d, tmp_path / "robot.json", "--frames", tmp_path / "wall.npz", "--hz", 15, "--seconds", 4,
                  "--linger", 3)
     seen = robot.result()
-    code, _, err = finish(policy)
+    code, out, err = finish(policy)
     assert code == 0, err
+    # the peer's CameraInfo reached the planner (every decision vetted); it sends no tf, so the URDF's mount
+    assert "camera mount the URDF's, head at rest (no base_link -> camera_depth_optical_frame chain on /tf)" in out
     commands = seen["commands"]
     last_depth = max(s["stamp_ns"] for s in seen["sent"])
     during = [c for c in commands if c["t"] < last_depth]
     after = [c for c in commands if c["t"] > last_depth + 1_000_000_000]  # past the 0.5 s watchdog
     assert len(during) >= 10 and any(c["v"] > 0 for c in during), commands
     assert after and all(c["v"] == 0.0 and c["w"] == 0.0 for c in after), after
-    reasons = [json.loads(x)["reason"] for x in log.read_text().splitlines()]
+    decisions = [json.loads(x) for x in log.read_text().splitlines()]
+    reasons = [d["reason"] for d in decisions]
     assert "policy" in reasons and "stale depth" in reasons[reasons.index("policy"):]
+    assert all(isinstance(d["vetoed"], bool) for d in decisions if d["reason"] == "policy")
 
 
 def test_two_ros_domain_ids_do_not_see_each_other_and_the_doctor_names_the_right_one(tmp_path):
@@ -376,12 +381,13 @@ def test_drive_policy_waiting_on_a_silent_topic_names_it_and_what_it_hears(tmp_p
     torch.save({"agent": Agent(preset("lnd3qn"), 7, seed=0, device=torch.device("cpu")).state_dict()}, ckpt)
     path, _ = _frames(tmp_path, n=2)
     d = domain()
-    # Two silence reports (at 5 and 10 s): on a loaded machine discovery can miss the first.
-    camera = Peer("camera", d, tmp_path / "sent.json", "--frames", path, "--hz", 5, "--seconds", 14,
+    # Two silence reports (at 5 and 10 s): on a loaded machine discovery can miss the first. The camera
+    # outlives drive-policy however slowly that starts, and is stopped once it is done.
+    camera = Peer("camera", d, tmp_path / "sent.json", "--frames", path, "--hz", 5, "--seconds", 120,
                   "--depth-topic", "/camera/depth/image_raw", "--no-wait")
     code, _, err = finish(twin("drive-policy", ckpt, "--domain-id", d, "--duration", 12, "--log",
                                tmp_path / "log.jsonl"))
-    camera.result()
+    camera.stop()
     assert code == 0, err
     assert f"{DEPTH}: no depth for" in err, err
     assert "no publisher of /camera/depth/image_rect_raw" in err and "/camera/depth/image_raw" in err, err
