@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from real.config import BridgeConfig
-from real.frames import planar_matrix, quaternion_matrix, quaternion_yaw
+from real.frames import TransformTree, planar_matrix, quaternion_yaw
 from real.messages import (
     CameraInfo,
     Decoder,
@@ -144,7 +144,7 @@ class Follower:
         origin = c.initial_pose or scene.robot_start
         self.world_from_odom = planar_matrix(origin.x, origin.y, origin.yaw)
         self.optical_in_base = self.renderer.world.robot.optical_in_base()  # the URDF at rest, until tf says
-        self._tf_parent: dict[str, tuple[str, np.ndarray]] = {}  # child -> (parent, child in parent)
+        self._tf = TransformTree()
         self.track = PoseTrack()
         self.camera_info: CameraInfo | None = None
         self.pending: list[DepthImage] = []
@@ -169,8 +169,8 @@ class Follower:
                     self.track.add(t.stamp_ns, float(t.translation[0]), float(t.translation[1]),
                                    quaternion_yaw(t.rotation))
                 else:  # the camera chain (base -> pan -> tilt -> camera -> optical), latest values
-                    self._tf_parent[t.child] = (t.parent, quaternion_matrix(t.translation, t.rotation))
-                    chained = self._chain(b.frames.base, b.frames.depth_optical)
+                    self._tf.add(t.parent, t.child, t.translation, t.rotation)
+                    chained = self._tf.chain(b.frames.base, b.frames.depth_optical)
                     if chained is not None:
                         self.optical_in_base = chained
         elif isinstance(msg, CameraInfo):
@@ -215,18 +215,6 @@ class Follower:
             for img, pose in self._warmup:
                 yield self._pair(img, pose)
             self._warmup = []
-
-    def _chain(self, root: str, frame: str) -> np.ndarray | None:
-        """`frame` in `root` by composing the latest transforms seen on tf; None while a link is missing."""
-        m = np.eye(4)
-        for _ in range(32):  # a camera chain is a few links long; a longer walk means a loop
-            if frame == root:
-                return m
-            link = self._tf_parent.get(frame)
-            if link is None:
-                return None
-            frame, m = link[0], link[1] @ m
-        return None
 
     def camera_pose(self, base_pose: tuple[float, float, float]) -> np.ndarray:
         return self.world_from_odom_pose(self.world_from_odom, base_pose)

@@ -48,3 +48,27 @@ def planar_matrix(x: float, y: float, yaw: float) -> np.ndarray:
 def planar_part(m: np.ndarray) -> np.ndarray:
     """The x, y, yaw part of a rigid transform, as a 4x4."""
     return planar_matrix(m[0, 3], m[1, 3], math.atan2(m[1, 0], m[0, 0]))
+
+
+class TransformTree:
+    """The newest transform of each child frame seen on tf, chained on demand (tf2's lookup at 'latest',
+    without its history: enough for a camera chain whose joints move slowly against the decision rate)."""
+
+    def __init__(self) -> None:
+        self._parent: dict[str, tuple[str, np.ndarray]] = {}  # child -> (parent, child in parent)
+
+    def add(self, parent: str, child: str, translation: np.ndarray, rotation: np.ndarray) -> None:
+        """Records `child`'s pose in `parent` (an (x, y, z, w) rotation), replacing the one before."""
+        self._parent[child] = (parent, quaternion_matrix(translation, rotation))
+
+    def chain(self, root: str, frame: str) -> np.ndarray | None:
+        """`frame` in `root` (4x4) composed from the newest transforms; None while a link is missing."""
+        m = np.eye(4)
+        for _ in range(32):  # a camera chain is a few links long; a longer walk means a loop
+            if frame == root:
+                return m
+            link = self._parent.get(frame)
+            if link is None:
+                return None
+            frame, m = link[0], link[1] @ m
+        return None
