@@ -217,15 +217,22 @@ class DepthPlanner(_RolloutPlanner):
         self._rows = np.arange(0, intrinsics.height, cfg.pixel_stride)
         self._cols = np.arange(0, intrinsics.width, cfg.pixel_stride)
         u, v = np.meshgrid(self._cols, self._rows)
-        # Rays in the optical frame (x right, y down, z forward) per metre of depth, turned into base_link.
-        rays = np.stack([(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy,
-                         np.ones(u.shape)], axis=-1).reshape(-1, 3)
-        self._rays = rays @ optical_in_base[:3, :3].T
-        self._camera, self._rotation, self._intrinsics = optical_in_base[:3, 3], optical_in_base[:3, :3], intrinsics
+        # Rays in the optical frame (x right, y down, z forward) per metre of depth.
+        self._optical_rays = np.stack([(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy,
+                                       np.ones(u.shape)], axis=-1).reshape(-1, 3)
+        self._intrinsics = intrinsics
+        self.set_mount(optical_in_base)
         fastest = max(abs(a.value) for a in actions.actions if a.component == "v")
         self._reach = fastest * cfg.horizon_s + float(np.hypot(*self._half)) + cfg.margin_m + cfg.cell_m
         self._memory: list[np.ndarray] = []
         self._episode, self._warned_in_episode = 0, -1
+
+    def set_mount(self, optical_in_base: np.ndarray) -> None:
+        """Sees the next frames from this camera pose in base_link (a pan-tilt head moved). The remembered
+        points stay: they are in base_link already."""
+        self.optical_in_base = np.array(optical_in_base, float)
+        self._rays = self._optical_rays @ self.optical_in_base[:3, :3].T
+        self._camera, self._rotation = self.optical_in_base[:3, 3], self.optical_in_base[:3, :3]
 
     @classmethod
     def for_env(cls, env: TrackedNavEnv, config: PlannerConfig | None = None) -> DepthPlanner:
@@ -236,12 +243,14 @@ class DepthPlanner(_RolloutPlanner):
 
     @classmethod
     def for_robot(cls, actions: ActionTable, intrinsics: Intrinsics, control_dt: float,
-                  config: PlannerConfig | None = None, urdf: Path | None = None) -> DepthPlanner:
-        """The planner for the robot of `urdf` (default the twin's) with its head at rest, seeing through
-        `intrinsics` (a live camera's, at the policy's frame size): a live node's, with no twin built."""
+                  config: PlannerConfig | None = None, urdf: Path | None = None,
+                  optical_in_base: np.ndarray | None = None) -> DepthPlanner:
+        """The planner for the robot of `urdf` (default the twin's), seeing through `intrinsics` (a live
+        camera's, at the policy's frame size) from `optical_in_base` (default the URDF's mount, head at rest):
+        a live node's, with no twin built."""
         geometry = read_geometry(str(urdf or default_urdf()))
-        return cls(actions, intrinsics, urdf_optical_in_base(urdf), (geometry.length, geometry.width), control_dt,
-                   config)
+        mount = urdf_optical_in_base(urdf) if optical_in_base is None else optical_in_base
+        return cls(actions, intrinsics, mount, (geometry.length, geometry.width), control_dt, config)
 
     @property
     def obstacle_points(self) -> np.ndarray:

@@ -525,7 +525,11 @@ def cmd_drive_policy(args: argparse.Namespace) -> int:
             out, _ = sim.communicate(timeout=120)
             print(out.strip())
     moving = sum(d.reason == "policy" for d in decisions)
-    vetoed = f", {sum(bool(d.vetoed) for d in decisions)} vetoed by the planner shield" if args.planner_shield else ""
-    print(f"drive-policy: {len(decisions)} decisions, {moving} by the policy{vetoed}, {len(decisions) - moving} "
-          f"stops; log: {args.log}")
+    print(f"drive-policy: {len(decisions)} decisions, {moving} by the policy, {len(decisions) - moving} stops; "
+          f"log: {args.log}")
+    if args.planner_shield:
+        f = bridge.frames
+        mount = (f"from {bridge.tf.name}" if node.mount is not None else
+                 f"the URDF's, head at rest (no {f.base} -> {f.depth_optical} chain on {bridge.tf.name})")
+        print(f"planner shield: {sum(bool(d.vetoed) for d in decisions)} vetoed; camera mount {mount}")
     return 0

@@ -7,9 +7,11 @@ component exactly as in the twin. A watchdog sends zero velocity while depth is 
 Every decision is logged as one JSON line: stamp, Q-values, action, command and why.
 
 With a planner shield (`--planner-shield FRAMES`, policy.planner_shield) a depth planner plans on the same
-frames, through the camera's own CameraInfo scaled to the policy's frame size and the URDF's camera mount,
-and vetoes an action it sees no escape after where another has one. The robot is held still until the
-first CameraInfo: a planner on guessed intrinsics would misplace every obstacle.
+frames, through the camera's own CameraInfo scaled to the policy's frame size, and vetoes an action it sees
+no escape after where another has one. The robot is held still until the first CameraInfo: a planner on
+guessed intrinsics would misplace every obstacle. The camera's pose on the base is chained from /tf (base ->
+pan -> tilt -> optical, as robot_state_publisher sends it) whenever the stream has that chain, so a moving
+head moves what the planner sees; until it does, the URDF's mount with the head at rest.
 """
 
 from __future__ import annotations
@@ -26,8 +28,10 @@ import numpy as np
 from policy.planner import DepthPlanner
 from policy.planner_shield import PlannerShield, ShieldConfig
 from real.config import BridgeConfig
-from real.messages import CameraInfo, Decoder, DepthImage, Twist, TwistStamped
+from real.frames import TransformTree
+from real.messages import CameraInfo, Decoder, DepthImage, TFMessage, Twist, TwistStamped
 from real.transport import Transport, silence_report
+from twin.robot import urdf_optical_in_base
 
 log = logging.getLogger(__name__)
 
@@ -132,8 +136,15 @@ class PolicyNode:
         if c.planner_shield:
             self.shield = PlannerShield(c.planner_shield)
             transport.subscribe(b.camera_info, CameraInfo.ROS_TYPE)
+            transport.subscribe(b.tf, TFMessage.ROS_TYPE)
         self.camera: CameraInfo | None = None
         """The newest CameraInfo, which the shield's planner sees through."""
+        self.mount: np.ndarray | None = None
+        """The optical frame in base_link chained from tf, which the shield's planner sees from; None until the
+        chain is complete (the planner keeps the URDF's mount, head at rest)."""
+        self._tf = TransformTree()
+        # Read before the clock starts: the URDF reader's first import takes seconds, a stale-depth stop.
+        self._mount_at_rest = urdf_optical_in_base() if c.planner_shield else None
         transport.advertise(b.cmd_vel, TwistStamped.ROS_TYPE if b.cmd_vel_stamped else Twist.ROS_TYPE)
         self.latest: np.ndarray | None = None
         self.latest_stamp: int | None = None
@@ -169,9 +180,25 @@ class PolicyNode:
         if self.camera is None or info.intrinsics() != self.camera.intrinsics():
             height, width = self.contract.size
             intrinsics = info.intrinsics().scaled(width, height)
+            mount = self._mount_at_rest if self.mount is None else self.mount
             self.policy.set_shield(self.shield, DepthPlanner.for_robot(
-                self.contract.actions, intrinsics, 1.0 / self.contract.rate_hz, self.shield.planner))
+                self.contract.actions, intrinsics, 1.0 / self.contract.rate_hz, self.shield.planner,
+                optical_in_base=mount))
         self.camera = info
+
+    def on_tf(self, sample) -> None:
+        """A shield's planner sees from the camera pose the tf chain base -> optical gives, once it is whole."""
+        msg = self.decoder.decode(sample)
+        if msg is None or self.shield is None:
+            return
+        for t in msg.transforms:
+            self._tf.add(t.parent, t.child, t.translation, t.rotation)
+        frames = self.config.bridge.frames
+        mount = self._tf.chain(frames.base, frames.depth_optical)
+        if mount is not None and (self.mount is None or not np.allclose(mount, self.mount, atol=1e-6)):
+            self.mount = mount
+            if self.policy.shield is not None:
+                self.policy.shield[1].set_mount(mount)
 
     def poll(self, timeout_s: float) -> None:
         b = self.config.bridge
@@ -180,6 +207,8 @@ class PolicyNode:
                 self.on_depth(s)
             elif s.topic == b.camera_info.name:
                 self.on_camera_info(s)
+            elif s.topic == b.tf.name:
+                self.on_tf(s)
 
     # --- decisions --------------------------------------------------------------------------------
     def tick(self) -> Decision:
@@ -235,7 +264,7 @@ class PolicyNode:
                 while (wait := next_tick - time.monotonic()) > 0:
                     self.poll(wait)
                 self.tick()
-                next_tick += period
+                next_tick = max(next_tick + period, time.monotonic())  # after a stall, no burst of late ticks
         except KeyboardInterrupt:
             log.info("interrupted")
         finally:

@@ -21,7 +21,8 @@ from policy.checkpoint import TrainedPolicy
 from policy.planner_shield import ShieldConfig
 from real.config import BridgeConfig
 from real.dds import DdsTransport
-from real.messages import CameraInfo, DepthImage, Twist, deserialize, serialize
+from real.frames import rotation_quaternion
+from real.messages import CameraInfo, DepthImage, TFMessage, Transform, Twist, deserialize, serialize
 from real.policy_node import PolicyNode, PolicyNodeConfig
 from real.transport import Sample
 from scenes.contract import D435_DEPTH, Intrinsics, ObservationContract, preprocess_depth
@@ -119,7 +120,7 @@ def test_drive_policy_sim_drives_the_twin_in_another_process_with_a_planner_shie
     assert len(policy_decisions) >= 5
     # the twin's CameraInfo reached the shield over DDS: every decision by the policy was vetted
     assert all(isinstance(d["vetoed"], bool) for d in policy_decisions)
-    assert "vetoed by the planner shield" in run.stdout
+    assert re.search(r"planner shield: \d+ vetoed; camera mount from /tf", run.stdout), run.stdout  # the twin's tf
     received = int(re.search(r"(\d+) commands", run.stdout).group(1))
     assert received >= 15, run.stdout
 
@@ -180,3 +181,31 @@ def test_the_shields_planner_sees_through_the_cameras_own_intrinsics(shielded_no
         assert np.allclose(points[:, 0], 1.0 + lens, atol=0.05)
         assert abs(np.abs(points[:, 1]).max() - half_width) < 0.1
 
+
+
+def camera_chain(optical_in_base: np.ndarray) -> Sample:
+    """/tf with the camera on a two-link chain, base_link -> head (the lens's offset) -> optical (its turn), as
+    robot_state_publisher sends a pan-tilt head."""
+    offset, turn = optical_in_base[:3, 3], rotation_quaternion(optical_in_base[:3, :3])
+    msg = TFMessage([Transform(STAMP, "base_link", "head", offset, np.array([0.0, 0.0, 0.0, 1.0])),
+                     Transform(STAMP, "head", "camera_depth_optical_frame", np.zeros(3), turn)])
+    return Sample("/tf", TFMessage.ROS_TYPE, serialize(msg), STAMP)
+
+
+def test_the_shields_planner_sees_from_the_camera_pose_tf_chains_so_a_head_turned_aside_frees_the_road(
+        shielded_node):
+    node, fast = shielded_node
+    node.on_camera_info(camera_info(D435_DEPTH))
+    node.on_depth(wall(1.0))
+    assert node.tick().vetoed  # the URDF's mount, head at rest: the wall is ahead
+    node.on_tf(camera_chain(urdf_optical_in_base(pan=np.pi / 2)))  # the head turned to the left
+    node.policy.reset()
+    node.on_depth(wall(1.0))
+    aside = node.tick()
+    assert aside.action == fast and aside.vetoed is False  # the same wall is beside the road now
+    points = node.policy.shield[1].obstacle_points
+    assert np.allclose(points[:, 1], 1.0 + urdf_optical_in_base(pan=np.pi / 2)[1, 3], atol=0.05)
+    node.on_camera_info(camera_info(Intrinsics(848, 480, 430.0, 430.0, 424.0, 240.0)))  # new intrinsics, new planner
+    node.policy.reset()
+    node.on_depth(wall(1.0))
+    assert node.tick().vetoed is False  # ... which keeps the mount tf gave
