@@ -389,7 +389,7 @@ def cmd_follow(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from real.bag import BagReader
-    from real.follow import FollowConfig, Follower
+    from real.follow import FollowConfig, Follower, followed_streams
     from real.pairs_io import PairWriter
     from real.recordings import recording_kind
     from scenes.catalog import resolve_scene
@@ -419,7 +419,7 @@ def cmd_follow(args: argparse.Namespace) -> int:
                 if b.odom.name not in topics:
                     raise ValueError(f"{args.bag}: no {b.odom.name} to place the camera: the twin cannot follow a "
                                      f"bag without odometry (topics: {', '.join(sorted(topics))})")
-                wanted = [b.depth.name, b.camera_info.name, b.odom.name, b.tf.name]
+                wanted = [topic.name for topic, _ in followed_streams(b)]
                 with PairWriter(args.out, args.format) as out, tqdm(total=depth_count.count, unit="pair",
                                                                     desc="follow") as bar:
                     for pair in follower.follow(bag.records(wanted)):
@@ -445,10 +445,10 @@ def _follow_live(args: argparse.Namespace, follower) -> None:
 
     from tqdm import tqdm
 
+    from real.follow import followed_streams
     from real.live import open_live
     from real.live_gap import LiveComparison
     from real.pairs_io import PairWriter
-    from real.relay import bridge_streams
 
     bridge = _bridge(args)
 
@@ -462,7 +462,7 @@ def _follow_live(args: argparse.Namespace, follower) -> None:
 
     with open_live(args.transport, bridge.domain_id, "tracktwin_follow") as transport, \
             PairWriter(args.out, args.format) as out, tqdm(unit="pair", desc="follow (live)") as bar:
-        for topic, ros_type in bridge_streams(bridge)[:4]:  # depth, camera_info, odom, tf
+        for topic, ros_type in followed_streams(bridge):
             transport.subscribe(topic, ros_type)
         live = LiveComparison(None if args.no_publish else transport, bridge.frames.depth_optical, args.dynamic)
         try:
@@ -529,7 +529,8 @@ def cmd_drive_policy(args: argparse.Namespace) -> int:
           f"log: {args.log}")
     if args.planner_shield:
         f = bridge.frames
-        mount = (f"from {bridge.tf.name}" if node.mount is not None else
-                 f"the URDF's, head at rest (no {f.base} -> {f.depth_optical} chain on {bridge.tf.name})")
+        tf = f"{bridge.tf.name} and {bridge.tf_static.name}"
+        mount = (f"from {tf}" if node.mount is not None else
+                 f"the URDF's, head at rest (no {f.base} -> {f.depth_optical} chain on {tf})")
         print(f"planner shield: {sum(bool(d.vetoed) for d in decisions)} vetoed; camera mount {mount}")
     return 0

@@ -29,6 +29,8 @@ RELIABLE = QosProfile("reliable", "volatile", 10)
 """The ROS 2 default profile."""
 TF_QOS = QosProfile("reliable", "volatile", 100)
 """tf2_ros's dynamic broadcaster."""
+TF_STATIC_QOS = QosProfile("reliable", "transient_local", 100)
+"""tf2_ros's static listener: a late joiner still gets the fixed transforms, sent once and kept by the sender."""
 
 
 @dataclass(frozen=True)
@@ -66,7 +68,9 @@ class BridgeConfig:
     odom: Topic = field(default_factory=lambda: Topic("/odom", SENSOR_DATA))
     """nav_msgs/Odometry of the base."""
     tf: Topic = field(default_factory=lambda: Topic("/tf", TF_QOS))
-    """tf2_msgs/TFMessage."""
+    """tf2_msgs/TFMessage: the moving joints (odom -> base, a pan-tilt head)."""
+    tf_static: Topic = field(default_factory=lambda: Topic("/tf_static", TF_STATIC_QOS))
+    """tf2_msgs/TFMessage: the fixed joints, as robot_state_publisher sends them (camera_link -> optical)."""
     cmd_vel: Topic = field(default_factory=lambda: Topic("/cmd_vel", RELIABLE))
     """Velocity commands."""
     cmd_vel_stamped: bool = False
@@ -88,4 +92,4 @@ class BridgeConfig:
     def topics(self) -> dict[str, Topic]:
         """Every stream by its role."""
         return {"depth": self.depth, "camera_info": self.camera_info, "odom": self.odom, "tf": self.tf,
-                "cmd_vel": self.cmd_vel}
+                "tf_static": self.tf_static, "cmd_vel": self.cmd_vel}

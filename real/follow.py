@@ -3,9 +3,9 @@
 The camera pose at a depth stamp is world <- odom (the initial-pose alignment) <- base (odometry, or
 tf odom -> base, interpolated at the stamp) <- optical (the tf chain from base to the optical frame when
 the stream has it, e.g. robot_state_publisher's base -> pan -> tilt -> camera -> optical with the pan and
-tilt it carries; the URDF's at rest otherwise). The twin renders with the real CameraInfo's
-intrinsics. Frames whose stamp odometry does not bracket within `max_odom_gap_s` are dropped and
-counted, and a constant clock offset between camera and base can be corrected.
+tilt it carries on /tf and the fixed links on /tf_static; the URDF's at rest otherwise). The twin renders
+with the real CameraInfo's intrinsics. Frames whose stamp odometry does not bracket within `max_odom_gap_s`
+are dropped and counted, and a constant clock offset between camera and base can be corrected.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from real.config import BridgeConfig
+from real.config import BridgeConfig, Topic
 from real.frames import TransformTree, planar_matrix, quaternion_yaw
 from real.messages import (
     CameraInfo,
@@ -29,6 +29,7 @@ from real.messages import (
     TFMessage,
     format_stamp,
 )
+from real.relay import bridge_streams
 from real.transport import Sample
 from scenes.contract import Intrinsics
 from scenes.spec import Pose2D, SceneSpec
@@ -132,6 +133,11 @@ class PoseTrack:
         (x0, y0, h0), (x1, y1, h1) = self.poses[i - 1], self.poses[i]
         dh = (h1 - h0 + math.pi) % (2 * math.pi) - math.pi
         return x0 + a * (x1 - x0), y0 + a * (y1 - y0), h0 + a * dh
+
+
+def followed_streams(config: BridgeConfig) -> list[tuple[Topic, str]]:
+    """(topic, ROS type) of what a Follower reads: every stream of the bridge but the commands."""
+    return [s for s in bridge_streams(config) if s[0] != config.cmd_vel]
 
 
 class Follower:

@@ -9,9 +9,10 @@ Every decision is logged as one JSON line: stamp, Q-values, action, command and 
 With a planner shield (`--planner-shield FRAMES`, policy.planner_shield) a depth planner plans on the same
 frames, through the camera's own CameraInfo scaled to the policy's frame size, and vetoes an action it sees
 no escape after where another has one. The robot is held still until the first CameraInfo: a planner on
-guessed intrinsics would misplace every obstacle. The camera's pose on the base is chained from /tf (base ->
-pan -> tilt -> optical, as robot_state_publisher sends it) whenever the stream has that chain, so a moving
-head moves what the planner sees; until it does, the URDF's mount with the head at rest.
+guessed intrinsics would misplace every obstacle. The camera's pose on the base is chained from /tf and
+/tf_static (base -> pan -> tilt -> optical: robot_state_publisher sends the moving joints on the first, the
+fixed ones on the second) once they hold that chain, so a moving head moves what the planner sees; until
+then, the URDF's mount with the head at rest.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import json
 import logging
 import time
 from collections import deque
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,7 +32,7 @@ from policy.planner_shield import PlannerShield, ShieldConfig
 from real.config import BridgeConfig
 from real.frames import TransformTree
 from real.messages import CameraInfo, Decoder, DepthImage, TFMessage, Twist, TwistStamped
-from real.transport import Transport, silence_report
+from real.transport import Sample, Transport, silence_report
 from twin.robot import urdf_optical_in_base
 
 log = logging.getLogger(__name__)
@@ -137,6 +139,7 @@ class PolicyNode:
             self.shield = PlannerShield(c.planner_shield)
             transport.subscribe(b.camera_info, CameraInfo.ROS_TYPE)
             transport.subscribe(b.tf, TFMessage.ROS_TYPE)
+            transport.subscribe(b.tf_static, TFMessage.ROS_TYPE)
         self.camera: CameraInfo | None = None
         """The newest CameraInfo, which the shield's planner sees through."""
         self.mount: np.ndarray | None = None
@@ -186,7 +189,7 @@ class PolicyNode:
                 optical_in_base=mount))
         self.camera = info
 
-    def on_tf(self, sample) -> None:
+    def on_tf(self, sample: Sample) -> None:
         """A shield's planner sees from the camera pose the tf chain base -> optical gives, once it is whole."""
         msg = self.decoder.decode(sample)
         if msg is None or self.shield is None:
@@ -201,13 +204,17 @@ class PolicyNode:
                 self.policy.shield[1].set_mount(mount)
 
     def poll(self, timeout_s: float) -> None:
+        self.dispatch(self.transport.receive(timeout_s) or [])
+
+    def dispatch(self, samples: Iterable[Sample]) -> None:
+        """Hands each received sample to what reads its topic."""
         b = self.config.bridge
-        for s in self.transport.receive(timeout_s) or []:
+        for s in samples:
             if s.topic == b.depth.name:
                 self.on_depth(s)
             elif s.topic == b.camera_info.name:
                 self.on_camera_info(s)
-            elif s.topic == b.tf.name:
+            elif s.topic in (b.tf.name, b.tf_static.name):
                 self.on_tf(s)
 
     # --- decisions --------------------------------------------------------------------------------

@@ -28,7 +28,8 @@ def bridge_streams(config: BridgeConfig) -> list[tuple[Topic, str]]:
     """(topic, ROS type) of every stream in the config."""
     cmd = TwistStamped.ROS_TYPE if config.cmd_vel_stamped else Twist.ROS_TYPE
     return [(config.depth, DepthImage.ROS_TYPE), (config.camera_info, CameraInfo.ROS_TYPE),
-            (config.odom, Odometry.ROS_TYPE), (config.tf, TFMessage.ROS_TYPE), (config.cmd_vel, cmd)]
+            (config.odom, Odometry.ROS_TYPE), (config.tf, TFMessage.ROS_TYPE), (config.tf_static, TFMessage.ROS_TYPE),
+            (config.cmd_vel, cmd)]
 
 
 @dataclass

@@ -204,6 +204,49 @@ def test_the_camera_extrinsics_come_from_the_tf_chain_with_its_pan_and_tilt():
 STAMP_TF = 5_000_000_000
 
 
+def test_a_camera_chain_split_over_tf_and_tf_static_in_a_bag_rosbags_wrote_gives_the_extrinsics(tmp_path):
+    """robot_state_publisher's way: the pan joint on /tf, the fixed links once on /tf_static (transient local)."""
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from real.follow import followed_streams
+    from real.frames import quaternion_matrix, yaw_quaternion
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    t = ts.types
+    pan = ("base_link", "pan_link", [0.1, 0.0, 0.2], yaw_quaternion(-0.5))
+    fixed = [("pan_link", "camera_link", [0.05, 0.0, 0.1], np.array([0.0, 0.0, 0.0, 1.0])),
+             ("camera_link", "camera_depth_optical_frame", [0.0, 0.015, 0.0], np.array([-0.5, 0.5, -0.5, 0.5]))]
+
+    def tf_message(links):
+        stamp = t["builtin_interfaces/msg/Time"](sec=STAMP_TF // 10**9, nanosec=STAMP_TF % 10**9)
+        return ts.serialize_cdr(t["tf2_msgs/msg/TFMessage"](transforms=[t["geometry_msgs/msg/TransformStamped"](
+            header=t["std_msgs/msg/Header"](stamp=stamp, frame_id=parent), child_frame_id=child,
+            transform=t["geometry_msgs/msg/Transform"](
+                translation=t["geometry_msgs/msg/Vector3"](x=xyz[0], y=xyz[1], z=xyz[2]),
+                rotation=t["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3])))
+            for parent, child, xyz, q in links]), "tf2_msgs/msg/TFMessage")
+
+    latched = Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL,
+                  QosTime(0, 0), QosTime(0, 0), QosLiveliness.AUTOMATIC, QosTime(0, 0), False)
+    with Writer(tmp_path / "bag", version=8) as w:
+        static = w.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=ts, offered_qos_profiles=[latched])
+        moving = w.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=ts)
+        w.write(static, STAMP_TF, tf_message(fixed))
+        w.write(moving, STAMP_TF + 1, tf_message([pan]))
+    follower = Follower(resolve_scene(SCENE))
+    with BagReader(tmp_path / "bag") as bag:
+        for record in bag.records([topic.name for topic, _ in followed_streams(CFG)]):
+            list(follower.feed(record))
+    expected = np.eye(4)
+    for _, _, xyz, q in [pan, *fixed]:
+        expected = expected @ quaternion_matrix(np.array(xyz), q)
+    np.testing.assert_allclose(follower.optical_in_base, expected, atol=1e-9)
+    assert not np.allclose(follower.optical_in_base, follower.renderer.world.robot.optical_in_base(), atol=1e-3)
+    follower.close()
+
+
 def test_twin_follow_live_pairs_a_sim_robot_in_another_process(tmp_path):
     from live_helpers import domain
 

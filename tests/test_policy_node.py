@@ -183,22 +183,26 @@ def test_the_shields_planner_sees_through_the_cameras_own_intrinsics(shielded_no
 
 
 
-def camera_chain(optical_in_base: np.ndarray) -> Sample:
-    """/tf with the camera on a two-link chain, base_link -> head (the lens's offset) -> optical (its turn), as
-    robot_state_publisher sends a pan-tilt head."""
-    offset, turn = optical_in_base[:3, 3], rotation_quaternion(optical_in_base[:3, :3])
-    msg = TFMessage([Transform(STAMP, "base_link", "head", offset, np.array([0.0, 0.0, 0.0, 1.0])),
-                     Transform(STAMP, "head", "camera_depth_optical_frame", np.zeros(3), turn)])
-    return Sample("/tf", TFMessage.ROS_TYPE, serialize(msg), STAMP)
+def camera_chain(optical_in_base: np.ndarray) -> list[Sample]:
+    """The camera on a two-link chain as robot_state_publisher sends a pan-tilt head: the moving joint
+    (base_link -> head, here its turn) on /tf, the fixed link (head -> optical, the lens's offset) on /tf_static."""
+    turn = Transform(STAMP, "base_link", "head", np.zeros(3), rotation_quaternion(optical_in_base[:3, :3]))
+    lens = Transform(STAMP, "head", "camera_depth_optical_frame", optical_in_base[:3, :3].T @ optical_in_base[:3, 3],
+                     np.array([0.0, 0.0, 0.0, 1.0]))
+    return [Sample(topic, TFMessage.ROS_TYPE, serialize(TFMessage([t])), STAMP)
+            for topic, t in (("/tf_static", lens), ("/tf", turn))]
 
 
-def test_the_shields_planner_sees_from_the_camera_pose_tf_chains_so_a_head_turned_aside_frees_the_road(
+def test_the_shields_planner_sees_from_the_camera_pose_chained_from_tf_and_tf_static_so_a_turned_head_frees_the_road(
         shielded_node):
     node, fast = shielded_node
     node.on_camera_info(camera_info(D435_DEPTH))
     node.on_depth(wall(1.0))
     assert node.tick().vetoed  # the URDF's mount, head at rest: the wall is ahead
-    node.on_tf(camera_chain(urdf_optical_in_base(pan=np.pi / 2)))  # the head turned to the left
+    static, moving = camera_chain(urdf_optical_in_base(pan=np.pi / 2))  # the head turned to the left
+    node.dispatch([static])
+    assert node.mount is None  # half a chain
+    node.dispatch([moving])
     node.policy.reset()
     node.on_depth(wall(1.0))
     aside = node.tick()

@@ -236,7 +236,8 @@ def test_drive_policy_drives_a_stock_rclpy_robot_behind_a_planner_shield_and_sto
     code, out, err = finish(policy)
     assert code == 0, err
     # the peer's CameraInfo reached the planner (every decision vetted); it sends no tf, so the URDF's mount
-    assert "camera mount the URDF's, head at rest (no base_link -> camera_depth_optical_frame chain on /tf)" in out
+    assert ("camera mount the URDF's, head at rest (no base_link -> camera_depth_optical_frame chain on /tf and "
+            "/tf_static)") in out
     commands = seen["commands"]
     last_depth = max(s["stamp_ns"] for s in seen["sent"])
     during = [c for c in commands if c["t"] < last_depth]
