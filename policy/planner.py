@@ -258,14 +258,17 @@ class DepthPlanner(_RolloutPlanner):
         return self._thin(np.concatenate(self._memory))[:, :2] if self._memory else np.zeros((0, 2))
 
     def _observe(self, observation: np.ndarray, info: dict) -> None:
-        """Moves the remembered points by the last step's dead reckoning, forgets those the newest frame sees
-        through (see_through_m) and adds the newest frame's."""
+        """Moves the remembered points by the last step's motion, forgets those the newest frame sees through
+        (see_through_m) and adds the newest frame's. The motion is info["motion"] where given (x, y, yaw of
+        this step's base in the last step's: a live robot's odometry), else the command's dead reckoning,
+        which a slipping track makes drift."""
         if info.get("step", 0) == 0:
             self._memory.clear()
             self._episode += 1
         elif self._memory:
-            v, w = info["command"]
-            moved = integrate_planar(0.0, 0.0, 0.0, v, w, self.control_dt)
+            moved = info.get("motion")
+            if moved is None:
+                moved = integrate_planar(0.0, 0.0, 0.0, *info["command"], self.control_dt)
             self._memory = [np.concatenate([_place_inverse(p[:, :2], moved), p[:, 2:]], axis=1)
                             for p in self._memory]
             if self.config.see_through_m > 0:

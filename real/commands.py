@@ -532,5 +532,6 @@ def cmd_drive_policy(args: argparse.Namespace) -> int:
         tf = f"{bridge.tf.name} and {bridge.tf_static.name}"
         mount = (f"from {tf}" if node.mount is not None else
                  f"the URDF's, head at rest (no {f.base} -> {f.depth_optical} chain on {tf})")
-        print(f"planner shield: {sum(bool(d.vetoed) for d in decisions)} vetoed; camera mount {mount}")
+        print(f"planner shield: {sum(bool(d.vetoed) for d in decisions)} vetoed; camera mount {mount}; memory "
+              f"moved by {bridge.odom.name} in {node.odom_moves} of {moving} decisions (the others: by the commands)")
     return 0

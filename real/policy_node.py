@@ -12,13 +12,15 @@ no escape after where another has one. The robot is held still until the first C
 guessed intrinsics would misplace every obstacle. The camera's pose on the base is chained from /tf and
 /tf_static (base -> pan -> tilt -> optical: robot_state_publisher sends the moving joints on the first, the
 fixed ones on the second) once they hold that chain, so a moving head moves what the planner sees; until
-then, the URDF's mount with the head at rest.
+then, the URDF's mount with the head at rest. The planner's memory moves by /odom between decisions, where
+the robot sends it (a slipping track makes the commands' dead reckoning drift), else by the commands.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import math
 import time
 from collections import deque
 from collections.abc import Iterable
@@ -30,8 +32,8 @@ import numpy as np
 from policy.planner import DepthPlanner
 from policy.planner_shield import PlannerShield, ShieldConfig
 from real.config import BridgeConfig
-from real.frames import TransformTree
-from real.messages import CameraInfo, Decoder, DepthImage, TFMessage, Twist, TwistStamped
+from real.frames import TransformTree, planar_matrix
+from real.messages import CameraInfo, Decoder, DepthImage, Odometry, TFMessage, Twist, TwistStamped
 from real.transport import Sample, Transport, silence_report
 from twin.robot import urdf_optical_in_base
 
@@ -103,9 +105,11 @@ class StackedPolicy:
         self.v, self.w = self.actions.initial_v, self.actions.initial_w
         self.steps = 0
 
-    def decide(self, frame: np.ndarray) -> tuple[int, np.ndarray]:
+    def decide(self, frame: np.ndarray, motion: tuple[float, float, float] | None = None) -> tuple[int, np.ndarray]:
         """(action, the network's own Q-values) for the newest preprocessed frame; updates (v, w). The action is
-        the policy's, its shields included, so it need not be the Q-values' argmax."""
+        the policy's, its shields included, so it need not be the Q-values' argmax. `motion` (x, y, yaw of the
+        base now in the base at the last decision, from odometry) moves a shield's memory; None = the command's
+        dead reckoning."""
         if not self.stack:
             self.stack.extend([frame] * self.contract.frames)
         else:
@@ -117,7 +121,8 @@ class StackedPolicy:
         action = int(ranking[0].argmax())
         if self.shield is not None:
             shield, planner = self.shield
-            chosen = shield.choose(ranking[0], planner, stack, {"command": (self.v, self.w), "step": self.steps})
+            info = {"command": (self.v, self.w), "step": self.steps, "motion": motion}
+            chosen = shield.choose(ranking[0], planner, stack, info)
             action, self.vetoed = chosen, chosen != action
         self.steps += 1
         self.v, self.w = self.actions.apply(action, self.v, self.w)
@@ -140,12 +145,18 @@ class PolicyNode:
             transport.subscribe(b.camera_info, CameraInfo.ROS_TYPE)
             transport.subscribe(b.tf, TFMessage.ROS_TYPE)
             transport.subscribe(b.tf_static, TFMessage.ROS_TYPE)
+            transport.subscribe(b.odom, Odometry.ROS_TYPE)
         self.camera: CameraInfo | None = None
         """The newest CameraInfo, which the shield's planner sees through."""
         self.mount: np.ndarray | None = None
         """The optical frame in base_link chained from tf, which the shield's planner sees from; None until the
         chain is complete (the planner keeps the URDF's mount, head at rest)."""
         self._tf = TransformTree()
+        self.odom: tuple[float, np.ndarray] | None = None
+        """The newest odometry: (time.monotonic() it came, odom <- base as a 4x4)."""
+        self._odom_at_decision: tuple[int, np.ndarray] | None = None  # what the last shielded decision used
+        self.odom_moves = 0
+        """Shielded decisions whose planner memory moved by odometry (the others: by the command)."""
         # Read before the clock starts: the URDF reader's first import takes seconds, a stale-depth stop.
         self._mount_at_rest = urdf_optical_in_base() if c.planner_shield else None
         transport.advertise(b.cmd_vel, TwistStamped.ROS_TYPE if b.cmd_vel_stamped else Twist.ROS_TYPE)
@@ -203,6 +214,26 @@ class PolicyNode:
             if self.policy.shield is not None:
                 self.policy.shield[1].set_mount(mount)
 
+    def on_odom(self, sample: Sample) -> None:
+        """A shield's planner moves its memory by the odometry between decisions, where it has some."""
+        msg = self.decoder.decode(sample)
+        if msg is not None:
+            self.odom = (time.monotonic(), planar_matrix(float(msg.position[0]), float(msg.position[1]), msg.yaw))
+
+    def _odometry_motion(self) -> tuple[float, float, float] | None:
+        """The base's motion by odometry since the last shielded decision (x, y, yaw in the base then), where
+        odometry came within the depth timeout now and then; else None (the command's dead reckoning). Odometry
+        that arrives in bursts moves the memory late but in full: each step moves it from the pose the last
+        one reached."""
+        now, before = self.odom, self._odom_at_decision
+        recent = now is not None and time.monotonic() - now[0] <= self.config.depth_timeout_s
+        self._odom_at_decision = now if recent else None
+        if not recent or before is None:
+            return None
+        m = np.linalg.inv(before[1]) @ now[1]
+        self.odom_moves += 1
+        return float(m[0, 3]), float(m[1, 3]), math.atan2(m[1, 0], m[0, 0])
+
     def poll(self, timeout_s: float) -> None:
         self.dispatch(self.transport.receive(timeout_s) or [])
 
@@ -216,6 +247,8 @@ class PolicyNode:
                 self.on_camera_info(s)
             elif s.topic in (b.tf.name, b.tf_static.name):
                 self.on_tf(s)
+            elif s.topic == b.odom.name:
+                self.on_odom(s)
 
     # --- decisions --------------------------------------------------------------------------------
     def tick(self) -> Decision:
@@ -230,7 +263,8 @@ class PolicyNode:
         elif self.shield is not None and self.camera is None:
             decision = self._stop("no camera_info")
         else:
-            action, q = self.policy.decide(self.latest)
+            motion = self._odometry_motion() if self.shield is not None else None
+            action, q = self.policy.decide(self.latest, motion)
             decision = Decision(time.time_ns(), self.latest_stamp, action, [round(float(x), 4) for x in q],
                                 self.policy.v, self.policy.w, "policy", self.policy.vetoed)
         self._send(decision)

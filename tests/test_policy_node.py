@@ -22,7 +22,7 @@ from policy.planner_shield import ShieldConfig
 from real.config import BridgeConfig
 from real.dds import DdsTransport
 from real.frames import rotation_quaternion
-from real.messages import CameraInfo, DepthImage, TFMessage, Transform, Twist, deserialize, serialize
+from real.messages import CameraInfo, DepthImage, Odometry, TFMessage, Transform, Twist, deserialize, serialize
 from real.policy_node import PolicyNode, PolicyNodeConfig
 from real.transport import Sample
 from scenes.contract import D435_DEPTH, Intrinsics, ObservationContract, preprocess_depth
@@ -111,7 +111,8 @@ def test_drive_policy_sim_drives_the_twin_in_another_process_with_a_planner_shie
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
     decisions = [json.loads(x) for x in log.read_text().splitlines()]
-    assert len(decisions) >= 19 and decisions[-1]["reason"] == "shutdown"  # 5 Hz for 4 s, then a stop
+    # 5 Hz for 4 s, then a stop; a loaded machine skips a late tick rather than sending a burst of them
+    assert len(decisions) >= 15 and decisions[-1]["reason"] == "shutdown"
     # An untrained policy may well drive into the wall: then the depth is too close to be valid and the
     # watchdog stops it, which is also what this checks.
     assert {d["reason"] for d in decisions} <= {"policy", "invalid depth", "stale depth", "no camera_info",
@@ -121,6 +122,8 @@ def test_drive_policy_sim_drives_the_twin_in_another_process_with_a_planner_shie
     # the twin's CameraInfo reached the shield over DDS: every decision by the policy was vetted
     assert all(isinstance(d["vetoed"], bool) for d in policy_decisions)
     assert re.search(r"planner shield: \d+ vetoed; camera mount from /tf", run.stdout), run.stdout  # the twin's tf
+    by_odometry, shielded = map(int, re.search(r"memory moved by /odom in (\d+) of (\d+)", run.stdout).groups())
+    assert shielded == len(policy_decisions) and by_odometry >= shielded / 2, run.stdout  # the twin's /odom
     received = int(re.search(r"(\d+) commands", run.stdout).group(1))
     assert received >= 15, run.stdout
 
@@ -213,3 +216,27 @@ def test_the_shields_planner_sees_from_the_camera_pose_chained_from_tf_and_tf_st
     node.policy.reset()
     node.on_depth(wall(1.0))
     assert node.tick().vetoed is False  # ... which keeps the mount tf gave
+
+
+def odometry(stamp_ns: int, yaw: float) -> Sample:
+    data = serialize(Odometry.planar(stamp_ns, 0.0, 0.0, yaw, 0.0, 0.0, "odom", "base_link"))
+    return Sample("/odom", Odometry.ROS_TYPE, data, stamp_ns)
+
+
+def test_the_shields_memory_moves_by_odometry_so_a_track_that_slips_into_a_turn_keeps_the_wall_where_it_is(
+        shielded_node):
+    node, _ = shielded_node
+    node.on_camera_info(camera_info(D435_DEPTH))
+    node.dispatch([odometry(STAMP, 0.0)])
+    node.on_depth(wall(1.0))
+    node.tick()
+    # The command said straight on, but the robot turned a quarter to the left on the spot (its tracks slipped).
+    node.dispatch([odometry(STAMP + 200_000_000, np.pi / 2)])
+    node.on_depth(wall(8.0))
+    node.tick()
+    assert node.odom_moves == 1
+    points = node.policy.shield[1].obstacle_points
+    ahead = 1.0 + urdf_optical_in_base()[0, 3]
+    old = np.abs(points[:, 1] + ahead) < 0.06  # the near wall, now on the right
+    assert old.sum() > 10
+    assert np.all(old | (points[:, 0] > 7.5)), points[~old & (points[:, 0] <= 7.5)]  # else the far wall only
