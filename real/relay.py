@@ -113,7 +113,7 @@ def record(transport: Transport, out: Path, streams: list[tuple[Topic, str]], du
                 if samples is None:
                     stats.ended = "the stream ended"
                     break
-                store(samples)
+                store(samples[:max_messages - stats.messages] if max_messages else samples)  # a batch can overshoot
                 now = time.perf_counter()
                 if samples:
                     last_message = now

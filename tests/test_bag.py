@@ -280,3 +280,16 @@ def test_a_ros1_bag_reads_as_the_same_depth_stamps_and_intrinsics(tmp_path):
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert "frames 2" in out.stdout and "from camera_info" in out.stdout
+
+
+def test_record_stops_at_its_message_count_even_inside_a_batch(tmp_path):
+    from real.bag import BagTransport
+    from real.relay import bridge_streams, record
+
+    with BagWriter(tmp_path / "src") as bag:
+        for i in range(20):
+            bag.write(CFG.odom.name, Odometry.planar(STAMP + i * 10**8, 0.1 * i, 0.0, 0.0))
+    with BagTransport(read=tmp_path / "src", batch=64) as source:  # all 20 in the first batch
+        stats = record(source, tmp_path / "copy", bridge_streams(CFG), max_messages=7, progress=False)
+    assert stats.messages == 7 and stats.ended == "7 messages recorded"
+    assert BagReader(tmp_path / "copy").topics()[CFG.odom.name].count == 7
