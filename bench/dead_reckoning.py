@@ -1,10 +1,12 @@
 """How far the planner shield's dead reckoning strays from the twin's true motion, per control step.
 
-The depth planner moves its remembered points by the command in force over one control step
+In `twin eval` the depth planner moves its remembered points by the command in force over one control step
 (policy.planner.DepthPlanner._observe). This drives a shielded policy through held-out scenes and compares
 that motion with the pose change the twin reports, so a boxed-in planner can be told from a drifting one.
+With --odometry the memory moves by the true motion instead, as on a robot with good odometry.
 
     python bench/dead_reckoning.py --scenes office --episodes 3
+    python bench/dead_reckoning.py --scenes open_few --episodes 20 --randomize [--odometry]
 """
 
 from __future__ import annotations
@@ -27,12 +29,13 @@ def _matrix(x: float, y: float, yaw: float) -> np.ndarray:
     return np.array([[c, -s, x], [s, c, y], [0.0, 0.0, 1.0]])
 
 
-def drift(policy: str, scenes: str, episodes: int, sensor: str, randomize: bool, ahead_m: float = 2.0
-          ) -> tuple[np.ndarray, np.ndarray, dict]:
+def drift(policy: str, scenes: str, episodes: int, sensor: str, randomize: bool, odometry: bool = False,
+          ahead_m: float = 2.0) -> tuple[np.ndarray, np.ndarray, dict]:
     """Driving a shielded policy: per control step (position error m, yaw error rad) of the planner's dead
-    reckoning against the true motion; per step past the shield's memory, how far (m) the planner has moved a
-    point it saw `ahead_m` ahead when its oldest frame was taken from where that point really is now; and the
-    shield's summary."""
+    reckoning against the true motion; per step past the shield's memory, how far (m) the dead reckoning has
+    moved a point seen `ahead_m` ahead when its oldest frame was taken from where that point really is now; and
+    the evaluation's summary. With `odometry` the shield's memory moves by the true motion instead (a perfect
+    odometry, as drive-policy's /odom gives where it is good)."""
     trained = load_policy(policy)
     config = EvalConfig(scenes=scenes, episodes=episodes, env=EnvSetup(sensor=sensor, randomize=randomize),
                         planner_shield=ShieldConfig())
@@ -54,6 +57,8 @@ def drift(policy: str, scenes: str, episodes: int, sensor: str, randomize: bool,
             else:
                 moved = _matrix(*integrate_planar(0.0, 0.0, 0.0, *info["command"], dt))
                 truly = np.linalg.inv(true[-1]) @ pose
+                if odometry:
+                    info = {**info, "motion": (truly[0, 2], truly[1, 2], math.atan2(truly[1, 0], truly[0, 0]))}
                 steps.append((float(np.hypot(*(truly - moved)[:2, 2])),
                               abs(math.atan2(truly[1, 0], truly[0, 0]) - math.atan2(moved[1, 0], moved[0, 0]))))
                 reckoned.append(reckoned[-1] @ moved)
@@ -68,8 +73,8 @@ def drift(policy: str, scenes: str, episodes: int, sensor: str, randomize: bool,
             return guarded(obs, info)
         return act
 
-    evaluate_policy(policy_for, trained.contract, config, progress=True)
-    return np.array(steps), np.array(oldest), shield.summary()
+    summary = evaluate_policy(policy_for, trained.contract, config, progress=True)
+    return np.array(steps), np.array(oldest), {**summary, "planner_shield": shield.summary()}
 
 
 def main() -> None:
@@ -79,8 +84,11 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=3)
     p.add_argument("--sensor", default="realsense")
     p.add_argument("--randomize", action="store_true", help="randomised scenes: track slip the planner does not know")
+    p.add_argument("--odometry", action="store_true",
+                   help="move the shield's memory by the true motion (a perfect odometry) instead of the commands")
     a = p.parse_args()
-    errors, oldest, shield = drift(a.policy, a.scenes, a.episodes, a.sensor, a.randomize)
+    errors, oldest, summary = drift(a.policy, a.scenes, a.episodes, a.sensor, a.randomize, a.odometry)
+    shield = summary["planner_shield"]
     if not len(errors):
         sys.exit("dead_reckoning: no steps were driven")
     pos, yaw = errors.T
@@ -90,7 +98,9 @@ def main() -> None:
           f"{shield['memory_frames']} remembered frames was taken is misplaced by "
           + (f"{np.mean(oldest):.3f} m on average (95th percentile {np.percentile(oldest, 95):.3f} m, "
              f"{len(oldest)} steps)" if len(oldest) else "- (no episode outlasted the memory)")
-          + f". The shield saw no escape in {shield['no_safe_action_share']:.0%} of its steps.")
+          + f". The shield, its memory moved by {'the true motion' if a.odometry else 'the commands'}, saw no escape "
+          f"in {shield['no_safe_action_share']:.0%} of its steps; success {summary['success_rate']:.2f}, "
+          f"{summary['collisions_per_100m']:.2f} collisions per 100 m over {summary['episodes']} episodes.")
 
 
 if __name__ == "__main__":
