@@ -13,5 +13,8 @@ if ! command -v chromium >/dev/null; then  # the report tests open the pages in 
   as_root apt-get install -y -qq --no-install-recommends chromium >/dev/null ||
     { as_root apt-get update -qq && as_root apt-get install -y -qq --no-install-recommends chromium >/dev/null; }
 fi
-echo "[test] pytest"
-exec .venv/bin/python -m pytest "$@"
+# Two workers, each test file on one (its module fixtures are built once); live tests draw disjoint DDS
+# domains per worker (tests/live_helpers.domain). TEST_WORKERS=0 runs them in this process, one at a time.
+workers="${TEST_WORKERS:-2}"
+echo "[test] pytest ($workers workers)"
+exec .venv/bin/python -m pytest -n "$workers" --dist loadfile --durations=25 "$@"

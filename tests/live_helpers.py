@@ -16,10 +16,13 @@ PEER = TESTS / "peers" / "rclpy_peer.py"
 
 
 def domain() -> int:
-    """A DDS domain of this test alone (tests run one at a time in this process), 1 to 101: the ports of a
-    higher one lie in the kernel's ephemeral range, where any outgoing socket can take them first."""
+    """A DDS domain of this test alone, 1 to 101: the ports of a higher one lie in the kernel's ephemeral
+    range, where any outgoing socket can take them first. Tests run one at a time in a process; under
+    pytest-xdist each worker draws from its own residue class, so two workers never share a domain."""
     domain.n = getattr(domain, "n", 0) + 1
-    return 1 + (os.getpid() * 7 + domain.n) % SAFE_DOMAIN_MAX
+    worker = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw") or 0)
+    workers = max(int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")), worker + 1)
+    return 1 + worker + workers * ((os.getpid() * 7 + domain.n) % (SAFE_DOMAIN_MAX // workers))
 
 
 def wait_until(predicate, timeout_s: float = 15.0, step_s: float = 0.05) -> bool:
