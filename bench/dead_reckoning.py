@@ -81,12 +81,15 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--policy", default="lnd3qn_curriculum_randomised", help="checkpoint or shipped policy")
     p.add_argument("--scenes", default="office", help="scene family (held-out scene seed 1000)")
-    p.add_argument("--episodes", type=int, default=3)
-    p.add_argument("--sensor", default="realsense")
+    p.add_argument("--episodes", type=int, default=3, help="episodes, one scene each (default 3)")
+    p.add_argument("--sensor", default="realsense", choices=("clean", "realsense", "stereo", "kinect"),
+                   help="depth sensor model (default realsense)")
     p.add_argument("--randomize", action="store_true", help="randomised scenes: track slip the planner does not know")
     p.add_argument("--odometry", action="store_true",
                    help="move the shield's memory by the true motion (a perfect odometry) instead of the commands")
     a = p.parse_args()
+    if a.episodes < 1:
+        p.error(f"--episodes must be >= 1, got {a.episodes}")
     errors, oldest, summary = drift(a.policy, a.scenes, a.episodes, a.sensor, a.randomize, a.odometry)
     shield = summary["planner_shield"]
     if not len(errors):
