@@ -21,12 +21,8 @@ from policy.checkpoint import load_policy
 from policy.env_setup import EnvSetup
 from policy.evaluate import EvalConfig, agent_values, evaluate_policy
 from policy.planner_shield import PlannerShield, ShieldConfig
+from real.frames import planar_matrix, planar_pose
 from twin.track_drive import integrate_planar
-
-
-def _matrix(x: float, y: float, yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, x], [s, c, y], [0.0, 0.0, 1.0]])
 
 
 def drift(policy: str, scenes: str, episodes: int, sensor: str, randomize: bool, odometry: bool = False,
@@ -50,23 +46,22 @@ def drift(policy: str, scenes: str, episodes: int, sensor: str, randomize: bool,
         reckoned: list[np.ndarray] = []  # the same, integrated from the commands as the planner does
 
         def act(obs, info):
-            pose = _matrix(*info["pose"])
+            pose = planar_matrix(*info["pose"])
             if info.get("step", 0) == 0:
                 true.clear()
                 reckoned.clear()
             else:
-                moved = _matrix(*integrate_planar(0.0, 0.0, 0.0, *info["command"], dt))
-                truly = np.linalg.inv(true[-1]) @ pose
+                moved = integrate_planar(0.0, 0.0, 0.0, *info["command"], dt)
+                truly = planar_pose(np.linalg.inv(true[-1]) @ pose)
                 if odometry:
-                    info = {**info, "motion": (truly[0, 2], truly[1, 2], math.atan2(truly[1, 0], truly[0, 0]))}
-                steps.append((float(np.hypot(*(truly - moved)[:2, 2])),
-                              abs(math.atan2(truly[1, 0], truly[0, 0]) - math.atan2(moved[1, 0], moved[0, 0]))))
-                reckoned.append(reckoned[-1] @ moved)
+                    info = {**info, "motion": truly}
+                steps.append((math.hypot(truly[0] - moved[0], truly[1] - moved[1]), abs(truly[2] - moved[2])))
+                reckoned.append(reckoned[-1] @ planar_matrix(*moved))
             if not reckoned:
                 reckoned.append(pose)
             true.append(pose)
             if len(true) > memory:
-                point = np.array([ahead_m, 0.0, 1.0])  # in the base frame of the oldest remembered step
+                point = np.array([ahead_m, 0.0, 0.0, 1.0])  # in the base frame of the oldest remembered step
                 really = np.linalg.inv(true[-1]) @ true[-1 - memory] @ point
                 placed = np.linalg.inv(reckoned[-1]) @ reckoned[-1 - memory] @ point
                 oldest.append(float(np.hypot(*(really - placed)[:2])))

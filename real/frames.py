@@ -45,9 +45,14 @@ def planar_matrix(x: float, y: float, yaw: float) -> np.ndarray:
     return np.array([[c, -s, 0, x], [s, c, 0, y], [0, 0, 1, 0], [0, 0, 0, 1]], float)
 
 
+def planar_pose(m: np.ndarray) -> tuple[float, float, float]:
+    """The (x, y, yaw) of a rigid transform (4x4)."""
+    return float(m[0, 3]), float(m[1, 3]), math.atan2(m[1, 0], m[0, 0])
+
+
 def planar_part(m: np.ndarray) -> np.ndarray:
     """The x, y, yaw part of a rigid transform, as a 4x4."""
-    return planar_matrix(m[0, 3], m[1, 3], math.atan2(m[1, 0], m[0, 0]))
+    return planar_matrix(*planar_pose(m))
 
 
 class TransformTree:

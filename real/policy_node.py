@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import time
 from collections import deque
 from collections.abc import Iterable
@@ -32,7 +31,7 @@ import numpy as np
 from policy.planner import DepthPlanner
 from policy.planner_shield import PlannerShield, ShieldConfig
 from real.config import BridgeConfig
-from real.frames import TransformTree, planar_matrix
+from real.frames import TransformTree, planar_matrix, planar_pose
 from real.messages import CameraInfo, Decoder, DepthImage, Odometry, TFMessage, Twist, TwistStamped
 from real.transport import Sample, Transport, silence_report
 from twin.robot import urdf_optical_in_base
@@ -154,7 +153,7 @@ class PolicyNode:
         self._tf = TransformTree()
         self.odom: tuple[float, np.ndarray] | None = None
         """The newest odometry: (time.monotonic() it came, odom <- base as a 4x4)."""
-        self._odom_at_decision: tuple[int, np.ndarray] | None = None  # what the last shielded decision used
+        self._odom_at_decision: tuple[float, np.ndarray] | None = None  # what the last shielded decision used
         self.odom_moves = 0
         """Shielded decisions whose planner memory moved by odometry (the others: by the command)."""
         # Read before the clock starts: the URDF reader's first import takes seconds, a stale-depth stop.
@@ -230,9 +229,8 @@ class PolicyNode:
         self._odom_at_decision = now if recent else None
         if not recent or before is None:
             return None
-        m = np.linalg.inv(before[1]) @ now[1]
         self.odom_moves += 1
-        return float(m[0, 3]), float(m[1, 3]), math.atan2(m[1, 0], m[0, 0])
+        return planar_pose(np.linalg.inv(before[1]) @ now[1])
 
     def poll(self, timeout_s: float) -> None:
         self.dispatch(self.transport.receive(timeout_s) or [])
