@@ -20,12 +20,23 @@ def quaternion_yaw(q: np.ndarray) -> float:
 
 
 def rotation_quaternion(m: np.ndarray) -> np.ndarray:
-    """(x, y, z, w) of a 3x3 rotation matrix."""
-    w = math.sqrt(max(0.0, 1.0 + m[0, 0] + m[1, 1] + m[2, 2])) / 2
-    x = math.copysign(math.sqrt(max(0.0, 1.0 + m[0, 0] - m[1, 1] - m[2, 2])) / 2, m[2, 1] - m[1, 2])
-    y = math.copysign(math.sqrt(max(0.0, 1.0 - m[0, 0] + m[1, 1] - m[2, 2])) / 2, m[0, 2] - m[2, 0])
-    z = math.copysign(math.sqrt(max(0.0, 1.0 - m[0, 0] - m[1, 1] + m[2, 2])) / 2, m[1, 0] - m[0, 1])
-    return np.array([x, y, z, w])
+    """(x, y, z, w) of a 3x3 rotation matrix.
+
+    Shepperd's way: the largest component comes from the diagonal and the others from off-diagonal sums and
+    differences. Taking each from the diagonal turns a float32 matrix's 1e-7 rounding into a 1e-4 rotation."""
+    m = np.asarray(m, float)
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    largest = int(np.argmax([m[0, 0], m[1, 1], m[2, 2], trace]))
+    if largest == 3:
+        w = math.sqrt(max(0.0, 1.0 + trace)) / 2
+        q = [(m[2, 1] - m[1, 2]) / (4 * w), (m[0, 2] - m[2, 0]) / (4 * w), (m[1, 0] - m[0, 1]) / (4 * w), w]
+    else:
+        i, j, k = largest, (largest + 1) % 3, (largest + 2) % 3
+        big = math.sqrt(max(0.0, 1.0 + m[i, i] - m[j, j] - m[k, k])) / 2
+        q = [0.0, 0.0, 0.0, (m[k, j] - m[j, k]) / (4 * big)]
+        q[i], q[j], q[k] = big, (m[j, i] + m[i, j]) / (4 * big), (m[k, i] + m[i, k]) / (4 * big)
+    q = np.array(q) / np.linalg.norm(q)
+    return q if q[3] >= 0 else -q
 
 
 def quaternion_matrix(t: np.ndarray, q: np.ndarray) -> np.ndarray:

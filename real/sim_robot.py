@@ -1,10 +1,11 @@
 """`twin sim-robot`: the twin as if it were the real robot on a ROS 2 graph.
 
 It publishes depth (through a sensor model), camera_info, odom and tf at the real sensor's rates on
-any transport, obeys /cmd_vel, and stops when commands go stale. Odometry starts at the origin like a
-real base's (the scene pose of the start is the odom frame's origin). A move that would end in contact
-is undone, so the robot stops at an obstacle instead of entering it; a collision is counted and logged.
-"""
+any transport, obeys /cmd_vel, and stops when commands go stale. tf is split as robot_state_publisher
+splits it: odom -> base and the head's pan and tilt joints on /tf, the camera's fixed links latched once
+on /tf_static. Odometry starts at the origin like a real base's (the scene pose of the start is the odom
+frame's origin). A move that would end in contact is undone, so the robot stops at an obstacle instead of
+entering it; a collision is counted and logged."""
 
 from __future__ import annotations
 
@@ -32,6 +33,7 @@ from scenes.contract import D435_DEPTH
 from scenes.spec import Pose2D, SceneSpec
 from twin import interrupts
 from twin.camera import DepthCameraConfig
+from twin.robot import OPTICAL_FRAME
 from twin.sensors import make_sensor
 from twin.sim import SimConfig, TwinSim
 
@@ -140,6 +142,7 @@ class SimRobot:
         transport.advertise(b.camera_info, CameraInfo.ROS_TYPE)
         transport.advertise(b.odom, Odometry.ROS_TYPE)
         transport.advertise(b.tf, TFMessage.ROS_TYPE)
+        transport.advertise(b.tf_static, TFMessage.ROS_TYPE)
         transport.subscribe(b.cmd_vel, self.cmd_type)
         self.rng = np.random.default_rng(c.seed)
         self.sim.render()  # the first picture builds the renderer's pipelines (seconds): not on the live clock
@@ -155,6 +158,7 @@ class SimRobot:
         self._next_depth = self._next_odom = 0.0
         self.behind_s = 0.0  # how far a realtime run trails the wall clock (set by run())
         self.decoder = Decoder(self.stats.malformed)
+        self._publish_fixed_links()
 
     @property
     def sim_time_s(self) -> float:
@@ -223,12 +227,23 @@ class SimRobot:
         v, w = self.sim.robot.twist
         odom = Odometry.planar(stamp, pose.x, pose.y, pose.yaw, v, w, b.frames.odom, b.frames.base)
         self.transport.publish(b.odom, odom, stamp)
-        rel = self.sim.robot.optical_in_base()
-        t_opt, q_opt = rel[:3, 3], rotation_quaternion(rel[:3, :3])
         tf = TFMessage([Transform(stamp, b.frames.odom, b.frames.base, odom.position, odom.orientation),
-                        Transform(stamp, b.frames.base, b.frames.depth_optical, t_opt, q_opt)])
+                        *self._camera_links(stamp, moving=True)])
         self.transport.publish(b.tf, tf, stamp)
         self.stats.odom_msgs += 1
+
+    def _camera_links(self, stamp: int, moving: bool) -> list[Transform]:
+        """The camera chain's moving (or fixed) joints, its ends named by the bridge's frames."""
+        f = self.config.bridge.frames
+        ends = {"base_link": f.base, OPTICAL_FRAME: f.depth_optical}
+        return [Transform(stamp, ends.get(link.parent, link.parent), ends.get(link.child, link.child),
+                          link.transform[:3, 3], rotation_quaternion(link.transform[:3, :3]))
+                for link in self.sim.robot.camera_chain() if link.moving == moving]
+
+    def _publish_fixed_links(self) -> None:
+        # Once, as robot_state_publisher does: transient local durability hands it to late joiners.
+        stamp = self.stamp_ns()
+        self.transport.publish(self.config.bridge.tf_static, TFMessage(self._camera_links(stamp, moving=False)), stamp)
 
     def _publish_depth(self) -> None:
         b, stamp = self.config.bridge, self.stamp_ns()

@@ -128,3 +128,23 @@ def test_the_urdf_alone_places_the_camera_where_the_sapien_robot_carries_it(wall
         np.testing.assert_allclose(urdf_optical_in_base(pan=pan, tilt=tilt), wall_sim.robot.optical_in_base(),
                                    atol=1e-5)
     wall_sim.reset()
+
+
+def test_the_camera_chain_splits_as_robot_state_publisher_does_and_composes_to_the_mount(wall_sim):
+    import itertools
+
+    import yourdfpy
+
+    from twin.robot import default_urdf
+
+    urdf = yourdfpy.URDF.load(str(default_urdf()), build_scene_graph=True, load_meshes=False)
+    wall_sim.robot.set_head(0.3, 0.4)
+    chain = wall_sim.robot.camera_chain()
+    assert chain[0].parent == "base_link" and chain[-1].child == "camera_depth_optical_frame"
+    assert all(a.child == b.parent for a, b in itertools.pairwise(chain))
+    by_child = {j.child: j for j in urdf.joint_map.values()}
+    assert [link.moving for link in chain] == [by_child[link.child].type != "fixed" for link in chain]
+    assert sum(link.moving for link in chain) == 2  # pan and tilt
+    composed = np.linalg.multi_dot([link.transform for link in chain])
+    np.testing.assert_allclose(composed, wall_sim.robot.optical_in_base(), atol=1e-6)
+    wall_sim.reset()

@@ -247,6 +247,48 @@ def test_a_camera_chain_split_over_tf_and_tf_static_in_a_bag_rosbags_wrote_gives
     follower.close()
 
 
+def test_sim_robot_latches_its_fixed_camera_links_on_tf_static_as_rosbags_reads_them(real_bag):
+    """robot_state_publisher's split, read by rosbags' own rosbag2 reader: the pan and tilt joints on /tf,
+    the fixed links once on /tf_static, offered transient local so that a late joiner still gets them."""
+    from rosbags.interfaces import QosDurability
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    from real.frames import quaternion_matrix
+    from twin.robot import urdf_optical_in_base
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(real_bag) as reader:
+        by_topic = {c.topic: c for c in reader.connections}
+        static, moving = by_topic["/tf_static"], by_topic["/tf"]
+        assert static.msgcount == 1
+        assert [q.durability for q in static.ext.offered_qos_profiles] == [QosDurability.TRANSIENT_LOCAL]
+        links = {}
+        for connection, _, raw in reader.messages(connections=[static, moving]):
+            for t in ts.deserialize_cdr(raw, connection.msgtype).transforms:
+                xyz, q = t.transform.translation, t.transform.rotation
+                links[t.child_frame_id] = (connection.topic, t.header.frame_id,
+                                           quaternion_matrix(np.array([xyz.x, xyz.y, xyz.z]), [q.x, q.y, q.z, q.w]))
+    assert {child: (topic, parent) for child, (topic, parent, _) in links.items()} == {
+        "base_link": ("/tf", "odom"), "pan_link": ("/tf", "base_link"), "tilt_link": ("/tf", "pan_link"),
+        "camera_link": ("/tf_static", "tilt_link"), "camera_depth_frame": ("/tf_static", "camera_link"),
+        "camera_depth_optical_frame": ("/tf_static", "camera_depth_frame")}
+    mount = np.linalg.multi_dot([links[f][2] for f in ("pan_link", "tilt_link", "camera_link", "camera_depth_frame",
+                                                       "camera_depth_optical_frame")])
+    np.testing.assert_allclose(mount, urdf_optical_in_base(), atol=1e-6)
+
+
+def test_a_rotation_from_a_float32_matrix_keeps_float32_precision():
+    from real.frames import quaternion_matrix, rotation_quaternion, yaw_quaternion
+
+    for yaw in (0.0, 1e-5, 0.3, np.pi - 1e-5):
+        m = quaternion_matrix(np.zeros(3), yaw_quaternion(yaw))[:3, :3]
+        q = rotation_quaternion(m.astype(np.float32))
+        np.testing.assert_allclose(q, yaw_quaternion(yaw), atol=1e-6)  # not sqrt(1e-7) = 3e-4
+    optical = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]], np.float32)
+    np.testing.assert_allclose(rotation_quaternion(optical), [-0.5, 0.5, -0.5, 0.5], atol=1e-7)
+
+
 def test_twin_follow_live_pairs_a_sim_robot_in_another_process(tmp_path):
     from live_helpers import domain
 

@@ -72,6 +72,20 @@ def urdf_optical_in_base(urdf: Path | None = None, pan: float = 0.0, tilt: float
     return np.asarray(robot.get_transform(OPTICAL_FRAME, "base_link"), float)
 
 
+@dataclass(frozen=True)
+class FrameLink:
+    """One URDF joint on the camera's chain, as robot_state_publisher sends it on tf."""
+
+    parent: str
+    """Parent link name."""
+    child: str
+    """Child link name."""
+    moving: bool
+    """A joint that moves (/tf) rather than a fixed one (/tf_static)."""
+    transform: np.ndarray
+    """4x4 pose of the child in the parent at the head's current pan and tilt."""
+
+
 def planar_quat(yaw: float) -> list[float]:
     """SAPIEN quaternion (w, x, y, z) for a rotation about z."""
     return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
@@ -153,6 +167,19 @@ class TrackedRobot:
         base = self.links["base_link"].entity.pose.to_transformation_matrix()
         optical = self.links[OPTICAL_FRAME].entity.pose.to_transformation_matrix()
         return np.linalg.inv(base) @ optical
+
+    def camera_chain(self) -> list[FrameLink]:
+        """base_link -> depth optical frame one joint at a time, base first, at the current pan and tilt."""
+        by_child = {j.child_link.name: j for j in self.articulation.get_joints() if j.parent_link is not None}
+        chain, link = [], OPTICAL_FRAME
+        while link != "base_link":
+            joint = by_child[link]
+            parent = joint.parent_link
+            transform = (np.linalg.inv(parent.entity.pose.to_transformation_matrix())
+                         @ joint.child_link.entity.pose.to_transformation_matrix())
+            chain.append(FrameLink(parent.name, link, joint.type != "fixed", transform))
+            link = parent.name
+        return chain[::-1]
 
     # --- drive ----------------------------------------------------------------------------------
     def command(self, v: float, w: float) -> None:
