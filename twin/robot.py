@@ -120,6 +120,7 @@ class TrackedRobot:
         self._wheel_radius = np.array([self._radius(names[i]) for i in range(len(names))])
         self._qpos = np.zeros(len(names), dtype=np.float32)
         self.link_entities = {link.entity for link in self.articulation.links}
+        self._camera_joints: list | None = None  # base_link -> optical frame, found on first use
         self.entity_ids = {e.per_scene_id for e in self.link_entities}
         self.twist = (0.0, 0.0)  # the body (v, w) the tracks currently produce
         self.belt = (0.0, 0.0)
@@ -170,16 +171,17 @@ class TrackedRobot:
 
     def camera_chain(self) -> list[FrameLink]:
         """base_link -> depth optical frame one joint at a time, base first, at the current pan and tilt."""
-        by_child = {j.child_link.name: j for j in self.articulation.get_joints() if j.parent_link is not None}
-        chain, link = [], OPTICAL_FRAME
-        while link != "base_link":
-            joint = by_child[link]
-            parent = joint.parent_link
-            transform = (np.linalg.inv(parent.entity.pose.to_transformation_matrix())
-                         @ joint.child_link.entity.pose.to_transformation_matrix())
-            chain.append(FrameLink(parent.name, link, joint.type != "fixed", transform))
-            link = parent.name
-        return chain[::-1]
+        if self._camera_joints is None:  # the joints never change: walk the tree once, not at every tf tick
+            by_child = {j.child_link.name: j for j in self.articulation.get_joints() if j.parent_link is not None}
+            joints, link = [], OPTICAL_FRAME
+            while link != "base_link":
+                joints.append(by_child[link])
+                link = joints[-1].parent_link.name
+            self._camera_joints = joints[::-1]
+        return [FrameLink(j.parent_link.name, j.child_link.name, j.type != "fixed",
+                          np.linalg.inv(j.parent_link.entity.pose.to_transformation_matrix())
+                          @ j.child_link.entity.pose.to_transformation_matrix())
+                for j in self._camera_joints]
 
     # --- drive ----------------------------------------------------------------------------------
     def command(self, v: float, w: float) -> None:
