@@ -4,7 +4,8 @@ In every state a depth planner (policy.planner.DepthPlanner) sees the same frame
 and rolls each action out. The policy's action stands unless the planner found no escape after it while it
 found one after another action; then the policy takes its best-valued action among those with an escape.
 With a clearance, an escape must keep the footprint that far from every obstacle to count, where some action
-has such a roomy one; otherwise any escape counts. The planner's own margin (0.1 m) lets a policy pick the
+has such a roomy one; otherwise any escape counts (or, with `recover`, the planner's own choice stands until
+a roomy escape is back). The planner's own margin (0.1 m) lets a policy pick the
 action that grazes a wall, and the next frame, a few centimetres closer, can leave it no escape at all.
 Where the planner finds none at all, the policy takes its best-valued action among those whose manoeuvres
 last longest; where every manoeuvre is blocked at once (boxed in, or blinded: active stereo's phantom points),
@@ -46,6 +47,11 @@ class ShieldConfig:
     see_through_m; 0 = never): sensor noise would otherwise box the robot in, and the policy's own action would
     stand unvetted."""
 
+    recover: bool = False
+    """Where some action keeps an escape but none as roomy as the clearance, the planner's own choice (it weighs
+    clearance) stands instead of the policy's best-valued escape, until a roomy one is back. Without it the
+    policy may keep taking the narrowest escape on offer, and a corner it turns into too late leaves none."""
+
     def __post_init__(self) -> None:
         if self.memory_frames < 1 or min(self.clearance_m, self.see_through_m) < 0:
             raise ValueError(f"ShieldConfig needs memory_frames >= 1, clearance_m >= 0 and see_through_m >= 0, "
@@ -76,12 +82,14 @@ class PlannerShield:
         command in force (info: "command", and "step", 0 at a start), and `values` (one per action) rank what
         it allows."""
         q = np.asarray(values, dtype=np.float64)[None]
-        planner(obs, info)
+        planners_choice = planner(obs, info)
         safe = planner.safe_actions
         roomy = safe & (planner.escape_clearance >= self.config.clearance_m)
         # where nothing is safe, the actions whose manoeuvres last longest; boxed in, those are all of them
         longest = planner.escape_seconds >= planner.escape_seconds.max() - 1e-9
         allowed = roomy if roomy.any() else safe if safe.any() else longest
+        if self.config.recover and safe.any() and not roomy.any():
+            allowed = np.arange(len(allowed)) == planners_choice
         action = int(shielded(q, allowed[None].astype(np.float64), 0.5).argmax(axis=1)[0])
         self.steps += 1
         self.vetoed += int(action != int(q.argmax()))

@@ -75,12 +75,13 @@ class PlannerVerdicts:
     """A stand-in for a depth planner's per-action verdicts on one state (what PlannerShield.choose reads), so
     the shield's ranking can be pinned case by case; the real planner's are pinned in tests/test_planner.py."""
 
-    def __init__(self, safe, clearance, seconds):
+    def __init__(self, safe, clearance, seconds, choice=None):
         self.safe_actions, self.escape_clearance = np.array(safe, bool), np.array(clearance, float)
         self.escape_seconds = np.array(seconds, float)
+        self.choice = int(self.escape_clearance.argmax()) if choice is None else choice
 
     def __call__(self, obs, info):
-        return int(self.escape_seconds.argmax())
+        return self.choice
 
 
 def test_the_shield_prefers_roomy_escapes_then_any_then_the_longest_lasting_and_boxed_in_leaves_the_policy_be():
@@ -98,6 +99,20 @@ def test_the_shield_prefers_roomy_escapes_then_any_then_the_longest_lasting_and_
     summary = shield.summary()
     assert summary["steps"] == 5 and summary["vetoed_share"] == 0.6
     assert summary["no_safe_action_share"] == 0.4 and summary["no_roomy_escape_share"] == 0.2
+
+
+def test_a_recovering_shield_lets_the_planner_choose_where_no_escape_is_roomy_and_only_there():
+    shield = PlannerShield(ShieldConfig(clearance_m=0.3, recover=True))
+    values = np.array([3.0, 2.0, 1.0, 0.0])
+    cases = [  # (safe, clearance, seconds, the planner's choice) -> action
+        (([0, 1, 1, 0], [0, 0.1, 0.2, 0], [4, 16, 16, 2], 2), 2),  # none roomy: the planner's choice, not 1
+        (([1, 1, 1, 0], [0.1, 0.2, 0.4, 0], [16, 16, 16, 2], 1), 2),  # a roomy one: the policy's best of those
+        (([0, 0, 0, 0], [0, 0, 0, 0], [1.2, 3.4, 3.4, 0.2], 2), 1),  # none safe: as without recovery
+        (([1, 1, 1, 1], [0.5, 0.5, 0.5, 0.5], [16, 16, 16, 16], 3), 0),  # all roomy: no veto
+    ]
+    for verdicts, expected in cases:
+        assert shield.choose(values, PlannerVerdicts(*verdicts), np.zeros((1, 4, 4)), {}) == expected, verdicts
+    assert shield.summary()["recover"] is True and shield.summary()["vetoed_share"] == 0.75
 
 
 def test_the_shields_ranking_keeps_the_policys_argmax_when_nothing_is_safe_and_takes_the_best_safe_one():
@@ -125,4 +140,5 @@ def test_a_shielded_checkpoint_reports_its_vetoes_and_shielding_a_baseline_or_a_
     assert "--planner-shield drives in scenes; on a recording" in capsys.readouterr().err
     assert main(["eval", "lnd3qn_curriculum_randomised", "--shield-clearance", "0.2",
                  "--out", str(tmp_path / "x")]) == 2
-    assert "--shield-clearance and --shield-see-through need --planner-shield" in capsys.readouterr().err
+    assert ("--shield-clearance, --shield-see-through and --shield-recover need --planner-shield"
+            in capsys.readouterr().err)
