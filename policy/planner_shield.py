@@ -46,11 +46,12 @@ class ShieldConfig:
     """A remembered point is forgotten once the newest frame sees this far (m) past it (PlannerConfig.
     see_through_m; 0 = never): sensor noise would otherwise box the robot in, and the policy's own action would
     stand unvetted."""
-
-    recover: bool = False
+    recover: bool = True
     """Where some action keeps an escape but none as roomy as the clearance, the planner's own choice (it weighs
     clearance) stands instead of the policy's best-valued escape, until a roomy one is back. Without it the
-    policy may keep taking the narrowest escape on offer, and a corner it turns into too late leaves none."""
+    policy kept taking the narrowest escape on offer into a room's corner until none was left. On validation
+    scenes (scene seed 500, open_few; bench/results/planner_shield.json 'recovery') it lifted the shipped
+    policy from 0.90 / 0.95 / 0.70 to 1.00 under clean / RealSense / Kinect depth."""
 
     def __post_init__(self) -> None:
         if self.memory_frames < 1 or min(self.clearance_m, self.see_through_m) < 0:

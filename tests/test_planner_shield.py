@@ -84,8 +84,8 @@ class PlannerVerdicts:
         return self.choice
 
 
-def test_the_shield_prefers_roomy_escapes_then_any_then_the_longest_lasting_and_boxed_in_leaves_the_policy_be():
-    shield = PlannerShield(ShieldConfig(clearance_m=0.3))
+def test_without_recovery_the_shield_prefers_roomy_escapes_then_any_then_the_longest_lasting_or_the_policys_own():
+    shield = PlannerShield(ShieldConfig(clearance_m=0.3, recover=False))
     values = np.array([3.0, 2.0, 1.0, 0.0])  # the policy ranks action 0 first
     cases = [  # (safe, clearance, seconds) -> action
         (([1, 1, 1, 0], [0.1, 0.2, 0.4, 0], [16, 16, 16, 2]), 2),  # only action 2's escape is roomy
