@@ -33,7 +33,8 @@ def add_planner_shield_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--planner-shield", type=NONNEGATIVE_INT, default=0, metavar="FRAMES",
                    help="a depth planner remembering FRAMES frames vetoes the policy's action where it finds no "
                         "escape after it but one after another action; the policy then takes its best-valued "
-                        "action with an escape (a safety filter; the weights are unchanged; default 0: none; "
+                        "action with an escape, or the planner's own choice where none is roomy "
+                        "(--shield-recover) (a safety filter; the weights are unchanged; default 0: none; "
                         "60 is the planner baseline's memory)")
     def with_shield(field: str) -> str:
         text = field_help(*SHIELD, field)
