@@ -4,9 +4,9 @@ In every state a depth planner (policy.planner.DepthPlanner) sees the same frame
 and rolls each action out. The policy's action stands unless the planner found no escape after it while it
 found one after another action; then the policy takes its best-valued action among those with an escape.
 With a clearance, an escape must keep the footprint that far from every obstacle to count, where some action
-has such a roomy one; otherwise any escape counts (or, with `recover`, the planner's own choice stands until
-a roomy escape is back). The planner's own margin (0.1 m) lets a policy pick the
-action that grazes a wall, and the next frame, a few centimetres closer, can leave it no escape at all.
+has such a roomy one; otherwise the planner's own choice stands until a roomy escape is back (`recover`, the
+default), or any escape counts. The planner's own margin (0.1 m) lets a policy pick the action that grazes a
+wall, and the next frame, a few centimetres closer, can leave it no escape at all.
 Where the planner finds none at all, the policy takes its best-valued action among those whose manoeuvres
 last longest; where every manoeuvre is blocked at once (boxed in, or blinded: active stereo's phantom points),
 they all tie and the policy's own action stands, so a blinded shield falls back to the policy, not a guess.
@@ -88,14 +88,18 @@ class PlannerShield:
         roomy = safe & (planner.escape_clearance >= self.config.clearance_m)
         # where nothing is safe, the actions whose manoeuvres last longest; boxed in, those are all of them
         longest = planner.escape_seconds >= planner.escape_seconds.max() - 1e-9
-        allowed = roomy if roomy.any() else safe if safe.any() else longest
-        if self.config.recover and safe.any() and not roomy.any():
-            allowed = np.arange(len(allowed)) == planners_choice
+        tight = safe.any() and not roomy.any()  # escapes, but none roomy
+        if roomy.any():
+            allowed = roomy
+        elif tight:
+            allowed = np.arange(len(safe)) == planners_choice if self.config.recover else safe
+        else:
+            allowed = longest
         action = int(shielded(q, allowed[None].astype(np.float64), 0.5).argmax(axis=1)[0])
         self.steps += 1
         self.vetoed += int(action != int(q.argmax()))
         self.none_safe += int(not safe.any())
-        self.none_roomy += int(safe.any() and not roomy.any())
+        self.none_roomy += int(tight)
         return action
 
     def summary(self) -> dict:
