@@ -28,7 +28,7 @@ def add_env_setup_options(p: argparse.ArgumentParser, sensor: str = "clean", ran
 
 
 def add_planner_shield_options(p: argparse.ArgumentParser) -> None:
-    """--planner-shield, --shield-clearance, --shield-see-through and --shield-recover (ShieldConfig), for
+    """--planner-shield and the --shield-* options (ShieldConfig), for
     `twin eval` and `twin drive-policy`; `shield_config` reads them."""
     p.add_argument("--planner-shield", type=NONNEGATIVE_INT, default=0, metavar="FRAMES",
                    help="a depth planner remembering FRAMES frames vetoes the policy's action where it finds no "
@@ -44,6 +44,8 @@ def add_planner_shield_options(p: argparse.ArgumentParser) -> None:
                    help=with_shield("clearance_m"))
     p.add_argument("--shield-see-through", type=number(float, 0, 10), default=None, metavar="METRES",
                    help=with_shield("see_through_m"))
+    p.add_argument("--shield-pass-under", type=number(float, 0, 10), default=None, metavar="METRES",
+                   help=with_shield("pass_under_m"))
     p.add_argument("--shield-recover", action=argparse.BooleanOptionalAction, default=None,
                    help=with_shield("recover"))
 
@@ -53,11 +55,11 @@ def shield_config(args: argparse.Namespace) -> ShieldConfig | None:
     from policy.planner_shield import ShieldConfig
 
     tuned = {"clearance_m": args.shield_clearance, "see_through_m": args.shield_see_through,
-             "recover": args.shield_recover}
+             "pass_under_m": args.shield_pass_under, "recover": args.shield_recover}
     if not args.planner_shield:
         if any(v is not None for v in tuned.values()):
-            raise ValueError("--shield-clearance, --shield-see-through and --shield-recover need --planner-shield "
-                             "FRAMES")
+            raise ValueError("--shield-clearance, --shield-see-through, --shield-pass-under and --shield-recover "
+                             "need --planner-shield FRAMES")
         return None
     return ShieldConfig(args.planner_shield, **{k: v for k, v in tuned.items() if v is not None})
 

@@ -77,6 +77,14 @@ class PlannerConfig:
     frames of them box a robot in; what the camera no longer sees (an obstacle beside the robot) is kept,
     and a walking person's old places are dropped as the camera sees past them. 0 = every point is kept for
     the whole memory (the planner baseline's and teacher's figures)."""
+    pass_under_m: float = 0.0
+    """The robot's height with a margin (m; the twin's top is its camera, at 0.26 m). An obstacle point higher
+    than this is dropped (newest frame) or forgotten (remembered) where the newest frame sees more than
+    see_through_m past the space under it, at any cell_m step from min_height up: it does not stand on the
+    floor, so the robot passes under it (a chair's seat, a table's top); what stands under it in the robot's
+    way shows points of its own. Active
+    stereo's mismatches float at 0.3-0.6 m over open floor; a floor-standing obstacle hides the space under
+    it. 0 = off; needs see_through_m > 0."""
     cell_m: float = 0.05
     """The depth planner's obstacle points fall into cells of this size (m)."""
     pixel_stride: int = 2
@@ -92,6 +100,9 @@ class PlannerConfig:
         if min(self.memory_frames, self.pixel_stride) < 1 or self.cell_m <= 0 or self.see_through_m < 0:
             raise ValueError("PlannerConfig.memory_frames and pixel_stride must be >= 1, cell_m > 0, "
                              "see_through_m >= 0")
+        if self.pass_under_m < 0 or (self.pass_under_m and not self.see_through_m > 0):
+            raise ValueError(f"PlannerConfig.pass_under_m must be >= 0 and needs see_through_m > 0, got "
+                             f"{self.pass_under_m} with see_through_m {self.see_through_m}")
 
 
 REPEAT = -1
@@ -259,7 +270,8 @@ class DepthPlanner(_RolloutPlanner):
 
     def _observe(self, observation: np.ndarray, info: dict) -> None:
         """Moves the remembered points by the last step's motion, forgets those the newest frame sees through
-        (see_through_m) and adds the newest frame's. The motion is info["motion"] where given (x, y, yaw of
+        (see_through_m) or, higher than the robot, sees past the space under (pass_under_m), and adds the
+        newest frame's but those it sees past the space under. The motion is info["motion"] where given (x, y, yaw of
         this step's base in the last step's: a live robot's odometry), else the command's dead reckoning,
         which a slipping track makes drift."""
         if info.get("step", 0) == 0:
@@ -272,24 +284,44 @@ class DepthPlanner(_RolloutPlanner):
             self._memory = [np.concatenate([_place_inverse(p[:, :2], moved), p[:, 2:]], axis=1)
                             for p in self._memory]
             if self.config.see_through_m > 0:
-                self._memory = [p[~self._seen_through(p, observation[-1])] for p in self._memory]
-        self._memory.append(self._thin(self._obstacle_points(observation[-1])))
+                self._memory = [p[~(self._seen_through(p, observation[-1]) | self._seen_under(p, observation[-1]))]
+                                for p in self._memory]
+        points = self._obstacle_points(observation[-1])
+        self._memory.append(self._thin(points[~self._seen_under(points, observation[-1])]))
         del self._memory[:-self.config.memory_frames]
         self._grid = self._occupancy(self.obstacle_points)
 
     def _seen_through(self, points: np.ndarray, frame: np.ndarray) -> np.ndarray:
         """Which (N, 3) base-frame points `frame` shows valid depth more than see_through_m beyond."""
-        local = (points - self._camera) @ self._rotation  # into the optical frame: z is the depth
-        k, z = self._intrinsics, local[:, 2]
+        return self._seen_past((points - self._camera) @ self._rotation, frame)
+
+    def _seen_past(self, local: np.ndarray, frame: np.ndarray) -> np.ndarray:
+        """Which (..., 3) optical-frame points `frame` shows valid depth more than see_through_m beyond."""
+        k, z = self._intrinsics, local[..., 2]
         ahead = z > 1e-3
-        u = np.full(len(points), -1)
-        v = np.full(len(points), -1)
-        u[ahead] = np.round(k.fx * local[ahead, 0] / z[ahead] + k.cx)
-        v[ahead] = np.round(k.fy * local[ahead, 1] / z[ahead] + k.cy)
+        safe_z = np.where(ahead, z, 1.0)
+        u = np.where(ahead, np.round(k.fx * local[..., 0] / safe_z + k.cx), -1).astype(int)
+        v = np.where(ahead, np.round(k.fy * local[..., 1] / safe_z + k.cy), -1).astype(int)
         inside = ahead & (u >= 0) & (u < frame.shape[1]) & (v >= 0) & (v < frame.shape[0])
-        seen = np.zeros(len(points))
-        seen[inside] = frame[v[inside], u[inside]]
+        seen = np.where(inside, frame[np.where(inside, v, 0), np.where(inside, u, 0)], 0.0)
         return inside & (seen > 0) & (seen > z + self.config.see_through_m)
+
+    def _seen_under(self, points: np.ndarray, frame: np.ndarray) -> np.ndarray:
+        """Which (N, 3) base-frame points are higher than pass_under_m and `frame` sees past the space under,
+        at any cell_m step from min_height up to the point."""
+        cfg = self.config
+        under = np.zeros(len(points), bool)
+        high = np.flatnonzero(points[:, 2] > cfg.pass_under_m) if cfg.pass_under_m > 0 else np.zeros(0, int)
+        if not len(high):
+            return under
+        heights = np.arange(cfg.min_height, cfg.max_height, cfg.cell_m)
+        floor = points[high].copy()
+        floor[:, 2] = 0.0
+        # (points, heights, 3) in the optical frame: a step up in base z is a step along the rotation's z row
+        local = ((floor - self._camera) @ self._rotation)[:, None] + heights[None, :, None] * self._rotation[2]
+        below = heights[None] < points[high, 2, None] - cfg.cell_m / 2
+        under[high] = (self._seen_past(local, frame) & below).any(axis=1)
+        return under
 
     def _boxed_in(self, info: dict) -> None:
         # Once per episode: with clear ground around, this means phantom points near the robot (active

@@ -5,8 +5,9 @@ and rolls each action out. The policy's action stands unless the planner found n
 found one after another action; then the policy takes its best-valued action among those with an escape.
 With a clearance, an escape must keep the footprint that far from every obstacle to count, where some action
 has such a roomy one; otherwise the planner's own choice stands until a roomy escape is back (`recover`, the
-default), or any escape counts. The planner's own margin (0.1 m) lets a policy pick the action that grazes a
-wall, and the next frame, a few centimetres closer, can leave it no escape at all.
+default), or any escape counts. The planner's own margin (0.1 m) lets a policy pick the action that grazes
+a wall, and the next frame, a few centimetres closer, can leave it no escape at all. A point higher than the
+robot with open floor seen under it is no obstacle (`pass_under_m`): active stereo's mismatches float there.
 Where the planner finds none at all, the policy takes its best-valued action among those whose manoeuvres
 last longest; where every manoeuvre is blocked at once (boxed in, or blinded: active stereo's phantom points),
 they all tie and the policy's own action stands, so a blinded shield falls back to the policy, not a guess.
@@ -46,6 +47,9 @@ class ShieldConfig:
     """A remembered point is forgotten once the newest frame sees this far (m) past it (PlannerConfig.
     see_through_m; 0 = never): sensor noise would otherwise box the robot in, and the policy's own action would
     stand unvetted."""
+    pass_under_m: float = 0.0
+    """A remembered or new obstacle point higher than this (m) goes where the newest frame sees past the space
+    under it (PlannerConfig.pass_under_m; 0 = off). The twin's robot is 0.26 m high (its camera's top)."""
     recover: bool = True
     """Where some action keeps an escape but none as roomy as the clearance, the planner's own choice (it weighs
     clearance) stands instead of the policy's best-valued escape, until a roomy one is back. Without it the
@@ -54,15 +58,20 @@ class ShieldConfig:
     policy from 0.90 / 0.95 / 0.70 to 1.00 under clean / RealSense / Kinect depth."""
 
     def __post_init__(self) -> None:
-        if self.memory_frames < 1 or min(self.clearance_m, self.see_through_m) < 0:
-            raise ValueError(f"ShieldConfig needs memory_frames >= 1, clearance_m >= 0 and see_through_m >= 0, "
-                             f"got {self.memory_frames}, {self.clearance_m}, {self.see_through_m}")
+        if self.memory_frames < 1 or min(self.clearance_m, self.see_through_m, self.pass_under_m) < 0:
+            raise ValueError(f"ShieldConfig needs memory_frames >= 1 and clearance_m, see_through_m and "
+                             f"pass_under_m >= 0, got {self.memory_frames}, {self.clearance_m}, "
+                             f"{self.see_through_m}, {self.pass_under_m}")
+        if self.pass_under_m and not self.see_through_m:
+            raise ValueError("ShieldConfig.pass_under_m needs see_through_m > 0 (it is seeing past the space "
+                             "under a point)")
 
     def planner(self, base: PlannerConfig | None = None) -> PlannerConfig:
         """`base` (default PlannerConfig()) with this memory and forgetting, and no boxed-in warning (a policy
         that drives into walls makes that no news)."""
         return dataclasses.replace(base or PlannerConfig(), memory_frames=self.memory_frames,
-                                   see_through_m=self.see_through_m, warn_blind=False)
+                                   see_through_m=self.see_through_m, pass_under_m=self.pass_under_m,
+                                   warn_blind=False)
 
 
 class PlannerShield:

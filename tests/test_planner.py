@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -79,6 +80,51 @@ def test_remembered_points_the_newest_frame_sees_through_are_forgotten_and_those
     assert beside.sum() >= 5
 
 
+def test_points_above_the_robot_with_open_floor_seen_under_them_go_and_floor_standing_ones_stay():
+    from scenes.geometry import leg_positions
+    from scenes.spec import Chair
+
+    # A box stands on the floor; a chair's seat and back stand on thin legs, which are all the robot can hit.
+    box, chair = Box(center=(1.5, 0.6), size=(0.4, 0.4, 0.5)), Chair(center=(1.6, -0.6))
+    spec = open_floor(box, chair, walls=[wall_ahead(4.0)], size=(14.0, 14.0))
+    env = TrackedNavEnv(spec)
+    obs, info = env.reset(seed=0)
+    config = PlannerConfig(see_through_m=0.2)
+    planners = {m: DepthPlanner.for_env(env, dataclasses.replace(config, pass_under_m=m)) for m in (0.0, 0.26)}
+    env.close()
+    still = {**info, "command": (0.0, 0.0), "motion": (0.0, 0.0, 0.0)}
+    # Active stereo's mismatches: a blob 0.3 m from the camera, 0.35-0.45 m up, over the floor; in its
+    # columns the frame sees the floor and the wall beyond (a new blob), or nothing (a remembered one).
+    floating, hidden = obs.copy(), obs.copy()
+    floating[-1, 4:14, 50:110] = 0.3
+    hidden[-1, 4:14, 50:110] = 0.3
+    hidden[-1, 14:, 50:110] = 0.0
+    near = lambda points: int((points[:, 0] < 0.8).sum())  # noqa: E731 (the robot's front is at 0.22 m)
+    for planner in planners.values():
+        planner(floating, {**still, "step": 0})
+    assert near(planners[0.0].obstacle_points) >= 3 and near(planners[0.26].obstacle_points) == 0
+    for planner in planners.values():
+        planner(hidden, {**still, "step": 0})
+        planner(obs, {**still, "step": 1})  # the next frame sees the floor under the remembered blob
+    assert near(planners[0.0].obstacle_points) >= 3 and near(planners[0.26].obstacle_points) == 0
+    for planner in planners.values():
+        planner(obs, {**still, "step": 0})
+    passing, plain = (to_world(planners[m].obstacle_points, info["pose"]) for m in (0.26, 0.0))
+    legs = np.array(leg_positions(chair))
+
+    def on_chair(points: np.ndarray) -> tuple[int, int]:
+        """(points of the chair within 0.1 m of a leg, the others: its seat and back, in the air)."""
+        chair_points = points[np.hypot(*(points - chair.center).T) < 0.35]
+        by_leg = np.hypot(*(chair_points[:, None] - legs[None]).transpose(2, 0, 1)).min(axis=1) < 0.1
+        return int(by_leg.sum()), int((~by_leg).sum())
+
+    assert on_chair(plain)[1] >= 10  # without it the seat and back are obstacles down to the floor
+    assert on_chair(passing)[0] >= 2 and on_chair(passing)[1] == 0  # with it, the legs are left
+    assert (np.hypot(*(passing - box.center).T) < 0.35).sum() >= 10  # and the box, which stands on the floor
+    with pytest.raises(ValueError, match="pass_under_m"):
+        PlannerConfig(pass_under_m=0.26)  # it sees past the space under a point: it needs see_through_m
+
+
 @pytest.mark.parametrize("planner_type", [DepthPlanner, MapPlanner])
 def test_a_planner_keeps_the_robot_off_the_walls_of_a_small_room_where_full_speed_crashes(planner_type):
     room = open_floor(walls=[wall_ahead(2.0)], size=(5.0, 5.0), start=Pose2D(-0.5, 0.0, 0.0))
@@ -99,8 +145,6 @@ def test_a_planner_keeps_the_robot_off_the_walls_of_a_small_room_where_full_spee
 
 
 def test_the_oracle_steers_round_a_person_standing_in_its_way():
-    import dataclasses
-
     from scenes.spec import Person
 
     standing = Person(start=(2.0, 0.0), waypoints=((2.0, 0.0),), loop=False, speed=0.5)
@@ -196,8 +240,6 @@ def test_the_circle_baseline_reads_no_depth_and_drives_the_tables_smallest_circl
 
 def test_a_judging_planner_agrees_with_its_twin_blames_a_dash_at_a_wall_on_the_policy_and_not_a_circles_crash(
         tmp_path):
-    import dataclasses
-
     from policy.env_setup import EnvSetup
     from policy.evaluate import EvalConfig, evaluate, evaluate_policy
     from scenes.contract import ActionTable
@@ -236,8 +278,6 @@ def test_a_judging_planner_agrees_with_its_twin_blames_a_dash_at_a_wall_on_the_p
 
 
 def test_a_driving_judge_takes_the_wheel_and_scores_the_policys_choices_on_the_planners_own_states(tmp_path):
-    import dataclasses
-
     from policy.env_setup import EnvSetup
     from policy.evaluate import EvalConfig, evaluate, evaluate_policy
     from scenes.contract import ActionTable

@@ -67,7 +67,7 @@ def test_a_clearance_vetoes_an_action_whose_every_escape_grazes_an_obstacle_whil
         env.close()
     assert chosen[0.0] == fast  # full speed keeps an escape: no veto
     assert chosen[between] != fast and room[chosen[between]] >= between  # the best-valued roomy one
-    with pytest.raises(ValueError, match="clearance_m >= 0"):
+    with pytest.raises(ValueError, match="clearance_m, see_through_m and pass_under_m >= 0"):
         ShieldConfig(clearance_m=-0.1)
 
 
@@ -128,9 +128,10 @@ def test_a_shielded_checkpoint_reports_its_vetoes_and_shielding_a_baseline_or_a_
     from twin.cli import main
 
     assert main(["eval", "lnd3qn_curriculum_randomised", "--scenes", "real_a_two_boxes_wall", "--episodes", "1",
-                 "--max-steps", "20", "--planner-shield", "4", "--out", str(tmp_path)]) == 0
+                 "--max-steps", "20", "--planner-shield", "4", "--shield-pass-under", "0.26",
+                 "--out", str(tmp_path)]) == 0
     written = json.loads((tmp_path / "eval.json").read_text())
-    assert written["planner_shield"]["memory_frames"] == 4
+    assert written["planner_shield"]["memory_frames"] == 4 and written["planner_shield"]["pass_under_m"] == 0.26
     assert written["planner_shield"]["steps"] == written["per_episode"][0]["length"]
     assert main(["eval", "circle", "--scenes", "real_a_two_boxes_wall", "--planner-shield", "4",
                  "--out", str(tmp_path / "c")]) == 2
@@ -140,5 +141,8 @@ def test_a_shielded_checkpoint_reports_its_vetoes_and_shielding_a_baseline_or_a_
     assert "--planner-shield drives in scenes; on a recording" in capsys.readouterr().err
     assert main(["eval", "lnd3qn_curriculum_randomised", "--shield-clearance", "0.2",
                  "--out", str(tmp_path / "x")]) == 2
-    assert ("--shield-clearance, --shield-see-through and --shield-recover need --planner-shield"
-            in capsys.readouterr().err)
+    assert ("--shield-clearance, --shield-see-through, --shield-pass-under and --shield-recover need "
+            "--planner-shield" in capsys.readouterr().err)
+    assert main(["eval", "lnd3qn_curriculum_randomised", "--scenes", "real_a_two_boxes_wall", "--planner-shield",
+                 "4", "--shield-see-through", "0", "--shield-pass-under", "0.26", "--out", str(tmp_path / "y")]) == 2
+    assert "pass_under_m needs see_through_m > 0" in capsys.readouterr().err
