@@ -5,8 +5,8 @@ the exact depth of the same state are kept. Then a depth planner with the shield
 stream, and its verdicts (which actions keep an escape) are compared step by step: on the sensor's frames,
 how often it saw no escape at all (boxed in), how often all 7 verdicts matched those on exact depth, and how
 many actions per step it called safe that exact depth did not (false safe) or the reverse (false unsafe).
-Each config in `--configs` (ShieldConfig fields as JSON) is one row; the default rows are the shield as it
-ships and the same with pass_under_m 0.
+Each config in `--configs` (ShieldConfig fields as JSON) is one row; the default rows are the shield with
+pass_under_m 0.26 (the twin robot's height) and 0.
 
     python bench/planner_verdicts.py --sensor stereo --scenes open_few,cafe --episodes 3
 """
@@ -87,8 +87,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scene-seed", type=int, default=500, help="scene seed (default 500: validation scenes)")
     p.add_argument("--episodes", type=int, default=3, help="episodes per family (default 3)")
     p.add_argument("--steps", type=int, default=120, help="steps per episode at most (default 120)")
-    p.add_argument("--configs", default='{"shipped": {}, "pass_under_m 0": {"pass_under_m": 0}}',
-                   help="JSON: row name -> ShieldConfig fields changed from the default")
+    p.add_argument("--configs", default='{"pass_under_m 0.26": {"pass_under_m": 0.26}, "pass_under_m 0": '
+                                        '{"pass_under_m": 0}}',
+                   help="JSON: row name -> ShieldConfig fields changed from the default (default: passing under "
+                        "points higher than 0.26 m, the twin robot's height, and not)")
     p.add_argument("--out", type=Path, default=Path("bench/results/planner_verdicts.json"),
                    help="results file (default bench/results/planner_verdicts.json); rows are merged in")
     args = p.parse_args(argv)
