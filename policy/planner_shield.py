@@ -49,7 +49,10 @@ class ShieldConfig:
     stand unvetted."""
     pass_under_m: float = 0.0
     """A remembered or new obstacle point higher than this (m) goes where the newest frame sees past the space
-    under it (PlannerConfig.pass_under_m; 0 = off). The twin's robot is 0.26 m high (its camera's top)."""
+    under it (PlannerConfig.pass_under_m; 0 = off). The twin's robot is 0.26 m high (its camera's top). Use
+    0.26 with active stereo, whose mismatches float over open floor: held out, the shielded policy went from
+    0.35 to 0.60 there, and seeds 1-2 reached 0.80 (bench/results/planner_shield.json, 'pass_under'). Off by
+    default: in held-out cafes under RealSense it reached 0.60 with it and 0.75 without."""
     recover: bool = True
     """Where some action keeps an escape but none as roomy as the clearance, the planner's own choice (it weighs
     clearance) stands instead of the policy's best-valued escape, until a roomy one is back. Without it the
