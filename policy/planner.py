@@ -78,13 +78,12 @@ class PlannerConfig:
     and a walking person's old places are dropped as the camera sees past them. 0 = every point is kept for
     the whole memory (the planner baseline's and teacher's figures)."""
     pass_under_m: float = 0.0
-    """The robot's height with a margin (m; the twin's top is its camera, at 0.26 m). An obstacle point higher
-    than this is dropped (newest frame) or forgotten (remembered) where the newest frame sees more than
-    see_through_m past the space under it, at any cell_m step from min_height up: it does not stand on the
-    floor, so the robot passes under it (a chair's seat, a table's top); what stands under it in the robot's
-    way shows points of its own. Active
-    stereo's mismatches float at 0.3-0.6 m over open floor; a floor-standing obstacle hides the space under
-    it. 0 = off; needs see_through_m > 0."""
+    """The robot's height (m; the twin's top is its camera, at 0.26 m). An obstacle point higher than this is
+    dropped (newest frame) or forgotten (remembered) where the newest frame sees more than see_through_m past
+    the space under it, at any cell_m step from min_height up: it does not stand on the floor, so the robot
+    passes under it (a chair's seat, a table's top); what stands under it in the robot's way shows points of
+    its own. Active stereo's mismatches float at 0.3-0.6 m over open floor; a floor-standing obstacle hides
+    the space under it. Points lower than this are never dropped. 0 = off; needs see_through_m > 0."""
     cell_m: float = 0.05
     """The depth planner's obstacle points fall into cells of this size (m)."""
     pixel_stride: int = 2
@@ -271,9 +270,9 @@ class DepthPlanner(_RolloutPlanner):
     def _observe(self, observation: np.ndarray, info: dict) -> None:
         """Moves the remembered points by the last step's motion, forgets those the newest frame sees through
         (see_through_m) or, higher than the robot, sees past the space under (pass_under_m), and adds the
-        newest frame's but those it sees past the space under. The motion is info["motion"] where given (x, y, yaw of
-        this step's base in the last step's: a live robot's odometry), else the command's dead reckoning,
-        which a slipping track makes drift."""
+        newest frame's but those it sees past the space under. The motion is info["motion"] where given (x,
+        y, yaw of this step's base in the last step's: a live robot's odometry), else the command's dead
+        reckoning, which a slipping track makes drift."""
         if info.get("step", 0) == 0:
             self._memory.clear()
             self._episode += 1
@@ -325,7 +324,7 @@ class DepthPlanner(_RolloutPlanner):
 
     def _boxed_in(self, info: dict) -> None:
         # Once per episode: with clear ground around, this means phantom points near the robot (active
-        # stereo's mismatches on the near floor do it), and the planner then drives blind.
+        # stereo's mismatches floating ahead do it; see pass_under_m), and the planner then drives blind.
         if self.config.warn_blind and self._warned_in_episode != self._episode:
             self._warned_in_episode = self._episode
             log.warning("depth planner: at step %d every manoeuvre is blocked at once (obstacle points within "
