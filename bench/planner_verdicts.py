@@ -100,9 +100,16 @@ def main(argv: list[str] | None = None) -> int:
     except (json.JSONDecodeError, TypeError, ValueError, AttributeError) as e:
         print(f"--configs: {e}", file=sys.stderr)
         return 2
+    if min(args.episodes, args.steps) < 1:
+        print("--episodes and --steps must be >= 1", file=sys.stderr)
+        return 2
     results = json.loads(args.out.read_text()) if args.out.exists() else {}
     for family in args.scenes.split(","):
-        recorded = record(family, args.scene_seed, args.episodes, args.steps, args.sensor)
+        try:
+            recorded = record(family, args.scene_seed, args.episodes, args.steps, args.sensor)
+        except ValueError as e:  # an unknown family or a bad scene file
+            print(f"--scenes: {e}", file=sys.stderr)
+            return 2
         for name, shield in configs.items():
             row = {"command": " ".join(["python bench/planner_verdicts.py", *(argv or sys.argv[1:])]),
                    "scenes": family, "scene_seed": args.scene_seed, "sensor": args.sensor,

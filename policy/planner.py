@@ -100,8 +100,9 @@ class PlannerConfig:
             raise ValueError("PlannerConfig.memory_frames and pixel_stride must be >= 1, cell_m > 0, "
                              "see_through_m >= 0")
         if self.pass_under_m < 0 or (self.pass_under_m and not self.see_through_m > 0):
-            raise ValueError(f"PlannerConfig.pass_under_m must be >= 0 and needs see_through_m > 0, got "
-                             f"{self.pass_under_m} with see_through_m {self.see_through_m}")
+            raise ValueError(f"PlannerConfig.pass_under_m needs see_through_m > 0 (it sees past the space under a "
+                             f"point) and must be >= 0, got {self.pass_under_m} with see_through_m "
+                             f"{self.see_through_m}")
 
 
 REPEAT = -1

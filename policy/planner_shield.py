@@ -65,9 +65,7 @@ class ShieldConfig:
             raise ValueError(f"ShieldConfig needs memory_frames >= 1 and clearance_m, see_through_m and "
                              f"pass_under_m >= 0, got {self.memory_frames}, {self.clearance_m}, "
                              f"{self.see_through_m}, {self.pass_under_m}")
-        if self.pass_under_m and not self.see_through_m:
-            raise ValueError("ShieldConfig.pass_under_m needs see_through_m > 0 (it is seeing past the space "
-                             "under a point)")
+        self.planner()  # the planner config checks what its fields need of each other
 
     def planner(self, base: PlannerConfig | None = None) -> PlannerConfig:
         """`base` (default PlannerConfig()) with this memory and forgetting, and no boxed-in warning (a policy
