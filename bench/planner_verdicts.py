@@ -29,6 +29,7 @@ from policy.planner import DepthPlanner, MapPlanner, PlannerConfig
 from policy.planner_shield import ShieldConfig
 from scenes.atomic import write_text_atomic
 from twin.env import TrackedNavEnv
+from twin.robot import read_collision_boxes
 
 Step = tuple[np.ndarray, np.ndarray, dict]
 """(the sensor's frame, the exact depth of the same state, the info the planner is given)."""
@@ -51,7 +52,8 @@ def record(scenes: str, scene_seed: int, episodes: int, steps: int, sensor: str
         robot = env.sim.robot
         recorded.append((episode, functools.partial(
             DepthPlanner, env.config.actions, env.config.sim.camera.policy_intrinsics(), robot.optical_in_base(),
-            (robot.geometry.length, robot.geometry.width), 1.0 / env.config.sim.control_hz)))
+            (robot.geometry.length, robot.geometry.width), 1.0 / env.config.sim.control_hz,
+            parts=read_collision_boxes(str(robot.urdf)))))
         env.close()
     return recorded
 

@@ -31,7 +31,7 @@ from scenes.contract import ActionTable, Intrinsics
 from scenes.geometry import ClearanceMap
 from twin.env import TrackedNavEnv
 from twin.persons import BODY_RADIUS
-from twin.robot import default_urdf, read_geometry, urdf_optical_in_base
+from twin.robot import default_urdf, read_collision_boxes, read_geometry, urdf_optical_in_base
 from twin.track_drive import integrate_planar
 
 log = logging.getLogger(__name__)
@@ -84,6 +84,13 @@ class PlannerConfig:
     passes under it (a chair's seat, a table's top); what stands under it in the robot's way shows points of
     its own. Active stereo's mismatches float at 0.3-0.6 m over open floor; a floor-standing obstacle hides
     the space under it. Points lower than this are never dropped. 0 = off; needs see_through_m > 0."""
+    by_part: bool = False
+    """With pass_under_m: a point lower than pass_under_m with open floor seen under it is an obstacle only to
+    the robot's parts that reach higher than it (its URDF's collision boxes, head at rest: the twin's tracks
+    top out at 0.12 m, its chassis at 0.18 m, its pan base at 0.23 m, its camera at 0.26 m), not to the whole
+    footprint; once seen floating, a point stays so. Active stereo's lowest mismatches float at the camera's
+    own height, 0.2-0.25 m from it, where they block every manoeuvre of the footprint but few of the camera's.
+    While the head is away from rest (set_mount), the whole footprint counts again."""
     cell_m: float = 0.05
     """The depth planner's obstacle points fall into cells of this size (m)."""
     pixel_stride: int = 2
@@ -103,6 +110,9 @@ class PlannerConfig:
             raise ValueError(f"PlannerConfig.pass_under_m needs see_through_m > 0 (it sees past the space under a "
                              f"point) and must be >= 0, got {self.pass_under_m} with see_through_m "
                              f"{self.see_through_m}")
+        if self.by_part and not self.pass_under_m > 0:
+            raise ValueError("PlannerConfig.by_part needs pass_under_m > 0 (it judges the points that float lower "
+                             "than it)")
 
 
 REPEAT = -1
@@ -110,7 +120,7 @@ REPEAT = -1
 
 
 class _RolloutPlanner:
-    """What both planners share: the manoeuvres, their roll-outs and the choice; `_distance` is what differs."""
+    """What both planners share: the manoeuvres, their roll-outs and the choice; `_nearest` is what differs."""
 
     def __init__(self, actions: ActionTable, footprint: tuple[float, float], control_dt: float,
                  config: PlannerConfig | None):
@@ -165,7 +175,7 @@ class _RolloutPlanner:
     def _survival(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(seconds each (..., times, 3) roll-out lasts before the footprint comes within the margin of an
         obstacle, the footprint's smallest distance to one until then)."""
-        nearest = self._distance(_place(self._body, poses.reshape(-1, 3))).min(axis=1).reshape(poses.shape[:-1])
+        nearest = self._nearest(poses.reshape(-1, 3)).reshape(poses.shape[:-1])
         blocked = nearest < self.config.margin_m
         steps = np.where(blocked.any(axis=-1), blocked.argmax(axis=-1), len(self._times))
         before = np.where(np.arange(len(self._times)) < steps[..., None], nearest, np.inf)
@@ -173,6 +183,10 @@ class _RolloutPlanner:
 
     def _observe(self, observation: np.ndarray, info: dict) -> None:
         """Takes in what this step shows."""
+
+    def _nearest(self, poses: np.ndarray) -> np.ndarray:
+        """Per (n, 3) pose, the footprint's smallest distance (m) to an obstacle the planner knows of."""
+        return self._distance(_place(self._body, poses)).min(axis=1)
 
     def _boxed_in(self, info: dict) -> None:
         """Every manoeuvre is blocked from its first step: the choice left is blind."""
@@ -222,9 +236,18 @@ class DepthPlanner(_RolloutPlanner):
     """A policy `(observation, info) -> action` that plans on the obstacles its depth frames showed."""
 
     def __init__(self, actions: ActionTable, intrinsics: Intrinsics, optical_in_base: np.ndarray,
-                 footprint: tuple[float, float], control_dt: float, config: PlannerConfig | None = None):
+                 footprint: tuple[float, float], control_dt: float, config: PlannerConfig | None = None,
+                 parts: tuple[tuple[float, ...], ...] = ()):
+        """`parts`: the robot's collision boxes in base_link (twin.robot.read_collision_boxes), which
+        PlannerConfig.by_part needs."""
         super().__init__(actions, footprint, control_dt, config)
         cfg = self.config
+        if cfg.by_part and not parts:
+            raise ValueError("PlannerConfig.by_part needs the robot's parts (its collision boxes)")
+        boxes = np.array(parts, float).reshape(-1, 6)
+        # Floating points fall in levels by the part tops they rise above; level 0 is the whole footprint.
+        self._tops = np.unique(boxes[:, 5]) if cfg.by_part else np.array([np.inf])
+        self._part_outlines = [self._body] + [_parts_outline(boxes[boxes[:, 5] >= top]) for top in self._tops[1:]]
         self._rows = np.arange(0, intrinsics.height, cfg.pixel_stride)
         self._cols = np.arange(0, intrinsics.width, cfg.pixel_stride)
         u, v = np.meshgrid(self._cols, self._rows)
@@ -232,6 +255,7 @@ class DepthPlanner(_RolloutPlanner):
         self._optical_rays = np.stack([(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy,
                                        np.ones(u.shape)], axis=-1).reshape(-1, 3)
         self._intrinsics = intrinsics
+        self._rest_mount = np.array(optical_in_base, float)
         self.set_mount(optical_in_base)
         fastest = max(abs(a.value) for a in actions.actions if a.component == "v")
         self._reach = fastest * cfg.horizon_s + float(np.hypot(*self._half)) + cfg.margin_m + cfg.cell_m
@@ -244,13 +268,16 @@ class DepthPlanner(_RolloutPlanner):
         self.optical_in_base = np.array(optical_in_base, float)
         self._rays = self._optical_rays @ self.optical_in_base[:3, :3].T
         self._camera, self._rotation = self.optical_in_base[:3, 3], self.optical_in_base[:3, :3]
+        # the parts were read with the head at rest; moved, it may sweep anywhere over the footprint
+        self._head_at_rest = bool(np.allclose(self.optical_in_base, self._rest_mount, atol=1e-4))
 
     @classmethod
     def for_env(cls, env: TrackedNavEnv, config: PlannerConfig | None = None) -> DepthPlanner:
         """The planner for the robot and camera of `env` (base_link's origin is on the floor)."""
         robot, sim = env.sim.robot, env.config.sim
         return cls(env.config.actions, sim.camera.policy_intrinsics(), robot.optical_in_base(),
-                   (robot.geometry.length, robot.geometry.width), 1.0 / sim.control_hz, config)
+                   (robot.geometry.length, robot.geometry.width), 1.0 / sim.control_hz, config,
+                   read_collision_boxes(str(robot.urdf)))
 
     @classmethod
     def for_robot(cls, actions: ActionTable, intrinsics: Intrinsics, control_dt: float,
@@ -261,7 +288,8 @@ class DepthPlanner(_RolloutPlanner):
         a live node's, with no twin built."""
         geometry = read_geometry(str(urdf or default_urdf()))
         mount = urdf_optical_in_base(urdf) if optical_in_base is None else optical_in_base
-        return cls(actions, intrinsics, mount, (geometry.length, geometry.width), control_dt, config)
+        return cls(actions, intrinsics, mount, (geometry.length, geometry.width), control_dt, config,
+                   read_collision_boxes(str(urdf or default_urdf())))
 
     @property
     def obstacle_points(self) -> np.ndarray:
@@ -271,9 +299,10 @@ class DepthPlanner(_RolloutPlanner):
     def _observe(self, observation: np.ndarray, info: dict) -> None:
         """Moves the remembered points by the last step's motion, forgets those the newest frame sees through
         (see_through_m) or, higher than the robot, sees past the space under (pass_under_m), and adds the
-        newest frame's but those it sees past the space under. The motion is info["motion"] where given (x,
-        y, yaw of this step's base in the last step's: a live robot's odometry), else the command's dead
-        reckoning, which a slipping track makes drift."""
+        newest frame's but those it sees past the space under; with by_part, lower points it sees past the
+        space under are marked floating. The motion is info["motion"] where given (x, y, yaw of this step's
+        base in the last step's: a live robot's odometry), else the command's dead reckoning, which a
+        slipping track makes drift."""
         if info.get("step", 0) == 0:
             self._memory.clear()
             self._episode += 1
@@ -284,16 +313,31 @@ class DepthPlanner(_RolloutPlanner):
             self._memory = [np.concatenate([_place_inverse(p[:, :2], moved), p[:, 2:]], axis=1)
                             for p in self._memory]
             if self.config.see_through_m > 0:
-                self._memory = [p[~(self._seen_through(p, observation[-1]) | self._seen_under(p, observation[-1]))]
+                self._memory = [self._judge_floating(p[~self._seen_through(p, observation[-1])], observation[-1])
                                 for p in self._memory]
         points = self._obstacle_points(observation[-1])
-        self._memory.append(self._thin(points[~self._seen_under(points, observation[-1])]))
+        self._memory.append(self._thin(self._judge_floating(points, observation[-1])))
         del self._memory[:-self.config.memory_frames]
-        self._grid = self._occupancy(self.obstacle_points)
+        known = self._thin(np.concatenate(self._memory))
+        self._grids = [self._occupancy(known[known[:, 3] == level, :2]) if level == 0 or (known[:, 3] == level).any()
+                       else None for level in range(len(self._tops))]
+
+    def _judge_floating(self, points: np.ndarray, frame: np.ndarray) -> np.ndarray:
+        """(N, 4) points without those higher than pass_under_m that `frame` sees past the space under, and
+        with the level (column 3) of the lower ones it does set by their height (by_part)."""
+        floating = self._seen_under(points, frame)
+        gone = floating & (points[:, 2] > self.config.pass_under_m)
+        points = points.copy()
+        points[floating, 3] = self._level(points[floating, 2])
+        return points[~gone]
+
+    def _level(self, heights: np.ndarray) -> np.ndarray:
+        """The level of floating points at `heights`: how many part tops they rise above (at most the last)."""
+        return np.minimum(np.searchsorted(self._tops, heights, side="left"), len(self._tops) - 1)
 
     def _seen_through(self, points: np.ndarray, frame: np.ndarray) -> np.ndarray:
-        """Which (N, 3) base-frame points `frame` shows valid depth more than see_through_m beyond."""
-        return self._seen_past((points - self._camera) @ self._rotation, frame)
+        """Which (N, 4) base-frame points `frame` shows valid depth more than see_through_m beyond."""
+        return self._seen_past((points[:, :3] - self._camera) @ self._rotation, frame)
 
     def _seen_past(self, local: np.ndarray, frame: np.ndarray) -> np.ndarray:
         """Which (..., 3) optical-frame points `frame` shows valid depth more than see_through_m beyond."""
@@ -307,15 +351,16 @@ class DepthPlanner(_RolloutPlanner):
         return inside & (seen > 0) & (seen > z + self.config.see_through_m)
 
     def _seen_under(self, points: np.ndarray, frame: np.ndarray) -> np.ndarray:
-        """Which (N, 3) base-frame points are higher than pass_under_m and `frame` sees past the space under,
-        at any cell_m step from min_height up to the point."""
+        """Which (N, 4) base-frame points not yet floating, higher than pass_under_m (by_part: than the lowest
+        part top), `frame` sees past the space under, at any cell_m step from min_height up to the point."""
         cfg = self.config
         under = np.zeros(len(points), bool)
-        high = np.flatnonzero(points[:, 2] > cfg.pass_under_m) if cfg.pass_under_m > 0 else np.zeros(0, int)
+        lowest = min(cfg.pass_under_m, self._tops[0])
+        high = np.flatnonzero((points[:, 2] > lowest) & (points[:, 3] == 0)) if cfg.pass_under_m > 0 else []
         if not len(high):
             return under
         heights = np.arange(cfg.min_height, cfg.max_height, cfg.cell_m)
-        floor = points[high].copy()
+        floor = points[high, :3].copy()
         floor[:, 2] = 0.0
         # (points, heights, 3) in the optical frame: a step up in base z is a step along the rotation's z row
         local = ((floor - self._camera) @ self._rotation)[:, None] + heights[None, :, None] * self._rotation[2]
@@ -334,16 +379,20 @@ class DepthPlanner(_RolloutPlanner):
                         self.config.margin_m)
 
     def _obstacle_points(self, frame: np.ndarray) -> np.ndarray:
-        """(N, 3) base-frame (x forward, y left, z up) points of the obstacles `frame` shows."""
+        """(N, 4) base-frame (x forward, y left, z up) points of the obstacles `frame` shows, and their level
+        (0: an obstacle to the whole footprint; see by_part)."""
         cfg = self.config
         depth = frame[np.ix_(self._rows, self._cols)].reshape(-1)
         valid = depth > 0
         points = self._camera + self._rays[valid] * depth[valid, None]
-        return points[(points[:, 2] > cfg.min_height) & (points[:, 2] < cfg.max_height)]
+        points = points[(points[:, 2] > cfg.min_height) & (points[:, 2] < cfg.max_height)]
+        return np.concatenate([points, np.zeros((len(points), 1))], axis=1)
 
     def _thin(self, points: np.ndarray) -> np.ndarray:
-        """One (x, y, z) point per occupied floor cell, at the cell's centre, at the height of one it holds."""
+        """One (x, y, z, level) point per occupied floor cell, at the cell's centre, with the height and level
+        of the lowest-level one it holds (a level blocks all a higher one does)."""
         cell = self.config.cell_m
+        points = points[np.argsort(points[:, 3], kind="stable")]
         cells, first = np.unique(np.floor(points[:, :2] / cell).astype(np.int64), axis=0, return_index=True)
         return np.concatenate([(cells + 0.5) * cell, points[first, 2:]], axis=1)
 
@@ -356,13 +405,23 @@ class DepthPlanner(_RolloutPlanner):
         free[index[keep, 0], index[keep, 1]] = 0
         return cv2.distanceTransform(free, cv2.DIST_L2, 5) * self.config.cell_m
 
-    def _distance(self, samples: np.ndarray) -> np.ndarray:
-        size = self._grid.shape[0]
-        index = np.floor((samples + self._reach) / self.config.cell_m).astype(int)
-        inside = ((index >= 0) & (index < size)).all(axis=-1)
-        found = self._grid[np.clip(index[..., 0], 0, size - 1), np.clip(index[..., 1], 0, size - 1)]
+    def _nearest(self, poses: np.ndarray) -> np.ndarray:
+        # each level's points against the outline of the parts they can hit, all outlines placed at once
+        levels = [level for level, grid in enumerate(self._grids) if grid is not None]
+        outlines = [self._part_outlines[level] if self._head_at_rest else self._body for level in levels]
+        index = np.floor((_place(np.concatenate(outlines), poses) + self._reach) / self.config.cell_m).astype(int)
+        size = self._grids[0].shape[0]
+        inside = np.ones(index.shape[:-1], bool) if index.min() >= 0 and index.max() < size else (
+            ((index >= 0) & (index < size)).all(axis=-1))
+        index = np.clip(index, 0, size - 1)
+        found = np.empty(index.shape[:-1])
+        start = 0
+        for level, outline in zip(levels, outlines, strict=True):
+            cut = slice(start, start + len(outline))
+            found[:, cut] = self._grids[level][index[:, cut, 0], index[:, cut, 1]]
+            start += len(outline)
         # Cell centre to cell centre: up to a cell longer than the true distance.
-        return np.where(inside, found - self.config.cell_m, np.inf)
+        return np.where(inside, found - self.config.cell_m, np.inf).min(axis=1)
 
 
 class MapPlanner(_RolloutPlanner):
@@ -401,6 +460,18 @@ def _outline(half: np.ndarray, spacing: float) -> np.ndarray:
     ys = np.linspace(-half[1], half[1], int(np.ceil(2 * half[1] / spacing)) + 1)[1:-1]
     return np.concatenate([np.stack([xs, np.full_like(xs, y)], 1) for y in (-half[1], 0.0, half[1])]
                           + [np.stack([np.full_like(ys, x), ys], 1) for x in (-half[0], half[0])])
+
+
+def _parts_outline(boxes: np.ndarray) -> np.ndarray:
+    """(k, 2) `_outline` points of the floor rectangles of (n, 6) boxes (x, y, z lowest, then highest), but
+    those inside another's: nothing reaches an inner one without nearing the outer one's outline first."""
+    low, high = boxes[:, :2], boxes[:, 3:5]
+    within = (low[:, None] >= low[None]).all(-1) & (high[:, None] <= high[None]).all(-1)  # [i, j]: i in j
+    np.fill_diagonal(within, False)
+    # of two equal rectangles, the first is kept
+    outer = [i for i in range(len(boxes)) if not any(within[i, j] and not (within[j, i] and j > i)
+                                                     for j in range(len(boxes)))]
+    return np.concatenate([_outline((high[i] - low[i]) / 2, spacing=0.1) + (high[i] + low[i]) / 2 for i in outer])
 
 
 def _place(points: np.ndarray, poses: np.ndarray) -> np.ndarray:

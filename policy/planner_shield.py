@@ -53,6 +53,10 @@ class ShieldConfig:
     0.26 with active stereo, whose mismatches float over open floor: held out, the shielded policy went from
     0.35 to 0.60 there, and seeds 1-2 reached 0.80 (bench/results/planner_shield.json, 'pass_under'). Off by
     default: in held-out cafes under RealSense it reached 0.60 with it and 0.75 without."""
+    by_part: bool = False
+    """With pass_under_m (--shield-pass-under): a lower point with open floor seen under it is an obstacle only
+    to the robot's parts that reach higher than it (PlannerConfig.by_part; the URDF's collision boxes), so
+    active stereo's mismatches at the camera's own height, beside its head, stop blocking the whole footprint."""
     recover: bool = True
     """Where some action keeps an escape but none as roomy as the clearance, the planner's own choice (it weighs
     clearance) stands instead of the policy's best-valued escape, until a roomy one is back. Without it the
@@ -72,7 +76,7 @@ class ShieldConfig:
         that drives into walls makes that no news)."""
         return dataclasses.replace(base or PlannerConfig(), memory_frames=self.memory_frames,
                                    see_through_m=self.see_through_m, pass_under_m=self.pass_under_m,
-                                   warn_blind=False)
+                                   by_part=self.by_part, warn_blind=False)
 
 
 class PlannerShield:

@@ -125,6 +125,58 @@ def test_points_above_the_robot_with_open_floor_seen_under_them_go_and_floor_sta
         PlannerConfig(pass_under_m=0.26)  # it sees past the space under a point: it needs see_through_m
 
 
+def test_a_low_point_floating_over_open_floor_blocks_only_the_parts_of_the_robot_that_reach_its_height():
+    from twin.robot import read_collision_boxes
+
+    env = TrackedNavEnv(open_floor(walls=[wall_ahead(4.0)], size=(14.0, 14.0)))
+    obs, info = env.reset(seed=0)
+    k, mount = env.config.sim.camera.policy_intrinsics(), env.sim.robot.optical_in_base()
+    config = PlannerConfig(see_through_m=0.2, pass_under_m=0.26)
+    planners = {by_part: DepthPlanner.for_env(env, dataclasses.replace(config, by_part=by_part))
+                for by_part in (False, True)}
+    env.close()
+
+    def with_blob(at: tuple[float, float, float], floor_hidden: bool = False) -> np.ndarray:
+        """The frame with a 7x7 px blob at base-frame point `at` (active stereo's mismatches at the camera's
+        own height), over the floor the frame sees, or over nothing (a floor-standing obstacle's top)."""
+        local = np.linalg.inv(mount) @ np.array([*at, 1.0])
+        u, v = round(k.fx * local[0] / local[2] + k.cx), round(k.fy * local[1] / local[2] + k.cy)
+        frame = obs.copy()
+        frame[-1, v - 3:v + 4, u - 3:u + 4] = local[2]
+        if floor_hidden:
+            frame[-1, v + 4:, u - 3:u + 4] = 0.0
+        return frame
+
+    def safe(frame: np.ndarray) -> dict[bool, int]:
+        for planner in planners.values():
+            planner(frame, {**info, "motion": (0.0, 0.0, 0.0), "step": 0})
+        return {by_part: int(planner.safe_actions.sum()) for by_part, planner in planners.items()}
+
+    assert safe(obs) == {False: 7, True: 7}  # open floor, a wall 4 m ahead
+    # 0.28 m ahead of the camera, 0.23 m up, in the left track's path but beside the camera and its pan base:
+    # with the whole footprint it blocks every manoeuvre; by part, only the parts as high as it count
+    assert safe(with_blob((0.40, 0.20, 0.23))) == {False: 0, True: 7}
+    # the same blob with nothing seen under it may stand on the floor, and blocks the whole footprint
+    assert safe(with_blob((0.40, 0.20, 0.23), floor_hidden=True)) == {False: 0, True: 0}
+    # floating straight ahead of the camera at its own height, it is still in the camera's way
+    assert safe(with_blob((0.40, 0.0, 0.245))) == {False: 0, True: 0}
+    # once seen floating, a point stays so out of view (the next frame sees nothing there)
+    safe(with_blob((0.40, 0.20, 0.23)))
+    planners[True](np.zeros_like(obs), {**info, "motion": (0.0, 0.0, 0.0), "step": 1})
+    assert planners[True].safe_actions.all()
+    # with the head moved, the parts read at rest no longer hold: the whole footprint counts again
+    moved = mount.copy()
+    moved[:3, 3] += (0.0, 0.05, 0.0)
+    planners[True].set_mount(moved)
+    planners[True](np.zeros_like(obs), {**info, "motion": (0.0, 0.0, 0.0), "step": 2})
+    assert not planners[True].safe_actions.any()
+    with pytest.raises(ValueError, match="by_part needs pass_under_m"):
+        PlannerConfig(see_through_m=0.2, by_part=True)
+    with pytest.raises(ValueError, match="by_part needs the robot's parts"):
+        DepthPlanner(env.config.actions, k, mount, (0.43, 0.37), 0.2, dataclasses.replace(config, by_part=True))
+    assert len(read_collision_boxes(str(env.sim.robot.urdf))) == 5  # tracks, chassis, pan base, camera
+
+
 @pytest.mark.parametrize("planner_type", [DepthPlanner, MapPlanner])
 def test_a_planner_keeps_the_robot_off_the_walls_of_a_small_room_where_full_speed_crashes(planner_type):
     room = open_floor(walls=[wall_ahead(2.0)], size=(5.0, 5.0), start=Pose2D(-0.5, 0.0, 0.0))

@@ -62,6 +62,26 @@ def read_geometry(urdf: str) -> RobotGeometry:
                          road_wheel_radius=road_r, pan_limits=limits("pan_joint"), tilt_limits=limits("tilt_joint"))
 
 
+@lru_cache(maxsize=4)
+def read_collision_boxes(urdf: str) -> tuple[tuple[float, ...], ...]:
+    """Each collision geometry's axis-aligned bounds in base_link with the head at rest: (x, y, z lowest, then
+    highest; m). What a planner needs to tell which parts of the robot an overhang at some height can hit."""
+    import yourdfpy
+
+    robot = yourdfpy.URDF.load(urdf, build_scene_graph=False, build_collision_scene_graph=True, load_meshes=False,
+                               load_collision_meshes=True)
+    scene = robot.collision_scene
+    if scene is None or not scene.geometry:
+        raise ValueError(f"{urdf}: the robot has no collision geometry")
+    boxes = []
+    for name, geometry in scene.geometry.items():
+        transform, _ = scene.graph.get(scene.graph.geometry_nodes[name][0])
+        placed = geometry.copy()
+        placed.apply_transform(transform)
+        boxes.append(tuple(float(v) for v in np.asarray(placed.bounds).reshape(-1)))
+    return tuple(boxes)
+
+
 def urdf_optical_in_base(urdf: Path | None = None, pan: float = 0.0, tilt: float = 0.0) -> np.ndarray:
     """4x4 pose of the depth optical frame in base_link with the head at (pan, tilt), read from the URDF alone
     (no SAPIEN scene): for a live node that needs the camera mount but renders nothing."""
