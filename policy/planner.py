@@ -237,9 +237,10 @@ class DepthPlanner(_RolloutPlanner):
 
     def __init__(self, actions: ActionTable, intrinsics: Intrinsics, optical_in_base: np.ndarray,
                  footprint: tuple[float, float], control_dt: float, config: PlannerConfig | None = None,
-                 parts: tuple[tuple[float, ...], ...] = ()):
+                 parts: tuple[tuple[float, ...], ...] = (), parts_mount: np.ndarray | None = None):
         """`parts`: the robot's collision boxes in base_link (twin.robot.read_collision_boxes), which
-        PlannerConfig.by_part needs."""
+        PlannerConfig.by_part needs; they hold while the camera is at `parts_mount` (the head at rest; default
+        `optical_in_base`)."""
         super().__init__(actions, footprint, control_dt, config)
         cfg = self.config
         if cfg.by_part and not parts:
@@ -255,7 +256,7 @@ class DepthPlanner(_RolloutPlanner):
         self._optical_rays = np.stack([(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy,
                                        np.ones(u.shape)], axis=-1).reshape(-1, 3)
         self._intrinsics = intrinsics
-        self._rest_mount = np.array(optical_in_base, float)
+        self._rest_mount = np.array(optical_in_base if parts_mount is None else parts_mount, float)
         self.set_mount(optical_in_base)
         fastest = max(abs(a.value) for a in actions.actions if a.component == "v")
         self._reach = fastest * cfg.horizon_s + float(np.hypot(*self._half)) + cfg.margin_m + cfg.cell_m
@@ -277,7 +278,7 @@ class DepthPlanner(_RolloutPlanner):
         robot, sim = env.sim.robot, env.config.sim
         return cls(env.config.actions, sim.camera.policy_intrinsics(), robot.optical_in_base(),
                    (robot.geometry.length, robot.geometry.width), 1.0 / sim.control_hz, config,
-                   read_collision_boxes(str(robot.urdf)))
+                   read_collision_boxes(str(robot.urdf)), urdf_optical_in_base(robot.urdf))
 
     @classmethod
     def for_robot(cls, actions: ActionTable, intrinsics: Intrinsics, control_dt: float,
@@ -286,10 +287,10 @@ class DepthPlanner(_RolloutPlanner):
         """The planner for the robot of `urdf` (default the twin's), seeing through `intrinsics` (a live
         camera's, at the policy's frame size) from `optical_in_base` (default the URDF's mount, head at rest):
         a live node's, with no twin built."""
-        geometry = read_geometry(str(urdf or default_urdf()))
-        mount = urdf_optical_in_base(urdf) if optical_in_base is None else optical_in_base
+        geometry, at_rest = read_geometry(str(urdf or default_urdf())), urdf_optical_in_base(urdf)
+        mount = at_rest if optical_in_base is None else optical_in_base
         return cls(actions, intrinsics, mount, (geometry.length, geometry.width), control_dt, config,
-                   read_collision_boxes(str(urdf or default_urdf())))
+                   read_collision_boxes(str(urdf or default_urdf())), at_rest)
 
     @property
     def obstacle_points(self) -> np.ndarray:

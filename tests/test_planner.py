@@ -170,6 +170,14 @@ def test_a_low_point_floating_over_open_floor_blocks_only_the_parts_of_the_robot
     planners[True].set_mount(moved)
     planners[True](np.zeros_like(obs), {**info, "motion": (0.0, 0.0, 0.0), "step": 2})
     assert not planners[True].safe_actions.any()
+    # and so for a live robot's planner built while its head is away from rest (the URDF's rest holds the parts)
+    live = DepthPlanner.for_robot(env.config.actions, k, 0.2, dataclasses.replace(config, by_part=True),
+                                  optical_in_base=moved)
+    live(with_blob((0.40, 0.20, 0.23)), {**info, "motion": (0.0, 0.0, 0.0), "step": 0})
+    assert not live.safe_actions.any()
+    live.set_mount(mount)  # back at rest
+    live(with_blob((0.40, 0.20, 0.23)), {**info, "motion": (0.0, 0.0, 0.0), "step": 0})
+    assert live.safe_actions.all()
     with pytest.raises(ValueError, match="by_part needs pass_under_m"):
         PlannerConfig(see_through_m=0.2, by_part=True)
     with pytest.raises(ValueError, match="by_part needs the robot's parts"):
