@@ -80,13 +80,32 @@ def verdicts(recorded: list[tuple[list[Step], Callable[[PlannerConfig], DepthPla
             **{f"{k}_per_step": round(tally[k] / n, 3) for k in ("false_safe", "false_unsafe")}}
 
 
+def add_recording_options(p: argparse.ArgumentParser, scenes: str, scenes_help: str) -> None:
+    """--sensor, --scenes and --scene-seed: what is recorded (this bench's and bench/planner_step.py's)."""
+    p.add_argument("--sensor", default="stereo", choices=("clean", "realsense", "kinect", "stereo"),
+                   help="the sensor model of the recorded frames (default stereo)")
+    p.add_argument("--scenes", default=scenes, help=f"{scenes_help} (default {scenes})")
+    p.add_argument("--scene-seed", type=int, default=500, help="scene seed (default 500: validation scenes)")
+
+
+def shield_configs(text: str) -> dict[str, ShieldConfig] | None:
+    """--configs' rows (JSON: row name -> ShieldConfig fields changed from the default), or None after saying
+    on stderr why they cannot be read."""
+    try:
+        configs = {name: dataclasses.replace(ShieldConfig(), **fields) for name, fields in json.loads(text).items()}
+    except (json.JSONDecodeError, TypeError, ValueError, AttributeError) as e:
+        print(f"--configs: {e}", file=sys.stderr)
+        return None
+    if not configs:
+        print("--configs: no row", file=sys.stderr)
+        return None
+    return configs
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--sensor", default="stereo", choices=("clean", "realsense", "kinect", "stereo"),
-                   help="the sensor model whose frames are judged (default stereo)")
-    p.add_argument("--scenes", default="open_few,cafe", help="comma-separated families (default open_few,cafe)")
-    p.add_argument("--scene-seed", type=int, default=500, help="scene seed (default 500: validation scenes)")
+    add_recording_options(p, "open_few,cafe", "comma-separated families")
     p.add_argument("--episodes", type=int, default=3, help="episodes per family (default 3)")
     p.add_argument("--steps", type=int, default=120, help="steps per episode at most (default 120)")
     p.add_argument("--configs", default='{"pass_under_m 0.26": {"pass_under_m": 0.26}, "pass_under_m 0": '
@@ -96,11 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("bench/results/planner_verdicts.json"),
                    help="results file (default bench/results/planner_verdicts.json); rows are merged in")
     args = p.parse_args(argv)
-    try:
-        configs = {name: dataclasses.replace(ShieldConfig(), **fields)
-                   for name, fields in json.loads(args.configs).items()}
-    except (json.JSONDecodeError, TypeError, ValueError, AttributeError) as e:
-        print(f"--configs: {e}", file=sys.stderr)
+    configs = shield_configs(args.configs)
+    if configs is None:
         return 2
     if min(args.episodes, args.steps) < 1:
         print("--episodes and --steps must be >= 1", file=sys.stderr)

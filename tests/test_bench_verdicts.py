@@ -385,3 +385,22 @@ def test_an_ablation_ensemble_is_evaluated_beside_its_members_alone_stored_once_
                            timeout=120).stdout
     alone = ", ".join(f"{m['success_rate']:.2f}" for m in row["members"])
     assert f"| tau0.01_plain | {steps} | 0,1 | {alone} |" in table
+
+
+def test_the_planner_step_bench_times_each_config_against_the_first_and_refuses_a_bad_config(tmp_path):
+    import json
+    import subprocess
+
+    script = Path(__file__).parents[1] / "bench" / "planner_step.py"
+    out = tmp_path / "planner_step.json"
+    bad = subprocess.run([sys.executable, str(script), "--configs", '{"x": {"no_such_field": 1}}', "--out", str(out)],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "--configs" in bad.stderr and "Traceback" not in bad.stderr
+    configs = '{"off": {}, "by part": {"pass_under_m": 0.26, "by_part": true}}'
+    done = subprocess.run([sys.executable, str(script), "--steps", "3", "--rounds", "1", "--configs", configs,
+                           "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    result = json.loads(out.read_text())
+    assert list(result["rows"]) == ["off", "by part"] and result["steps"] == 3
+    assert result["rows"]["off"]["ratio"] == 1.0 and result["rows"]["by part"]["shield"]["by_part"] is True
+    assert all(row["ms_per_step"] > 0 for row in result["rows"].values())
