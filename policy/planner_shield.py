@@ -56,7 +56,10 @@ class ShieldConfig:
     by_part: bool = False
     """With pass_under_m (--shield-pass-under): a lower point with open floor seen under it is an obstacle only
     to the robot's parts that reach higher than it (PlannerConfig.by_part; the URDF's collision boxes), so
-    active stereo's mismatches at the camera's own height, beside its head, stop blocking the whole footprint."""
+    active stereo's mismatches at the camera's own height, beside its head, stop blocking the whole footprint.
+    Held out under active stereo the shielded policy went from 0.60 to 0.95; clean, RealSense and Kinect kept
+    1.00 / 1.00 / 0.95 (bench/results/planner_shield.json, 'by_part'). It costs 2.2x the planner's time per step
+    (bench/results/planner_step.json). Off by default, like pass_under_m."""
     recover: bool = True
     """Where some action keeps an escape but none as roomy as the clearance, the planner's own choice (it weighs
     clearance) stands instead of the policy's best-valued escape, until a roomy one is back. Without it the
