@@ -47,6 +47,8 @@ def add_planner_shield_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--shield-pass-under", type=number(float, 0, 10), default=None, metavar="METRES",
                    help=with_shield("pass_under_m"))
     p.add_argument("--shield-by-part", action="store_true", default=None, help=with_shield("by_part"))
+    p.add_argument("--shield-confirm-floating", action="store_true", default=None,
+                   help=with_shield("confirm_floating"))
     p.add_argument("--shield-recover", action=argparse.BooleanOptionalAction, default=None,
                    help=with_shield("recover"))
 
@@ -56,11 +58,12 @@ def shield_config(args: argparse.Namespace) -> ShieldConfig | None:
     from policy.planner_shield import ShieldConfig
 
     tuned = {"clearance_m": args.shield_clearance, "see_through_m": args.shield_see_through,
-             "pass_under_m": args.shield_pass_under, "by_part": args.shield_by_part, "recover": args.shield_recover}
+             "pass_under_m": args.shield_pass_under, "by_part": args.shield_by_part,
+             "confirm_floating": args.shield_confirm_floating, "recover": args.shield_recover}
     if not args.planner_shield:
         if any(v is not None for v in tuned.values()):
-            raise ValueError("--shield-clearance, --shield-see-through, --shield-pass-under, --shield-by-part and "
-                             "--shield-recover need --planner-shield FRAMES")
+            raise ValueError("--shield-clearance, --shield-see-through, --shield-pass-under, --shield-by-part, "
+                             "--shield-confirm-floating and --shield-recover need --planner-shield FRAMES")
         return None
     return ShieldConfig(args.planner_shield, **{k: v for k, v in tuned.items() if v is not None})
 

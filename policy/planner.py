@@ -91,6 +91,11 @@ class PlannerConfig:
     footprint; once seen floating, a point stays so. Active stereo's lowest mismatches float at the camera's
     own height, 0.2-0.25 m from it, where they block every manoeuvre of the footprint but few of the camera's.
     While the head is away from rest (set_mount), the whole footprint counts again."""
+    confirm_floating: bool = False
+    """With by_part: a newly seen point floating between the lowest part top and pass_under_m counts only once
+    the next frame sees one too in its cell or a neighbouring one (or one is remembered there), one step late.
+    Active stereo's mismatches at the camera's height come and go from frame to frame; what is really there is
+    seen again."""
     cell_m: float = 0.05
     """The depth planner's obstacle points fall into cells of this size (m)."""
     pixel_stride: int = 2
@@ -113,6 +118,9 @@ class PlannerConfig:
         if self.by_part and not self.pass_under_m > 0:
             raise ValueError("PlannerConfig.by_part needs pass_under_m > 0 (it judges the points that float lower "
                              "than it)")
+        if self.confirm_floating and not self.by_part:
+            raise ValueError("PlannerConfig.confirm_floating needs by_part (it confirms the points by_part lets "
+                             "float)")
 
 
 REPEAT = -1
@@ -261,6 +269,7 @@ class DepthPlanner(_RolloutPlanner):
         fastest = max(abs(a.value) for a in actions.actions if a.component == "v")
         self._reach = fastest * cfg.horizon_s + float(np.hypot(*self._half)) + cfg.margin_m + cfg.cell_m
         self._memory: list[np.ndarray] = []
+        self._pending = np.zeros((0, 4))  # the last frame's floating points awaiting a second sighting
         self._episode, self._warned_in_episode = 0, -1
 
     def set_mount(self, optical_in_base: np.ndarray) -> None:
@@ -306,18 +315,21 @@ class DepthPlanner(_RolloutPlanner):
         slipping track makes drift."""
         if info.get("step", 0) == 0:
             self._memory.clear()
+            self._pending = np.zeros((0, 4))
             self._episode += 1
         elif self._memory:
             moved = info.get("motion")
             if moved is None:
                 moved = integrate_planar(0.0, 0.0, 0.0, *info["command"], self.control_dt)
-            self._memory = [np.concatenate([_place_inverse(p[:, :2], moved), p[:, 2:]], axis=1)
-                            for p in self._memory]
+            *self._memory, self._pending = [np.concatenate([_place_inverse(p[:, :2], moved), p[:, 2:]], axis=1)
+                                            for p in (*self._memory, self._pending)]
             if self.config.see_through_m > 0:
                 self._memory = [self._judge_floating(p[~self._seen_through(p, observation[-1])], observation[-1])
                                 for p in self._memory]
-        points = self._obstacle_points(observation[-1])
-        self._memory.append(self._thin(self._judge_floating(points, observation[-1])))
+        points = self._thin(self._judge_floating(self._obstacle_points(observation[-1]), observation[-1]))
+        if self.config.confirm_floating:
+            points, self._pending = self._confirmed(points)
+        self._memory.append(points)
         del self._memory[:-self.config.memory_frames]
         known = self._thin(np.concatenate(self._memory))
         self._grids = [self._occupancy(known[known[:, 3] == level, :2]) if level == 0 or (known[:, 3] == level).any()
@@ -331,6 +343,25 @@ class DepthPlanner(_RolloutPlanner):
         points = points.copy()
         points[floating, 3] = self._level(points[floating, 2])
         return points[~gone]
+
+    def _confirmed(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(`points` without the floating ones (level >= 1) seen for the first time, those) : a floating point
+        is seen again where the last frame's pending ones or the remembered floating ones hold its cell or a
+        neighbouring one (confirm_floating)."""
+        fresh = points[:, 3] > 0
+        known = np.concatenate([self._pending] + [p[p[:, 3] > 0] for p in self._memory])
+        if not fresh.any() or not len(known):
+            return points[~fresh], points[fresh]
+        cell = self.config.cell_m
+        near = np.floor(known[:, :2] / cell).astype(np.int64)
+        near = (near[:, None, :] + np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1]), axis=-1).reshape(1, 9, 2)
+                ).reshape(-1, 2)
+        cells = np.floor(points[fresh, :2] / cell).astype(np.int64)
+        seen = np.isin(_cell_keys(cells), _cell_keys(near))
+        index = np.flatnonzero(fresh)
+        keep = ~fresh
+        keep[index[seen]] = True
+        return points[keep], points[index[~seen]]
 
     def _level(self, heights: np.ndarray) -> np.ndarray:
         """The level of floating points at `heights`: how many part tops they rise above (at most the last)."""
@@ -473,6 +504,11 @@ def _parts_outline(boxes: np.ndarray) -> np.ndarray:
     outer = [i for i in range(len(boxes)) if not any(within[i, j] and not (within[j, i] and j > i)
                                                      for j in range(len(boxes)))]
     return np.concatenate([_outline((high[i] - low[i]) / 2, spacing=0.1) + (high[i] + low[i]) / 2 for i in outer])
+
+
+def _cell_keys(cells: np.ndarray) -> np.ndarray:
+    """One int64 per (n, 2) integer cell, for set operations."""
+    return cells[:, 0] * (1 << 32) + cells[:, 1]
 
 
 def _place(points: np.ndarray, poses: np.ndarray) -> np.ndarray:

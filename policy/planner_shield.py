@@ -60,6 +60,9 @@ class ShieldConfig:
     Held out under active stereo the shielded policy went from 0.60 to 0.95; clean, RealSense and Kinect kept
     1.00 / 1.00 / 0.95 (bench/results/planner_shield.json, 'by_part'). It costs 2.2x the planner's time per step
     (bench/results/planner_step.json). Off by default, like pass_under_m."""
+    confirm_floating: bool = False
+    """With by_part (--shield-by-part): a newly seen point floating lower than pass_under_m counts only once the
+    next frame sees it again (PlannerConfig.confirm_floating)."""
     recover: bool = True
     """Where some action keeps an escape but none as roomy as the clearance, the planner's own choice (it weighs
     clearance) stands instead of the policy's best-valued escape, until a roomy one is back. Without it the
@@ -79,7 +82,8 @@ class ShieldConfig:
         that drives into walls makes that no news)."""
         return dataclasses.replace(base or PlannerConfig(), memory_frames=self.memory_frames,
                                    see_through_m=self.see_through_m, pass_under_m=self.pass_under_m,
-                                   by_part=self.by_part, warn_blind=False)
+                                   by_part=self.by_part, confirm_floating=self.confirm_floating,
+                                   warn_blind=False)
 
 
 class PlannerShield:

@@ -185,6 +185,35 @@ def test_a_low_point_floating_over_open_floor_blocks_only_the_parts_of_the_robot
     assert len(read_collision_boxes(str(env.sim.robot.urdf))) == 5  # tracks, chassis, pan base, camera
 
 
+def test_a_floating_point_seen_in_one_frame_only_never_counts_and_one_seen_in_two_frames_running_does():
+    env = TrackedNavEnv(open_floor(walls=[wall_ahead(4.0)], size=(14.0, 14.0)))
+    obs, info = env.reset(seed=0)
+    k, mount = env.config.sim.camera.policy_intrinsics(), env.sim.robot.optical_in_base()
+    config = PlannerConfig(see_through_m=0.2, pass_under_m=0.26, by_part=True)
+    planners = {confirm: DepthPlanner.for_env(env, dataclasses.replace(config, confirm_floating=confirm))
+                for confirm in (False, True)}
+    env.close()
+    # straight ahead of the camera at its own height, over open floor: in the camera's way (by part too)
+    local = np.linalg.inv(mount) @ np.array([0.40, 0.0, 0.245, 1.0])
+    u, v = round(k.fx * local[0] / local[2] + k.cx), round(k.fy * local[1] / local[2] + k.cy)
+    blob = obs.copy()
+    blob[-1, v - 3:v + 4, u - 3:u + 4] = local[2]
+
+    def safe(frames: list[np.ndarray]) -> dict[bool, int]:
+        for step, frame in enumerate(frames):
+            for planner in planners.values():
+                planner(frame, {**info, "motion": (0.0, 0.0, 0.0), "step": step})
+        return {confirm: int(planner.safe_actions.sum()) for confirm, planner in planners.items()}
+
+    assert safe([blob]) == {False: 0, True: 7}  # seen once: not yet
+    assert safe([blob, blob]) == {False: 0, True: 0}  # seen again the next frame: it counts
+    assert safe([blob, obs, blob, obs, blob]) == {False: 0, True: 7}  # flickering, never twice running
+    # once confirmed, it is remembered where the next frame sees nothing (seen through, it would go)
+    assert safe([blob, blob, np.zeros_like(obs)]) == {False: 0, True: 0}
+    with pytest.raises(ValueError, match="confirm_floating needs by_part"):
+        PlannerConfig(see_through_m=0.2, pass_under_m=0.26, confirm_floating=True)
+
+
 @pytest.mark.parametrize("planner_type", [DepthPlanner, MapPlanner])
 def test_a_planner_keeps_the_robot_off_the_walls_of_a_small_room_where_full_speed_crashes(planner_type):
     room = open_floor(walls=[wall_ahead(2.0)], size=(5.0, 5.0), start=Pose2D(-0.5, 0.0, 0.0))

@@ -129,10 +129,10 @@ def test_a_shielded_checkpoint_reports_its_vetoes_and_shielding_a_baseline_or_a_
 
     assert main(["eval", "lnd3qn_curriculum_randomised", "--scenes", "real_a_two_boxes_wall", "--episodes", "1",
                  "--max-steps", "20", "--planner-shield", "4", "--shield-pass-under", "0.26", "--shield-by-part",
-                 "--out", str(tmp_path)]) == 0
+                 "--shield-confirm-floating", "--out", str(tmp_path)]) == 0
     written = json.loads((tmp_path / "eval.json").read_text())
     assert written["planner_shield"]["memory_frames"] == 4 and written["planner_shield"]["pass_under_m"] == 0.26
-    assert written["planner_shield"]["by_part"] is True
+    assert written["planner_shield"]["by_part"] is True and written["planner_shield"]["confirm_floating"] is True
     assert written["planner_shield"]["steps"] == written["per_episode"][0]["length"]
     assert main(["eval", "circle", "--scenes", "real_a_two_boxes_wall", "--planner-shield", "4",
                  "--out", str(tmp_path / "c")]) == 2
@@ -142,11 +142,14 @@ def test_a_shielded_checkpoint_reports_its_vetoes_and_shielding_a_baseline_or_a_
     assert "--planner-shield drives in scenes; on a recording" in capsys.readouterr().err
     assert main(["eval", "lnd3qn_curriculum_randomised", "--shield-clearance", "0.2",
                  "--out", str(tmp_path / "x")]) == 2
-    assert ("--shield-clearance, --shield-see-through, --shield-pass-under, --shield-by-part and --shield-recover "
-            "need --planner-shield" in capsys.readouterr().err)
+    assert ("--shield-clearance, --shield-see-through, --shield-pass-under, --shield-by-part, "
+            "--shield-confirm-floating and --shield-recover need --planner-shield" in capsys.readouterr().err)
     assert main(["eval", "lnd3qn_curriculum_randomised", "--scenes", "real_a_two_boxes_wall", "--planner-shield",
                  "4", "--shield-see-through", "0", "--shield-pass-under", "0.26", "--out", str(tmp_path / "y")]) == 2
     assert "pass_under_m needs see_through_m > 0" in capsys.readouterr().err
     assert main(["eval", "lnd3qn_curriculum_randomised", "--scenes", "real_a_two_boxes_wall", "--planner-shield",
                  "4", "--shield-by-part", "--out", str(tmp_path / "z")]) == 2
     assert "by_part needs pass_under_m > 0" in capsys.readouterr().err
+    assert main(["eval", "lnd3qn_curriculum_randomised", "--scenes", "real_a_two_boxes_wall", "--planner-shield",
+                 "4", "--shield-pass-under", "0.26", "--shield-confirm-floating", "--out", str(tmp_path / "w")]) == 2
+    assert "confirm_floating needs by_part" in capsys.readouterr().err
