@@ -95,7 +95,7 @@ class PlannerConfig:
     """With by_part: a newly seen point floating between the lowest part top and pass_under_m counts only once
     the next frame sees one too in its cell or a neighbouring one (or one is remembered there), one step late.
     Active stereo's mismatches at the camera's height come and go from frame to frame; what is really there is
-    seen again."""
+    seen again. It holds while the head is away from rest too: it judges the sighting, not the parts."""
     cell_m: float = 0.05
     """The depth planner's obstacle points fall into cells of this size (m)."""
     pixel_stride: int = 2
