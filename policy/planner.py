@@ -350,18 +350,11 @@ class DepthPlanner(_RolloutPlanner):
         neighbouring one (confirm_floating)."""
         fresh = points[:, 3] > 0
         known = np.concatenate([self._pending] + [p[p[:, 3] > 0] for p in self._memory])
-        if not fresh.any() or not len(known):
-            return points[~fresh], points[fresh]
-        cell = self.config.cell_m
-        near = np.floor(known[:, :2] / cell).astype(np.int64)
-        near = (near[:, None, :] + np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1]), axis=-1).reshape(1, 9, 2)
-                ).reshape(-1, 2)
-        cells = np.floor(points[fresh, :2] / cell).astype(np.int64)
-        seen = np.isin(_cell_keys(cells), _cell_keys(near))
-        index = np.flatnonzero(fresh)
-        keep = ~fresh
-        keep[index[seen]] = True
-        return points[keep], points[index[~seen]]
+        near = (self._cells(known)[:, None, :] + np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1]), axis=-1)
+                .reshape(1, 9, 2)).reshape(-1, 2)
+        unconfirmed = fresh.copy()
+        unconfirmed[fresh] = ~np.isin(_cell_keys(self._cells(points[fresh])), _cell_keys(near))
+        return points[~unconfirmed], points[unconfirmed]
 
     def _level(self, heights: np.ndarray) -> np.ndarray:
         """The level of floating points at `heights`: how many part tops they rise above (at most the last)."""
@@ -425,8 +418,12 @@ class DepthPlanner(_RolloutPlanner):
         of the lowest-level one it holds (a level blocks all a higher one does)."""
         cell = self.config.cell_m
         points = points[np.argsort(points[:, 3], kind="stable")]
-        cells, first = np.unique(np.floor(points[:, :2] / cell).astype(np.int64), axis=0, return_index=True)
+        cells, first = np.unique(self._cells(points), axis=0, return_index=True)
         return np.concatenate([(cells + 0.5) * cell, points[first, 2:]], axis=1)
+
+    def _cells(self, points: np.ndarray) -> np.ndarray:
+        """(n, 2) int64: the floor cell of each point."""
+        return np.floor(points[:, :2] / self.config.cell_m).astype(np.int64)
 
     def _occupancy(self, points: np.ndarray) -> np.ndarray:
         """Distance (m) from each cell of a square grid around the robot to the nearest remembered point."""
