@@ -36,6 +36,11 @@ from twin.track_drive import integrate_planar
 
 log = logging.getLogger(__name__)
 
+CLEARANCE_RANGE_M = 2.0
+"""Distances to obstacles count up to this (m), farther ones read as this far: the choice weighs clearance up
+to PlannerConfig.clearance_cap_m, and a shield's escapes up to its clearance, both less. So the depth planner's
+distance grids reach only this far past the points they hold, not over the whole roll-out reach."""
+
 _ROLLOUTS: dict[tuple, np.ndarray] = {}
 """Roll-out poses by (actions, footprint, control step, config, command): they depend on nothing else."""
 
@@ -115,6 +120,9 @@ class PlannerConfig:
             raise ValueError(f"PlannerConfig.pass_under_m needs see_through_m > 0 (it sees past the space under a "
                              f"point) and must be >= 0, got {self.pass_under_m} with see_through_m "
                              f"{self.see_through_m}")
+        if not 0 <= self.clearance_cap_m <= CLEARANCE_RANGE_M:
+            raise ValueError(f"PlannerConfig.clearance_cap_m must be in [0, {CLEARANCE_RANGE_M}] m (distances count up "
+                             f"to CLEARANCE_RANGE_M), got {self.clearance_cap_m}")
         if self.by_part and not self.pass_under_m > 0:
             raise ValueError("PlannerConfig.by_part needs pass_under_m > 0 (it judges the points that float lower "
                              "than it)")
@@ -187,7 +195,7 @@ class _RolloutPlanner:
         blocked = nearest < self.config.margin_m
         steps = np.where(blocked.any(axis=-1), blocked.argmax(axis=-1), len(self._times))
         before = np.where(np.arange(len(self._times)) < steps[..., None], nearest, np.inf)
-        return steps * self.config.rollout_dt, np.minimum(before.min(axis=-1), 10.0)
+        return steps * self.config.rollout_dt, np.minimum(before.min(axis=-1), CLEARANCE_RANGE_M)
 
     def _observe(self, observation: np.ndarray, info: dict) -> None:
         """Takes in what this step shows."""
@@ -268,6 +276,7 @@ class DepthPlanner(_RolloutPlanner):
         self.set_mount(optical_in_base)
         fastest = max(abs(a.value) for a in actions.actions if a.component == "v")
         self._reach = fastest * cfg.horizon_s + float(np.hypot(*self._half)) + cfg.margin_m + cfg.cell_m
+        self._size = int(np.ceil(2 * self._reach / cfg.cell_m))  # cells across the square the roll-outs reach
         self._memory: list[np.ndarray] = []
         self._pending = np.zeros((0, 4))  # the last frame's floating points awaiting a second sighting
         self._episode, self._warned_in_episode = 0, -1
@@ -332,8 +341,7 @@ class DepthPlanner(_RolloutPlanner):
         self._memory.append(points)
         del self._memory[:-self.config.memory_frames]
         known = self._thin(np.concatenate(self._memory))
-        self._grids = [self._occupancy(known[known[:, 3] == level, :2]) if level == 0 or (known[:, 3] == level).any()
-                       else None for level in range(len(self._tops))]
+        self._grids = [self._occupancy(known[known[:, 3] == level, :2]) for level in range(len(self._tops))]
 
     def _judge_floating(self, points: np.ndarray, frame: np.ndarray) -> np.ndarray:
         """(N, 4) points without those higher than pass_under_m that `frame` sees past the space under, and
@@ -425,32 +433,44 @@ class DepthPlanner(_RolloutPlanner):
         """(n, 2) int64: the floor cell of each point."""
         return np.floor(points[:, :2] / self.config.cell_m).astype(np.int64)
 
-    def _occupancy(self, points: np.ndarray) -> np.ndarray:
-        """Distance (m) from each cell of a square grid around the robot to the nearest remembered point."""
-        size = int(np.ceil(2 * self._reach / self.config.cell_m))
-        free = np.ones((size, size), np.uint8)
-        index = np.floor((points + self._reach) / self.config.cell_m).astype(int)
-        keep = ((index >= 0) & (index < size)).all(axis=1)
-        free[index[keep, 0], index[keep, 1]] = 0
-        return cv2.distanceTransform(free, cv2.DIST_L2, 5) * self.config.cell_m
+    def _occupancy(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """(the cell index of its first cell, the distance (m) from each cell to the nearest of `points`) of a
+        grid over the points within the roll-outs' reach and CLEARANCE_RANGE_M around them, in cells of the
+        square around the robot; None without points there."""
+        cell = self.config.cell_m
+        index = np.floor((points + self._reach) / cell).astype(int)
+        index = index[((index >= 0) & (index < self._size)).all(axis=1)]
+        if not len(index):
+            return None
+        # a cell nearer than the range to a point lies inside it, and its distance is the whole square's:
+        # the chamfer path to its nearest point stays inside their bounding box
+        pad = int(np.ceil(CLEARANCE_RANGE_M / cell)) + 1
+        first = index.min(axis=0) - pad
+        free = np.ones(tuple(index.max(axis=0) - first + pad + 1), np.uint8)
+        free[index[:, 0] - first[0], index[:, 1] - first[1]] = 0
+        return first, cv2.distanceTransform(free, cv2.DIST_L2, 5) * cell
 
     def _nearest(self, poses: np.ndarray) -> np.ndarray:
         # each level's points against the outline of the parts they can hit, all outlines placed at once
         levels = [level for level, grid in enumerate(self._grids) if grid is not None]
+        if not levels:
+            return np.full(len(poses), np.inf)
         outlines = [self._part_outlines[level] if self._head_at_rest else self._body for level in levels]
-        index = np.floor((_place(np.concatenate(outlines), poses) + self._reach) / self.config.cell_m).astype(int)
-        size = self._grids[0].shape[0]
-        inside = np.ones(index.shape[:-1], bool) if index.min() >= 0 and index.max() < size else (
-            ((index >= 0) & (index < size)).all(axis=-1))
-        index = np.clip(index, 0, size - 1)
+        cell = self.config.cell_m
+        index = np.floor((_place(np.concatenate(outlines), poses) + self._reach) / cell).astype(int)
+        inside = ((index >= 0) & (index < self._size)).all(axis=-1)
         found = np.empty(index.shape[:-1])
         start = 0
         for level, outline in zip(levels, outlines, strict=True):
-            cut = slice(start, start + len(outline))
-            found[:, cut] = self._grids[level][index[:, cut, 0], index[:, cut, 1]]
+            first, grid = self._grids[level]
+            local = index[:, start:start + len(outline)] - first
+            within = ((local >= 0) & (local < grid.shape)).all(axis=-1)
+            local = np.minimum(np.maximum(local, 0), np.array(grid.shape) - 1)
+            found[:, start:start + len(outline)] = np.where(within, grid[local[..., 0], local[..., 1]],
+                                                            CLEARANCE_RANGE_M + cell)
             start += len(outline)
         # Cell centre to cell centre: up to a cell longer than the true distance.
-        return np.where(inside, found - self.config.cell_m, np.inf).min(axis=1)
+        return np.where(inside, found - cell, np.inf).min(axis=1)
 
 
 class MapPlanner(_RolloutPlanner):

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from policy.agent import shielded
-from policy.planner import DepthPlanner, PlannerConfig, planner_for
+from policy.planner import CLEARANCE_RANGE_M, DepthPlanner, PlannerConfig, planner_for
 from twin.drive import Policy
 from twin.env import TrackedNavEnv
 
@@ -78,6 +78,9 @@ class ShieldConfig:
             raise ValueError(f"ShieldConfig needs memory_frames >= 1 and clearance_m, see_through_m and "
                              f"pass_under_m >= 0, got {self.memory_frames}, {self.clearance_m}, "
                              f"{self.see_through_m}, {self.pass_under_m}")
+        if self.clearance_m > CLEARANCE_RANGE_M:
+            raise ValueError(f"ShieldConfig.clearance_m must be at most {CLEARANCE_RANGE_M} m (the planner's "
+                             f"distances count up to that), got {self.clearance_m}")
         self.planner()  # the planner config checks what its fields need of each other
 
     def planner(self, base: PlannerConfig | None = None) -> PlannerConfig:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from samples import open_floor, wall_ahead
 
-from policy.planner import DepthPlanner, MapPlanner, PlannerConfig
+from policy.planner import CLEARANCE_RANGE_M, DepthPlanner, MapPlanner, PlannerConfig, _place
 from scenes.geometry import ClearanceMap
 from scenes.spec import Box, Pose2D
 from twin.env import TrackedNavEnv
@@ -51,6 +51,25 @@ def test_the_depth_planners_obstacle_points_lie_on_the_scenes_obstacles_and_foll
     assert np.mean(truth.points_distance(remembered) <= 0.1) > 0.97
     assert info["pose"][0] > 1.0
     env.close()
+
+
+def test_the_footprints_distance_to_the_points_is_true_within_the_clearance_range_and_at_least_it_beyond():
+    env = TrackedNavEnv(boxes_and_wall())
+    planner = DepthPlanner.for_env(env)
+    obs, info = env.reset(seed=0)
+    planner(obs, info)
+    env.close()
+    points = planner.obstacle_points
+    rng = np.random.default_rng(0)
+    poses = np.column_stack([rng.uniform(-3, 8, 3000), rng.uniform(-6, 6, 3000), rng.uniform(-np.pi, np.pi, 3000)])
+    found = planner._nearest(poses)
+    outline = _place(planner._body, poses)
+    true = np.sqrt(((outline[:, :, None] - points[None, None]) ** 2).sum(-1)).min(axis=(1, 2))
+    near, cell = true < CLEARANCE_RANGE_M, planner.config.cell_m
+    assert near.sum() > 500 and (~near).sum() > 500
+    # the grid's cells and the remembered points' are offset: up to two cells short, never a cell long
+    assert np.all(found[near] >= true[near] - 3 * cell) and np.all(found[near] <= true[near] + cell)
+    assert np.all(found[~near] >= CLEARANCE_RANGE_M - 2 * cell)
 
 
 def test_remembered_points_the_newest_frame_sees_through_are_forgotten_and_those_out_of_its_view_kept():
