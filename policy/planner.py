@@ -434,16 +434,16 @@ class DepthPlanner(_RolloutPlanner):
         return np.floor(points[:, :2] / self.config.cell_m).astype(np.int64)
 
     def _occupancy(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """(the cell index of its first cell, the distance (m) from each cell to the nearest of `points`) of a
-        grid over the points within the roll-outs' reach and CLEARANCE_RANGE_M around them, in cells of the
-        square around the robot; None without points there."""
+        """Distances (m) to the nearest of `points` on a crop of the square around the robot: the points within
+        the roll-outs' reach and CLEARANCE_RANGE_M around them. (The crop's first cell in the square's indices,
+        its distances); None without points there."""
         cell = self.config.cell_m
         index = np.floor((points + self._reach) / cell).astype(int)
         index = index[((index >= 0) & (index < self._size)).all(axis=1)]
         if not len(index):
             return None
-        # a cell nearer than the range to a point lies inside it, and its distance is the whole square's:
-        # the chamfer path to its nearest point stays inside their bounding box
+        # every cell nearer than the range to a point is in the crop, with the distance the whole square gives
+        # it: the chamfer path to its nearest point stays in their bounding box
         pad = int(np.ceil(CLEARANCE_RANGE_M / cell)) + 1
         first = index.min(axis=0) - pad
         free = np.ones(tuple(index.max(axis=0) - first + pad + 1), np.uint8)
