@@ -37,9 +37,9 @@ from twin.track_drive import integrate_planar
 log = logging.getLogger(__name__)
 
 CLEARANCE_RANGE_M = 2.0
-"""Distances to obstacles count up to this (m), farther ones read as this far: the choice weighs clearance up
-to PlannerConfig.clearance_cap_m, and a shield's escapes up to its clearance, both less. So the depth planner's
-distance grids reach only this far past the points they hold, not over the whole roll-out reach."""
+"""A roll-out's clearance counts up to this (m); a roomier one reads as this: the choice weighs clearance up to
+PlannerConfig.clearance_cap_m, and a shield's escapes up to its clearance_m, neither more. So the depth
+planner's distance grids reach only this far past the points they hold, not over the whole roll-out reach."""
 
 _ROLLOUTS: dict[tuple, np.ndarray] = {}
 """Roll-out poses by (actions, footprint, control step, config, command): they depend on nothing else."""
@@ -150,8 +150,8 @@ class _RolloutPlanner:
         self.safe_actions = np.zeros(len(actions), bool)
         """After a call: which actions kept an escape to the horizon (a teacher's per-action verdict)."""
         self.escape_clearance = np.zeros(len(actions))
-        """After a call: per action, the footprint's smallest distance to an obstacle (m) along its roomiest
-        escape to the horizon; 0 where it kept none."""
+        """After a call: per action, the footprint's smallest distance to an obstacle (m, at most
+        CLEARANCE_RANGE_M) along its roomiest escape to the horizon; 0 where it kept none."""
         self.escape_seconds = np.zeros(len(actions))
         """After a call: per action, how long its longest manoeuvre lasts (s; the horizon where it escapes)."""
 
@@ -190,7 +190,7 @@ class _RolloutPlanner:
 
     def _survival(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(seconds each (..., times, 3) roll-out lasts before the footprint comes within the margin of an
-        obstacle, the footprint's smallest distance to one until then)."""
+        obstacle, the footprint's smallest distance to one until then, at most CLEARANCE_RANGE_M)."""
         nearest = self._nearest(poses.reshape(-1, 3)).reshape(poses.shape[:-1])
         blocked = nearest < self.config.margin_m
         steps = np.where(blocked.any(axis=-1), blocked.argmax(axis=-1), len(self._times))
@@ -443,7 +443,7 @@ class DepthPlanner(_RolloutPlanner):
         if not len(index):
             return None
         # every cell nearer than the range to a point is in the crop, with the distance the whole square gives
-        # it: the chamfer path to its nearest point stays in their bounding box
+        # it (to float32 rounding): the chamfer path to its nearest point stays in their bounding box
         pad = int(np.ceil(CLEARANCE_RANGE_M / cell)) + 1
         first = index.min(axis=0) - pad
         free = np.ones(tuple(index.max(axis=0) - first + pad + 1), np.uint8)
@@ -466,8 +466,8 @@ class DepthPlanner(_RolloutPlanner):
             local = index[:, start:start + len(outline)] - first
             within = ((local >= 0) & (local < grid.shape)).all(axis=-1)
             local = np.minimum(np.maximum(local, 0), np.array(grid.shape) - 1)
-            found[:, start:start + len(outline)] = np.where(within, grid[local[..., 0], local[..., 1]],
-                                                            CLEARANCE_RANGE_M + cell)
+            # out of the crop, farther than the range: _survival's cap makes that exactly the range
+            found[:, start:start + len(outline)] = np.where(within, grid[local[..., 0], local[..., 1]], np.inf)
             start += len(outline)
         # Cell centre to cell centre: up to a cell longer than the true distance.
         return np.where(inside, found - cell, np.inf).min(axis=1)

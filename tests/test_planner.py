@@ -67,7 +67,7 @@ def test_the_footprints_distance_to_the_points_is_true_within_the_clearance_rang
     true = np.sqrt(((outline[:, :, None] - points[None, None]) ** 2).sum(-1)).min(axis=(1, 2))
     near, cell = true < CLEARANCE_RANGE_M, planner.config.cell_m
     assert near.sum() > 500 and (~near).sum() > 500
-    # the grid's cells and the remembered points' are offset: up to two cells short, never a cell long
+    # the grid's cells and the remembered points' are offset, and a cell is taken off: short, never a cell long
     assert np.all(found[near] >= true[near] - 3 * cell) and np.all(found[near] <= true[near] + cell)
     assert np.all(found[~near] >= CLEARANCE_RANGE_M - 2 * cell)
 
