@@ -433,22 +433,24 @@ class DepthPlanner(_RolloutPlanner):
         """(n, 2) int64: the floor cell of each point."""
         return np.floor(points[:, :2] / self.config.cell_m).astype(np.int64)
 
-    def _occupancy(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """Distances (m) to the nearest of `points` on a crop of the square around the robot: the points within
-        the roll-outs' reach and CLEARANCE_RANGE_M around them. (The crop's first cell in the square's indices,
-        its distances); None without points there."""
+    def _occupancy(self, points: np.ndarray) -> np.ndarray | None:
+        """Distance (m) from each cell of the square around the robot to the nearest of `points`, true up to
+        CLEARANCE_RANGE_M (a cell farther may read inf); None without points in the square."""
         cell = self.config.cell_m
         index = np.floor((points + self._reach) / cell).astype(int)
         index = index[((index >= 0) & (index < self._size)).all(axis=1)]
         if not len(index):
             return None
-        # every cell nearer than the range to a point is in the crop, with the distance the whole square gives
-        # it (to float32 rounding): the chamfer path to its nearest point stays in their bounding box
+        # Only a crop around the points is transformed: every cell nearer than the range to a point is in it,
+        # with the distance the whole square gives it (to float32 rounding): the chamfer path to its nearest
+        # point stays in their bounding box.
         pad = int(np.ceil(CLEARANCE_RANGE_M / cell)) + 1
-        first = index.min(axis=0) - pad
-        free = np.ones(tuple(index.max(axis=0) - first + pad + 1), np.uint8)
-        free[index[:, 0] - first[0], index[:, 1] - first[1]] = 0
-        return first, cv2.distanceTransform(free, cv2.DIST_L2, 5) * cell
+        low, high = np.maximum(index.min(axis=0) - pad, 0), np.minimum(index.max(axis=0) + pad + 1, self._size)
+        free = np.ones(tuple(high - low), np.uint8)
+        free[index[:, 0] - low[0], index[:, 1] - low[1]] = 0
+        grid = np.full((self._size, self._size), np.inf, np.float32)
+        grid[low[0]:high[0], low[1]:high[1]] = cv2.distanceTransform(free, cv2.DIST_L2, 5) * cell
+        return grid
 
     def _nearest(self, poses: np.ndarray) -> np.ndarray:
         # each level's points against the outline of the parts they can hit, all outlines placed at once
@@ -456,21 +458,19 @@ class DepthPlanner(_RolloutPlanner):
         if not levels:
             return np.full(len(poses), np.inf)
         outlines = [self._part_outlines[level] if self._head_at_rest else self._body for level in levels]
-        cell = self.config.cell_m
-        index = np.floor((_place(np.concatenate(outlines), poses) + self._reach) / cell).astype(int)
-        inside = ((index >= 0) & (index < self._size)).all(axis=-1)
+        index = np.floor((_place(np.concatenate(outlines), poses) + self._reach) / self.config.cell_m).astype(int)
+        size = self._size
+        inside = np.ones(index.shape[:-1], bool) if index.min() >= 0 and index.max() < size else (
+            ((index >= 0) & (index < size)).all(axis=-1))
+        index = np.clip(index, 0, size - 1)
         found = np.empty(index.shape[:-1])
         start = 0
         for level, outline in zip(levels, outlines, strict=True):
-            first, grid = self._grids[level]
-            local = index[:, start:start + len(outline)] - first
-            within = ((local >= 0) & (local < grid.shape)).all(axis=-1)
-            local = np.minimum(np.maximum(local, 0), np.array(grid.shape) - 1)
-            # out of the crop, farther than the range: _survival's cap makes that exactly the range
-            found[:, start:start + len(outline)] = np.where(within, grid[local[..., 0], local[..., 1]], np.inf)
+            cut = slice(start, start + len(outline))
+            found[:, cut] = self._grids[level][index[:, cut, 0], index[:, cut, 1]]
             start += len(outline)
         # Cell centre to cell centre: up to a cell longer than the true distance.
-        return np.where(inside, found - cell, np.inf).min(axis=1)
+        return np.where(inside, found - self.config.cell_m, np.inf).min(axis=1)
 
 
 class MapPlanner(_RolloutPlanner):
