@@ -58,14 +58,16 @@ class ShieldConfig:
     to the robot's parts that reach higher than it (PlannerConfig.by_part; the URDF's collision boxes), so
     active stereo's mismatches at the camera's own height, beside its head, stop blocking the whole footprint.
     Held out under active stereo the shielded policy went from 0.60 to 0.95; clean, RealSense and Kinect kept
-    1.00 / 1.00 / 0.95 (bench/results/planner_shield.json, 'by_part'). It costs 2.3x the planner's time per step
+    1.00 / 1.00 / 0.95 (bench/results/planner_shield.json, 'by_part'). It costs 1.7x the planner's time per step
     (bench/results/planner_step.json). Off by default, like pass_under_m."""
     confirm_floating: bool = False
     """With by_part (--shield-by-part): a newly seen point floating lower than pass_under_m counts only once the
     next frame sees it again (PlannerConfig.confirm_floating). Held out under active stereo the shielded policy
     went from 0.95 to 1.00 (no collisions); clean, RealSense and Kinect kept 1.00 / 1.00 / 0.95, offices 0.30 ->
     0.35, cafes 0.75 -> 0.70 by a different path, not a hidden obstacle (bench/results/planner_shield.json,
-    'confirm_floating'). No added planner time. Off by default, like by_part."""
+    'confirm_floating'). No added planner time. A new run of seed 1 with all three: 1.00 / 1.00 / 1.00 and 0.95
+    under active stereo, but cafes 0.60 and offices 0.20 against the default shield's 0.70 and 0.35
+    ('by_part_confirm_seeds'). Off by default: use the three with an active-stereo camera."""
     recover: bool = True
     """Where some action keeps an escape but none as roomy as the clearance, the planner's own choice (it weighs
     clearance) stands instead of the policy's best-valued escape, until a roomy one is back. Without it the
