@@ -65,8 +65,8 @@ class ShieldConfig:
     next frame sees it again (PlannerConfig.confirm_floating). Held out under active stereo the shielded policy
     went from 0.95 to 1.00 (no collisions); clean, RealSense and Kinect kept 1.00 / 1.00 / 0.95, offices 0.30 ->
     0.35, cafes 0.75 -> 0.70 by a different path, not a hidden obstacle (bench/results/planner_shield.json,
-    'confirm_floating'). No added planner time. A new run of seed 1 with all three: 1.00 / 1.00 / 1.00 and 0.95
-    under active stereo, but cafes 0.60 and offices 0.20 against the default shield's 0.70 and 0.35
+    'confirm_floating'). No added planner time. Over three seeds with all three: 1.00 / 0.95 / 0.85 under active
+    stereo (93 % of clean), cafes 0.65 and offices 0.27 against the default shield's 0.68 and 0.27
     ('by_part_confirm_seeds'). Off by default: use the three with an active-stereo camera."""
     recover: bool = True
     """Where some action keeps an escape but none as roomy as the clearance, the planner's own choice (it weighs
