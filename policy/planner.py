@@ -433,11 +433,15 @@ class DepthPlanner(_RolloutPlanner):
         """(n, 2) int64: the floor cell of each point."""
         return np.floor(points[:, :2] / self.config.cell_m).astype(np.int64)
 
+    def _square_cells(self, xy: np.ndarray) -> np.ndarray:
+        """(..., 2) int: each point's cell in the square around the robot (in it where 0 <= index < _size)."""
+        return np.floor((xy + self._reach) / self.config.cell_m).astype(int)
+
     def _occupancy(self, points: np.ndarray) -> np.ndarray | None:
         """Distance (m) from each cell of the square around the robot to the nearest of `points`, true up to
         CLEARANCE_RANGE_M (a cell farther may read inf); None without points in the square."""
         cell = self.config.cell_m
-        index = np.floor((points + self._reach) / cell).astype(int)
+        index = self._square_cells(points)
         index = index[((index >= 0) & (index < self._size)).all(axis=1)]
         if not len(index):
             return None
@@ -458,8 +462,9 @@ class DepthPlanner(_RolloutPlanner):
         if not levels:
             return np.full(len(poses), np.inf)
         outlines = [self._part_outlines[level] if self._head_at_rest else self._body for level in levels]
-        index = np.floor((_place(np.concatenate(outlines), poses) + self._reach) / self.config.cell_m).astype(int)
+        index = self._square_cells(_place(np.concatenate(outlines), poses))
         size = self._size
+        # min / max first: nearly always all inside, and that costs a fortieth of the full mask
         inside = np.ones(index.shape[:-1], bool) if index.min() >= 0 and index.max() < size else (
             ((index >= 0) & (index < size)).all(axis=-1))
         index = np.clip(index, 0, size - 1)
