@@ -70,6 +70,17 @@ def test_every_command_answers_help(path, capsys):
     assert capsys.readouterr().out.startswith(f"usage: twin {' '.join(path)}")
 
 
+def test_a_field_docstring_with_a_percent_sign_reaches_help_as_written(tmp_path, monkeypatch):
+    from twin.options import field_help
+
+    (tmp_path / "percent_doc.py").write_text('class Config:\n    share: float = 0.5\n'
+                                             '    """Half the frames (50 % of them), 0%o oddities kept."""\n')
+    monkeypatch.syspath_prepend(str(tmp_path))
+    parser = argparse.ArgumentParser(prog="x")
+    parser.add_argument("--share", default=0.5, help=field_help("percent_doc", "Config", "share"))
+    assert "Half the frames (50 % of them), 0%o oddities kept (default 0.5)" in " ".join(parser.format_help().split())
+
+
 @pytest.mark.parametrize("path", COMMANDS, ids=" ".join)
 def test_every_option_with_a_default_says_it_in_its_help(path):
     parser = dict(commands())[path]

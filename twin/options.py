@@ -38,12 +38,12 @@ def _fields(module: str, cls: str) -> dict[str, tuple[str, object]]:
 
 def field_help(module: str, cls: str, name: str, default: object = None) -> str:
     """The help text of an option that sets `cls.name`: the field's docstring and its default (given, or the
-    literal written in the source)."""
+    literal written in the source). A docstring's '%' is escaped: argparse formats help strings with %."""
     doc, written = _fields(module, cls)[name]
     shown = written if default is None else default
     if isinstance(shown, bool):
         shown = "on" if shown else "off"
-    return f"{doc.rstrip('.')} (default {shown})"
+    return f"{doc.rstrip('.')} (default {shown})".replace("%", "%%")
 
 
 def number(kind: type, low: float | None = None, high: float | None = None, strict_low: bool = False,
