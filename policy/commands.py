@@ -27,15 +27,29 @@ def add_env_setup_options(p: argparse.ArgumentParser, sensor: str = "clean", ran
     p.add_argument("--sensor-profile", default="", metavar="YAML", help=field_help(*ENV, "sensor_profile", "none"))
 
 
-def add_planner_shield_options(p: argparse.ArgumentParser) -> None:
-    """--planner-shield and the --shield-* options (ShieldConfig), for
-    `twin eval` and `twin drive-policy`; `shield_config` reads them."""
+SHIELD_PRESET_NAMES = ("plain", "stereo")
+"""The names of policy.planner_shield.SHIELD_PRESETS, here so that `--help` imports no torch."""
+
+
+def add_planner_shield_options(p: argparse.ArgumentParser, knows_sensor: bool = False) -> None:
+    """--planner-shield, --shield-preset and the --shield-* options (ShieldConfig), for `twin eval` and `twin
+    drive-policy`; `shield_config` reads them. Where the command has --sensor (knows_sensor), the preset
+    follows it by default."""
     p.add_argument("--planner-shield", type=NONNEGATIVE_INT, default=0, metavar="FRAMES",
                    help="a depth planner remembering FRAMES frames vetoes the policy's action where it finds no "
                         "escape after it but one after another action; the policy then takes its best-valued "
                         "action with an escape, or the planner's own choice where none is roomy "
                         "(--shield-recover) (a safety filter; the weights are unchanged; default 0: none; "
                         "60 is the planner baseline's memory)")
+    p.add_argument("--shield-preset", choices=("auto", *SHIELD_PRESET_NAMES) if knows_sensor else SHIELD_PRESET_NAMES,
+                   default=None,
+                   help="with --planner-shield: the shield's settings for a kind of depth camera, which the "
+                        "--shield-* options below override one by one; 'stereo' (active stereo: --shield-pass-under "
+                        "0.26 --shield-by-part --shield-confirm-floating) or 'plain' (the ShieldConfig defaults)"
+                        + ("; 'auto': stereo under --sensor stereo, plain otherwise (default auto)" if knows_sensor
+                           else "; use stereo with an active-stereo camera such as a RealSense D400 (default "
+                                "plain)"))
+
     def with_shield(field: str) -> str:
         text = field_help(*SHIELD, field)
         return f"with --planner-shield: {text[0].lower()}{text[1:]}"
@@ -46,26 +60,39 @@ def add_planner_shield_options(p: argparse.ArgumentParser) -> None:
                    help=with_shield("see_through_m"))
     p.add_argument("--shield-pass-under", type=number(float, 0, 10), default=None, metavar="METRES",
                    help=with_shield("pass_under_m"))
-    p.add_argument("--shield-by-part", action="store_true", default=None, help=with_shield("by_part"))
-    p.add_argument("--shield-confirm-floating", action="store_true", default=None,
+    p.add_argument("--shield-by-part", action=argparse.BooleanOptionalAction, default=None, help=with_shield("by_part"))
+    p.add_argument("--shield-confirm-floating", action=argparse.BooleanOptionalAction, default=None,
                    help=with_shield("confirm_floating"))
     p.add_argument("--shield-recover", action=argparse.BooleanOptionalAction, default=None,
                    help=with_shield("recover"))
 
 
-def shield_config(args: argparse.Namespace) -> ShieldConfig | None:
-    """The ShieldConfig that add_planner_shield_options' options ask for; None without --planner-shield."""
-    from policy.planner_shield import ShieldConfig
+def shield_config(args: argparse.Namespace, sensor: str | None = None) -> ShieldConfig | None:
+    """The ShieldConfig that add_planner_shield_options' options ask for: the preset's settings, then each
+    --shield-* option given; None without --planner-shield. `sensor`: the --sensor of a command that has one
+    (the 'auto' preset follows it)."""
+    import sys
+
+    from policy.planner_shield import SHIELD_PRESETS, ShieldConfig
 
     tuned = {"clearance_m": args.shield_clearance, "see_through_m": args.shield_see_through,
              "pass_under_m": args.shield_pass_under, "by_part": args.shield_by_part,
              "confirm_floating": args.shield_confirm_floating, "recover": args.shield_recover}
     if not args.planner_shield:
-        if any(v is not None for v in tuned.values()):
-            raise ValueError("--shield-clearance, --shield-see-through, --shield-pass-under, --shield-by-part, "
-                             "--shield-confirm-floating and --shield-recover need --planner-shield FRAMES")
+        if args.shield_preset is not None or any(v is not None for v in tuned.values()):
+            raise ValueError("--shield-preset, --shield-clearance, --shield-see-through, --shield-pass-under, "
+                             "--shield-by-part, --shield-confirm-floating and --shield-recover need "
+                             "--planner-shield FRAMES")
         return None
-    return ShieldConfig(args.planner_shield, **{k: v for k, v in tuned.items() if v is not None})
+    preset = args.shield_preset or ("auto" if sensor is not None else "plain")
+    if preset == "auto":
+        preset = "stereo" if sensor == "stereo" else "plain"
+        if preset == "stereo":
+            print("planner shield: the stereo preset, as for any active-stereo camera (--shield-pass-under 0.26 "
+                  "--shield-by-part --shield-confirm-floating); --shield-preset plain for the default shield",
+                  file=sys.stderr)
+    return ShieldConfig(args.planner_shield, **{**SHIELD_PRESETS[preset],
+                                                **{k: v for k, v in tuned.items() if v is not None}})
 
 
 def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", randomize: bool = False) -> None:
@@ -227,7 +254,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--shield", type=number(float, 0, 1), default=None, metavar="PROBABILITY",
                    help="act with this shield instead of the policy's own (0: none; needs a policy trained with "
                         "--safety-weight; default its own)")
-    add_planner_shield_options(e)
+    add_planner_shield_options(e, knows_sensor=True)
     e.add_argument("--judge-memory", type=NONNEGATIVE_INT, default=0, metavar="FRAMES",
                    help="a depth planner remembering FRAMES frames judges every decision: the share that agree "
                         "with it, the share it found unsafe where a safe action was on offer, and each crash by "
@@ -383,7 +410,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     env = EnvSetup(max_steps=args.max_steps, sensor=args.sensor, randomize=args.randomize,
                    sensor_profile=args.sensor_profile)
     config = EvalConfig(scenes=args.scenes, scene_seed=args.scene_seed, episodes=args.episodes, env=env,
-                        seed=args.seed, shield=args.shield, planner_shield=shield_config(args),
+                        seed=args.seed, shield=args.shield, planner_shield=shield_config(args, args.sensor),
                         judge_memory=args.judge_memory, judge_drives=args.judge_drives)
     args.out.mkdir(parents=True, exist_ok=True)
     video = args.out / "episode.webm" if args.video else None

@@ -154,7 +154,11 @@ def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, co
         return agent_policy(agent, contract) if agent else baseline_policy(baseline, env, rng, config.planner)
 
     summary = evaluate_policy(policy_for, contract, config, progress, video_path)
-    return {**summary, "planner_shield": shield.summary()} if shield is not None else summary
+    if shield is None:
+        return summary
+    if shield.blind_warning():
+        log.warning("%s", shield.blind_warning())
+    return {**summary, "planner_shield": shield.summary()}
 
 
 def watching_planner(config: EvalConfig, memory_frames: int) -> PlannerConfig:

@@ -67,7 +67,8 @@ class ShieldConfig:
     0.35, cafes 0.75 -> 0.70 by a different path, not a hidden obstacle (bench/results/planner_shield.json,
     'confirm_floating'). No added planner time. Over three seeds with all three: 1.00 / 0.95 / 0.85 under active
     stereo (93 % of clean), cafes 0.65 and offices 0.27 against the default shield's 0.68 and 0.27
-    ('by_part_confirm_seeds'). Off by default: use the three with an active-stereo camera."""
+    ('by_part_confirm_seeds'). Off by default: use the three with an active-stereo camera (SHIELD_PRESETS
+    'stereo', `--shield-preset stereo`; `twin eval --sensor stereo` takes it by itself)."""
     recover: bool = True
     """Where some action keeps an escape but none as roomy as the clearance, the planner's own choice (it weighs
     clearance) stands instead of the policy's best-valued escape, until a roomy one is back. Without it the
@@ -92,6 +93,22 @@ class ShieldConfig:
                                    see_through_m=self.see_through_m, pass_under_m=self.pass_under_m,
                                    by_part=self.by_part, confirm_floating=self.confirm_floating,
                                    warn_blind=False)
+
+
+SHIELD_PRESETS: dict[str, dict[str, object]] = {
+    "plain": {},
+    "stereo": {"pass_under_m": 0.26, "by_part": True, "confirm_floating": True},
+}
+"""ShieldConfig settings for a kind of depth camera. 'stereo', for active stereo (its mismatches float over open
+floor at the camera's height): held out on the three kept seeds, 0.93 of clean success under the rendered
+active stereo against 0.35 / 0.00 / 0.00 plain, with cafes and offices unchanged (0.65 and 0.27 against 0.68
+and 0.27; bench/results/planner_shield.json, 'by_part_confirm_seeds'). It costs 1.7x the planner's time."""
+
+BLIND_SHARE = 0.5
+"""A shield that found no escape after any action in more than this share of its steps was blind there (its
+planner boxed in by what it saw) and left the policy unvetted; the summary says so. Plain under active stereo
+it was 0.96-0.99 held out; with the default shield in held-out offices, where the robot often is boxed in, at
+most 0.34; in open scenes under clean, RealSense and Kinect depth under 0.01 (planner_shield.json)."""
 
 
 class PlannerShield:
@@ -134,8 +151,19 @@ class PlannerShield:
     def summary(self) -> dict:
         """The shield's config, and the shares of the steps where it vetoed the policy's action, where it saw no
         escape after any action (the longest-lasting ones were allowed) and where it saw escapes but none as
-        roomy as the clearance (any escape counted)."""
+        roomy as the clearance (any escape counted); `blind`: blind_warning's text, or None."""
         steps = max(self.steps, 1)
         return {**dataclasses.asdict(self.config), "steps": self.steps,
                 "vetoed_share": round(self.vetoed / steps, 4), "no_safe_action_share": round(self.none_safe / steps, 4),
-                "no_roomy_escape_share": round(self.none_roomy / steps, 4)}
+                "no_roomy_escape_share": round(self.none_roomy / steps, 4), "blind": self.blind_warning()}
+
+    def blind_warning(self) -> str | None:
+        """What to tell the user where the shield found no escape in more than BLIND_SHARE of its steps, else
+        None."""
+        if not self.steps or self.none_safe / self.steps <= BLIND_SHARE:
+            return None
+        hint = ("" if self.config.by_part else
+                "; with an active-stereo camera (a RealSense D400 is one) use --shield-preset stereo")
+        return (f"the planner shield found no escape after any action in {100 * self.none_safe / self.steps:.0f} % "
+                f"of its {self.steps} steps, so the policy drove unvetted there: the planner saw itself boxed in "
+                f"by its depth{hint}")

@@ -153,3 +153,65 @@ def test_a_shielded_checkpoint_reports_its_vetoes_and_shielding_a_baseline_or_a_
     assert main(["eval", "lnd3qn_curriculum_randomised", "--scenes", "real_a_two_boxes_wall", "--planner-shield",
                  "4", "--shield-pass-under", "0.26", "--shield-confirm-floating", "--out", str(tmp_path / "w")]) == 2
     assert "confirm_floating needs by_part" in capsys.readouterr().err
+
+
+def test_a_shield_that_saw_no_escape_in_most_of_its_steps_says_it_drove_blind_and_names_the_stereo_preset():
+    plain, stereo = PlannerShield(ShieldConfig()), PlannerShield(ShieldConfig(pass_under_m=0.26, by_part=True))
+    boxed_in, open_floor = ([0, 0, 0, 0], [0] * 4, [0] * 4), ([1] * 4, [0.5] * 4, [16] * 4)
+    for shield in (plain, stereo):
+        for verdicts in (boxed_in, open_floor, boxed_in, open_floor):  # half the steps boxed in: not yet blind
+            shield.choose(np.array([3.0, 2.0, 1.0, 0.0]), PlannerVerdicts(*verdicts), np.zeros((1, 4, 4)), {})
+        assert shield.blind_warning() is None and shield.summary()["blind"] is None
+        shield.choose(np.array([3.0, 2.0, 1.0, 0.0]), PlannerVerdicts(*boxed_in), np.zeros((1, 4, 4)), {})
+    assert "no escape after any action in 60 % of its 5 steps" in plain.blind_warning()
+    assert plain.summary()["blind"] == plain.blind_warning() and "--shield-preset stereo" in plain.blind_warning()
+    assert "--shield-preset" not in stereo.blind_warning()  # already by part: no hint to turn it on
+
+
+def test_under_active_stereo_the_plain_shield_warns_it_is_blind_and_the_auto_preset_is_the_stereo_one(
+        tmp_path, capsys, caplog):
+    from twin.cli import main
+
+    run = ["eval", "lnd3qn_curriculum_randomised", "--scenes", "open_few", "--sensor", "stereo", "--episodes", "1",
+           "--max-steps", "12", "--planner-shield", "60"]
+    assert main([*run, "--shield-preset", "plain", "--out", str(tmp_path / "plain")]) == 0
+    plain = json.loads((tmp_path / "plain" / "eval.json").read_text())["planner_shield"]
+    assert plain["by_part"] is False and plain["no_safe_action_share"] > 0.5
+    assert plain["blind"] and plain["blind"] in caplog.text
+    assert main([*run, "--out", str(tmp_path / "auto")]) == 0
+    auto = json.loads((tmp_path / "auto" / "eval.json").read_text())["planner_shield"]
+    assert (auto["pass_under_m"], auto["by_part"], auto["confirm_floating"]) == (0.26, True, True)
+    assert auto["no_safe_action_share"] < 0.5 and auto["blind"] is None
+    assert "planner shield: the stereo preset" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("argv", "expected"), [
+    (["eval", "x", "--planner-shield", "60"], dict(pass_under_m=0.0, by_part=False, confirm_floating=False)),
+    (["eval", "x", "--planner-shield", "60", "--sensor", "stereo"],
+     dict(pass_under_m=0.26, by_part=True, confirm_floating=True)),
+    (["eval", "x", "--planner-shield", "60", "--sensor", "stereo", "--no-shield-confirm-floating"],
+     dict(pass_under_m=0.26, by_part=True, confirm_floating=False)),
+    (["eval", "x", "--planner-shield", "60", "--sensor", "realsense", "--shield-preset", "stereo",
+      "--shield-pass-under", "0.3"], dict(pass_under_m=0.3, by_part=True, confirm_floating=True)),
+    (["drive-policy", "x", "--planner-shield", "60"], dict(pass_under_m=0.0, by_part=False)),
+    (["drive-policy", "x", "--planner-shield", "60", "--shield-preset", "stereo"],
+     dict(pass_under_m=0.26, by_part=True)),
+])
+def test_the_shield_preset_follows_evals_sensor_and_each_shield_option_overrides_it(argv, expected):
+    from policy.commands import shield_config
+    from twin.cli import build_parser
+
+    args = build_parser().parse_args(argv)
+    config = shield_config(args, getattr(args, "sensor", None) if argv[0] == "eval" else None)
+    assert {k: getattr(config, k) for k in expected} == expected
+
+
+def test_drive_policy_offers_no_auto_preset_and_the_cli_names_the_shields_presets(capsys):
+    from policy.commands import SHIELD_PRESET_NAMES
+    from policy.planner_shield import SHIELD_PRESETS
+    from twin.cli import build_parser
+
+    assert tuple(SHIELD_PRESETS) == SHIELD_PRESET_NAMES
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["drive-policy", "x", "--planner-shield", "60", "--shield-preset", "auto"])
+    assert "invalid choice: 'auto'" in capsys.readouterr().err
