@@ -39,6 +39,11 @@ from twin.robot import urdf_optical_in_base
 log = logging.getLogger(__name__)
 
 
+BLIND_AFTER_DECISIONS = 25
+"""Shielded decisions (5 s at 5 Hz) before the node first asks whether its shield has been blind
+(PlannerShield.blind_warning), so that a start in a tight spot alone does not set it off."""
+
+
 @dataclass(frozen=True)
 class PolicyNodeConfig:
     """The node's watchdog and topics. The observation (depth range, size, stack, decision rate, actions)
@@ -167,6 +172,7 @@ class PolicyNode:
         self.decoder = Decoder()
         self._started = time.monotonic()
         self._next_report = self._started + c.silence_report_s
+        self._said_blind = False  # the shield's blind warning is given once
         self._log = open(decision_log, "a") if decision_log else None  # noqa: SIM115 (closed in close())
 
     # --- input ------------------------------------------------------------------------------------
@@ -265,6 +271,11 @@ class PolicyNode:
             action, q = self.policy.decide(self.latest, motion)
             decision = Decision(time.time_ns(), self.latest_stamp, action, [round(float(x), 4) for x in q],
                                 self.policy.v, self.policy.w, "policy", self.policy.vetoed)
+            if self.shield is not None and not self._said_blind and self.shield.steps >= BLIND_AFTER_DECISIONS:
+                warning = self.shield.blind_warning()
+                if warning:
+                    log.warning("after %d shielded decisions: %s", self.shield.steps, warning)
+                    self._said_blind = True
         self._send(decision)
         return decision
 

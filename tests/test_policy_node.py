@@ -240,3 +240,17 @@ def test_the_shields_memory_moves_by_odometry_so_a_track_that_slips_into_a_turn_
     old = np.abs(points[:, 1] + ahead) < 0.06  # the near wall, now on the right
     assert old.sum() > 10
     assert np.all(old | (points[:, 0] > 7.5)), points[~old & (points[:, 0] <= 7.5)]  # else the far wall only
+
+
+def test_a_shield_boxed_in_for_most_of_its_first_decisions_warns_once_that_the_policy_drives_unvetted(
+        shielded_node, caplog):
+    from real.policy_node import BLIND_AFTER_DECISIONS
+
+    node, _ = shielded_node
+    node.on_camera_info(camera_info(D435_DEPTH))
+    for _ in range(BLIND_AFTER_DECISIONS + 5):
+        node.on_depth(wall(0.05))  # a wall at the lens: every manoeuvre is blocked from its first step
+        assert node.tick().reason == "policy"
+    warnings = [r.getMessage() for r in caplog.records if "planner shield found no escape" in r.getMessage()]
+    assert len(warnings) == 1 and warnings[0].startswith(f"after {BLIND_AFTER_DECISIONS} shielded decisions")
+    assert "in 100 % of its" in warnings[0] and "--shield-preset stereo" in warnings[0]
