@@ -88,9 +88,9 @@ def shield_config(args: argparse.Namespace, sensor: str | None = None) -> Shield
     if preset == "auto":
         preset = "stereo" if sensor == "stereo" else "plain"
         if preset == "stereo":
-            print("planner shield: the stereo preset, as for any active-stereo camera (--shield-pass-under 0.26 "
-                  "--shield-by-part --shield-confirm-floating); --shield-preset plain for the default shield",
-                  file=sys.stderr)
+            settings = ", ".join(f"{k} {v}" for k, v in SHIELD_PRESETS[preset].items())
+            print(f"planner shield: the stereo preset, as for any active-stereo camera ({settings}); "
+                  "--shield-preset plain for the default shield", file=sys.stderr)
     return ShieldConfig(args.planner_shield, **{**SHIELD_PRESETS[preset],
                                                 **{k: v for k, v in tuned.items() if v is not None}})
 
