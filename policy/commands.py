@@ -84,7 +84,7 @@ def shield_config(args: argparse.Namespace, sensor: str | None = None) -> Shield
                              "--shield-by-part, --shield-confirm-floating and --shield-recover need "
                              "--planner-shield FRAMES")
         return None
-    preset = args.shield_preset or ("auto" if sensor is not None else "plain")
+    preset = args.shield_preset or "auto"  # without a --sensor (drive-policy) auto is plain
     if preset == "auto":
         preset = "stereo" if sensor == "stereo" else "plain"
         if preset == "stereo":

@@ -156,9 +156,10 @@ def evaluate_agent(agent: Agent | None, contract: ObservationContract | None, co
     summary = evaluate_policy(policy_for, contract, config, progress, video_path)
     if shield is None:
         return summary
-    if shield.blind_warning():
-        log.warning("%s", shield.blind_warning())
-    return {**summary, "planner_shield": shield.summary()}
+    report = shield.summary()
+    if report["blind"]:
+        log.warning("%s", report["blind"])
+    return {**summary, "planner_shield": report}
 
 
 def watching_planner(config: EvalConfig, memory_frames: int) -> PlannerConfig:

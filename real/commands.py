@@ -534,6 +534,7 @@ def cmd_drive_policy(args: argparse.Namespace) -> int:
                  f"the URDF's, head at rest (no {f.base} -> {f.depth_optical} chain on {tf})")
         print(f"planner shield: {sum(bool(d.vetoed) for d in decisions)} vetoed; camera mount {mount}; memory "
               f"moved by {bridge.odom.name} in {node.odom_moves} of {moving} decisions (the others: by the commands)")
-        if node.shield.blind_warning():
-            print(f"WARNING {node.shield.blind_warning()}", file=sys.stderr)
+        blind = node.shield.blind_warning()
+        if blind:
+            print(f"WARNING {blind}", file=sys.stderr)
     return 0
