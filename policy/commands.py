@@ -63,6 +63,8 @@ def add_planner_shield_options(p: argparse.ArgumentParser, knows_sensor: bool = 
     p.add_argument("--shield-by-part", action=argparse.BooleanOptionalAction, default=None, help=with_shield("by_part"))
     p.add_argument("--shield-confirm-floating", action=argparse.BooleanOptionalAction, default=None,
                    help=with_shield("confirm_floating"))
+    p.add_argument("--shield-confirm-all", action=argparse.BooleanOptionalAction, default=None,
+                   help=with_shield("confirm_all"))
     p.add_argument("--shield-recover", action=argparse.BooleanOptionalAction, default=None,
                    help=with_shield("recover"))
 
@@ -77,12 +79,13 @@ def shield_config(args: argparse.Namespace, sensor: str | None = None) -> Shield
 
     tuned = {"clearance_m": args.shield_clearance, "see_through_m": args.shield_see_through,
              "pass_under_m": args.shield_pass_under, "by_part": args.shield_by_part,
-             "confirm_floating": args.shield_confirm_floating, "recover": args.shield_recover}
+             "confirm_floating": args.shield_confirm_floating,
+             "confirm_all": args.shield_confirm_all, "recover": args.shield_recover}
     if not args.planner_shield:
         if args.shield_preset is not None or any(v is not None for v in tuned.values()):
             raise ValueError("--shield-preset, --shield-clearance, --shield-see-through, --shield-pass-under, "
-                             "--shield-by-part, --shield-confirm-floating and --shield-recover need "
-                             "--planner-shield FRAMES")
+                             "--shield-by-part, --shield-confirm-floating, --shield-confirm-all and --shield-recover "
+                             "need --planner-shield FRAMES")
         return None
     preset = args.shield_preset or "auto"  # without a --sensor (drive-policy) auto is plain
     if preset == "auto":

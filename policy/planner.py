@@ -101,6 +101,11 @@ class PlannerConfig:
     the next frame sees one too in its cell or a neighbouring one (or one is remembered there), one step late.
     Active stereo's mismatches at the camera's height come and go from frame to frame; what is really there is
     seen again. It holds while the head is away from rest too: it judges the sighting, not the parts."""
+    confirm_all: bool = False
+    """As confirm_floating, for every newly seen obstacle point, floating or not, one step late. Active stereo
+    also mismatches where no floor shows under the point (close to the lens, below the view's bottom edge):
+    seen for one frame, such a point stayed in the memory, and one 0.3 m off the front corner blocked every
+    manoeuvre (held-out open_many, scene 4 of seed 1000: the shield then drove blind into an obstacle)."""
     cell_m: float = 0.05
     """The depth planner's obstacle points fall into cells of this size (m)."""
     pixel_stride: int = 2
@@ -336,7 +341,7 @@ class DepthPlanner(_RolloutPlanner):
                 self._memory = [self._judge_floating(p[~self._seen_through(p, observation[-1])], observation[-1])
                                 for p in self._memory]
         points = self._thin(self._judge_floating(self._obstacle_points(observation[-1]), observation[-1]))
-        if self.config.confirm_floating:
+        if self.config.confirm_floating or self.config.confirm_all:
             points, self._pending = self._confirmed(points)
         self._memory.append(points)
         del self._memory[:-self.config.memory_frames]
@@ -353,11 +358,12 @@ class DepthPlanner(_RolloutPlanner):
         return points[~gone]
 
     def _confirmed(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(`points` without the floating ones (level >= 1) seen for the first time, those) : a floating point
-        is seen again where the last frame's pending ones or the remembered floating ones hold its cell or a
-        neighbouring one (confirm_floating)."""
-        fresh = points[:, 3] > 0
-        known = np.concatenate([self._pending] + [p[p[:, 3] > 0] for p in self._memory])
+        """(`points` without the floating ones (level >= 1; confirm_all: any) seen for the first time, those): a
+        point is seen again where the last frame's pending ones or the remembered ones (floating ones, for a
+        floating point) hold its cell or a neighbouring one (confirm_floating, confirm_all)."""
+        everything = self.config.confirm_all
+        fresh = np.ones(len(points), bool) if everything else points[:, 3] > 0
+        known = np.concatenate([self._pending] + [p if everything else p[p[:, 3] > 0] for p in self._memory])
         near = (self._cells(known)[:, None, :] + np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1]), axis=-1)
                 .reshape(1, 9, 2)).reshape(-1, 2)
         unconfirmed = fresh.copy()

@@ -69,6 +69,10 @@ class ShieldConfig:
     stereo (93 % of clean), cafes 0.65 and offices 0.27 against the default shield's 0.68 and 0.27
     ('by_part_confirm_seeds'). Off by default: use the three with an active-stereo camera (SHIELD_PRESETS
     'stereo', `--shield-preset stereo`; `twin eval --sensor stereo` takes it by itself)."""
+    confirm_all: bool = False
+    """Every newly seen point, floating or not, counts only once the next frame sees it again (PlannerConfig.
+    confirm_all); a single frame's mismatch close to the lens, with no floor seen under it, otherwise stays in
+    the memory and can box the robot in. Off by default."""
     recover: bool = True
     """Where some action keeps an escape but none as roomy as the clearance, the planner's own choice (it weighs
     clearance) stands instead of the policy's best-valued escape, until a roomy one is back. Without it the
@@ -92,6 +96,7 @@ class ShieldConfig:
         return dataclasses.replace(base or PlannerConfig(), memory_frames=self.memory_frames,
                                    see_through_m=self.see_through_m, pass_under_m=self.pass_under_m,
                                    by_part=self.by_part, confirm_floating=self.confirm_floating,
+                                   confirm_all=self.confirm_all,
                                    warn_blind=False)
 
 

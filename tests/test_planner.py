@@ -233,6 +233,34 @@ def test_a_floating_point_seen_in_one_frame_only_never_counts_and_one_seen_in_tw
         PlannerConfig(see_through_m=0.2, pass_under_m=0.26, confirm_floating=True)
 
 
+def test_with_confirm_all_a_standing_point_seen_in_one_frame_only_never_counts_and_one_seen_twice_does():
+    env = TrackedNavEnv(open_floor(walls=[wall_ahead(4.0)], size=(14.0, 14.0)))
+    obs, info = env.reset(seed=0)
+    k, mount = env.config.sim.camera.policy_intrinsics(), env.sim.robot.optical_in_base()
+    planners = {confirm: DepthPlanner.for_env(env, PlannerConfig(see_through_m=0.2, confirm_all=confirm))
+                for confirm in (False, True)}
+    env.close()
+    # low in front of the tracks, lower than any part's top: never floating, so confirm_floating would pass it
+    local = np.linalg.inv(mount) @ np.array([0.60, 0.0, 0.08, 1.0])
+    u, v = round(k.fx * local[0] / local[2] + k.cx), round(k.fy * local[1] / local[2] + k.cy)
+    blob = obs.copy()
+    blob[-1, v - 3:v + 4, u - 3:u + 4] = local[2]
+
+    def safe(frames: list[np.ndarray]) -> dict[bool, int]:
+        for step, frame in enumerate(frames):
+            for planner in planners.values():
+                planner(frame, {**info, "motion": (0.0, 0.0, 0.0), "step": step})
+        return {confirm: int(planner.safe_actions.sum()) for confirm, planner in planners.items()}
+
+    open_floor_safe = safe([obs, obs])
+    assert open_floor_safe == {False: 7, True: 7}
+    blocked = safe([obs, blob])[False]
+    assert blocked < 7  # the point is in the way
+    assert safe([obs, blob]) == {False: blocked, True: 7}  # seen once: not yet
+    assert safe([obs, blob, blob]) == {False: blocked, True: blocked}  # seen again the next frame: it counts
+    assert safe([obs, blob, obs, blob, obs, blob])[True] == 7  # flickering, never twice running
+
+
 @pytest.mark.parametrize("planner_type", [DepthPlanner, MapPlanner])
 def test_a_planner_keeps_the_robot_off_the_walls_of_a_small_room_where_full_speed_crashes(planner_type):
     room = open_floor(walls=[wall_ahead(2.0)], size=(5.0, 5.0), start=Pose2D(-0.5, 0.0, 0.0))
