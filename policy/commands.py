@@ -29,6 +29,8 @@ def add_env_setup_options(p: argparse.ArgumentParser, sensor: str = "clean", ran
 
 SHIELD_PRESET_NAMES = ("plain", "stereo")
 """The names of policy.planner_shield.SHIELD_PRESETS, here so that `--help` imports no torch."""
+SHIELD_CLEARANCE_MAX_M = 2.0
+"""policy.planner.CLEARANCE_RANGE_M, the most --shield-clearance can ask (a test pins the two together)."""
 
 
 def add_planner_shield_options(p: argparse.ArgumentParser, knows_sensor: bool = False) -> None:
@@ -54,7 +56,7 @@ def add_planner_shield_options(p: argparse.ArgumentParser, knows_sensor: bool = 
         text = field_help(*SHIELD, field)
         return f"with --planner-shield: {text[0].lower()}{text[1:]}"
 
-    p.add_argument("--shield-clearance", type=number(float, 0, 10), default=None, metavar="METRES",
+    p.add_argument("--shield-clearance", type=number(float, 0, SHIELD_CLEARANCE_MAX_M), default=None, metavar="METRES",
                    help=with_shield("clearance_m"))
     p.add_argument("--shield-see-through", type=number(float, 0, 10), default=None, metavar="METRES",
                    help=with_shield("see_through_m"))
@@ -94,8 +96,16 @@ def shield_config(args: argparse.Namespace, sensor: str | None = None) -> Shield
             settings = ", ".join(f"{k} {v}" for k, v in SHIELD_PRESETS[preset].items())
             print(f"planner shield: the stereo preset, as for any active-stereo camera ({settings}); "
                   "--shield-preset plain for the default shield", file=sys.stderr)
-    return ShieldConfig(args.planner_shield, **{**SHIELD_PRESETS[preset],
-                                                **{k: v for k, v in tuned.items() if v is not None}})
+    given = {k: v for k, v in tuned.items() if v is not None}
+    try:
+        return ShieldConfig(args.planner_shield, **{**SHIELD_PRESETS[preset], **given})
+    except ValueError as e:
+        from_preset = {k: v for k, v in SHIELD_PRESETS[preset].items() if k not in given}
+        if not from_preset:
+            raise
+        settings = ", ".join(f"{k} {v}" for k, v in from_preset.items())
+        raise ValueError(f"{e} (the {preset} preset sets {settings}; give those --shield-* options too, or "
+                         f"--shield-preset plain)") from None
 
 
 def add_training_options(p: argparse.ArgumentParser, sensor: str = "clean", randomize: bool = False) -> None:

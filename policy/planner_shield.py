@@ -70,9 +70,9 @@ class ShieldConfig:
     ('by_part_confirm_seeds'). Off by default: use the three with an active-stereo camera (SHIELD_PRESETS
     'stereo', `--shield-preset stereo`; `twin eval --sensor stereo` takes it by itself)."""
     confirm_all: bool = False
-    """Every newly seen point, floating or not, counts only once the next frame sees it again (PlannerConfig.
-    confirm_all); a single frame's mismatch close to the lens, with no floor seen under it, otherwise stays in
-    the memory and can box the robot in. Off by default."""
+    """Every newly seen point, floating or not, counts only once the next frame sees it again
+    (PlannerConfig.confirm_all): a single frame's mismatch close to the lens, with no floor seen under it, would
+    otherwise stay in the memory and can box the robot in."""
     recover: bool = True
     """Where some action keeps an escape but none as roomy as the clearance, the planner's own choice (it weighs
     clearance) stands instead of the policy's best-valued escape, until a roomy one is back. Without it the

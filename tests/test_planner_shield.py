@@ -9,7 +9,7 @@ import pytest
 
 from policy.env_setup import EnvSetup
 from policy.evaluate import EvalConfig, evaluate_policy
-from policy.planner import DepthPlanner
+from policy.planner import CLEARANCE_RANGE_M, DepthPlanner
 from policy.planner_shield import PlannerShield, ShieldConfig
 from scenes.contract import ActionTable
 
@@ -143,7 +143,8 @@ def test_a_shielded_checkpoint_reports_its_vetoes_and_shielding_a_baseline_or_a_
     assert main(["eval", "lnd3qn_curriculum_randomised", "--shield-clearance", "0.2",
                  "--out", str(tmp_path / "x")]) == 2
     assert ("--shield-clearance, --shield-see-through, --shield-pass-under, --shield-by-part, "
-            "--shield-confirm-floating and --shield-recover need --planner-shield" in capsys.readouterr().err)
+            "--shield-confirm-floating, --shield-confirm-all and --shield-recover need --planner-shield"
+            in capsys.readouterr().err)
     assert main(["eval", "lnd3qn_curriculum_randomised", "--scenes", "real_a_two_boxes_wall", "--planner-shield",
                  "4", "--shield-see-through", "0", "--shield-pass-under", "0.26", "--out", str(tmp_path / "y")]) == 2
     assert "pass_under_m needs see_through_m > 0" in capsys.readouterr().err
@@ -153,6 +154,18 @@ def test_a_shielded_checkpoint_reports_its_vetoes_and_shielding_a_baseline_or_a_
     assert main(["eval", "lnd3qn_curriculum_randomised", "--scenes", "real_a_two_boxes_wall", "--planner-shield",
                  "4", "--shield-pass-under", "0.26", "--shield-confirm-floating", "--out", str(tmp_path / "w")]) == 2
     assert "confirm_floating needs by_part" in capsys.readouterr().err
+    from policy.commands import SHIELD_CLEARANCE_MAX_M
+
+    # a setting the user did not give, from the preset, is named as the preset's
+    assert main(["eval", "lnd3qn_curriculum_randomised", "--scenes", "real_a_two_boxes_wall", "--sensor", "stereo",
+                 "--planner-shield", "4", "--shield-see-through", "0", "--out", str(tmp_path / "v")]) == 2
+    err = capsys.readouterr().err
+    assert "pass_under_m needs see_through_m > 0" in err and "the stereo preset sets pass_under_m 0.26" in err
+    with pytest.raises(SystemExit):  # the planner counts distances up to CLEARANCE_RANGE_M only
+        main(["eval", "lnd3qn_curriculum_randomised", "--planner-shield", "4", "--shield-clearance",
+              str(CLEARANCE_RANGE_M + 0.5)])
+    assert f"must be <= {CLEARANCE_RANGE_M:g}" in capsys.readouterr().err
+    assert SHIELD_CLEARANCE_MAX_M == CLEARANCE_RANGE_M
 
 
 def test_a_shield_that_saw_no_escape_in_most_of_its_steps_says_it_drove_blind_and_names_the_stereo_preset():
