@@ -72,7 +72,9 @@ class ShieldConfig:
     confirm_all: bool = False
     """Every newly seen point, floating or not, counts only once the next frame sees it again
     (PlannerConfig.confirm_all): a single frame's mismatch close to the lens, with no floor seen under it, would
-    otherwise stay in the memory and can box the robot in."""
+    otherwise stay in the memory and can box the robot in. Off, and not in the stereo preset: on validation
+    open_many under active stereo its verdicts matched exact depth's in 99 % of the steps against 87 %, yet the
+    shielded policy, vetoed less, did worse (bench/results/planner_shield.json, 'confirm_all_validation')."""
     recover: bool = True
     """Where some action keeps an escape but none as roomy as the clearance, the planner's own choice (it weighs
     clearance) stands instead of the policy's best-valued escape, until a roomy one is back. Without it the
