@@ -104,8 +104,9 @@ class PlannerConfig:
     confirm_all: bool = False
     """As confirm_floating, for every newly seen obstacle point, floating or not, one step late. Active stereo
     also mismatches where no floor shows under the point (close to the lens, below the view's bottom edge):
-    seen for one frame, such a point stayed in the memory, and one 0.3 m off the front corner blocked every
-    manoeuvre (held-out open_many, scene 4 of seed 1000: the shield then drove blind into an obstacle)."""
+    seen for one frame, such points stayed in the memory, and three about 0.25 m off the front corner blocked
+    every manoeuvre (held-out open_many, scene 4 of seed 1000: the shield then drove blind into an obstacle).
+    What it did to a shielded policy's success: ShieldConfig.confirm_all."""
     cell_m: float = 0.05
     """The depth planner's obstacle points fall into cells of this size (m)."""
     pixel_stride: int = 2

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from policy.commands import SHIELD_CLEARANCE_MAX_M
 from policy.env_setup import EnvSetup
 from policy.evaluate import EvalConfig, evaluate_policy
 from policy.planner import CLEARANCE_RANGE_M, DepthPlanner
@@ -154,8 +155,6 @@ def test_a_shielded_checkpoint_reports_its_vetoes_and_shielding_a_baseline_or_a_
     assert main(["eval", "lnd3qn_curriculum_randomised", "--scenes", "real_a_two_boxes_wall", "--planner-shield",
                  "4", "--shield-pass-under", "0.26", "--shield-confirm-floating", "--out", str(tmp_path / "w")]) == 2
     assert "confirm_floating needs by_part" in capsys.readouterr().err
-    from policy.commands import SHIELD_CLEARANCE_MAX_M
-
     # a setting the user did not give, from the preset, is named as the preset's
     assert main(["eval", "lnd3qn_curriculum_randomised", "--scenes", "real_a_two_boxes_wall", "--sensor", "stereo",
                  "--planner-shield", "4", "--shield-see-through", "0", "--out", str(tmp_path / "v")]) == 2
