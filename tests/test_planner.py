@@ -204,16 +204,16 @@ def test_a_low_point_floating_over_open_floor_blocks_only_the_parts_of_the_robot
     assert len(read_collision_boxes(str(env.sim.robot.urdf))) == 5  # tracks, chassis, pan base, camera
 
 
-def test_a_floating_point_seen_in_one_frame_only_never_counts_and_one_seen_in_two_frames_running_does():
+def sightings_of_a_blob(configs: dict[bool, PlannerConfig], at_base: tuple[float, float, float]):
+    """Open floor with a wall 4 m ahead: its first frame, that frame with a 7x7 blob of depth at the base-frame
+    point `at_base`, and safe(frames) -> {key: safe actions} after a planner of each config has planned on
+    `frames`, from its own step 0, the robot standing still."""
     env = TrackedNavEnv(open_floor(walls=[wall_ahead(4.0)], size=(14.0, 14.0)))
     obs, info = env.reset(seed=0)
     k, mount = env.config.sim.camera.policy_intrinsics(), env.sim.robot.optical_in_base()
-    config = PlannerConfig(see_through_m=0.2, pass_under_m=0.26, by_part=True)
-    planners = {confirm: DepthPlanner.for_env(env, dataclasses.replace(config, confirm_floating=confirm))
-                for confirm in (False, True)}
+    planners = {key: DepthPlanner.for_env(env, config) for key, config in configs.items()}
     env.close()
-    # straight ahead of the camera at its own height, over open floor: in the camera's way (by part too)
-    local = np.linalg.inv(mount) @ np.array([0.40, 0.0, 0.245, 1.0])
+    local = np.linalg.inv(mount) @ np.array([*at_base, 1.0])
     u, v = round(k.fx * local[0] / local[2] + k.cx), round(k.fy * local[1] / local[2] + k.cy)
     blob = obs.copy()
     blob[-1, v - 3:v + 4, u - 3:u + 4] = local[2]
@@ -222,8 +222,17 @@ def test_a_floating_point_seen_in_one_frame_only_never_counts_and_one_seen_in_tw
         for step, frame in enumerate(frames):
             for planner in planners.values():
                 planner(frame, {**info, "motion": (0.0, 0.0, 0.0), "step": step})
-        return {confirm: int(planner.safe_actions.sum()) for confirm, planner in planners.items()}
+        return {key: int(planner.safe_actions.sum()) for key, planner in planners.items()}
 
+    return obs, blob, safe
+
+
+def test_a_floating_point_seen_in_one_frame_only_never_counts_and_one_seen_in_two_frames_running_does():
+    config = PlannerConfig(see_through_m=0.2, pass_under_m=0.26, by_part=True)
+    # straight ahead of the camera at its own height, over open floor: in the camera's way (by part too)
+    obs, blob, safe = sightings_of_a_blob(
+        {confirm: dataclasses.replace(config, confirm_floating=confirm) for confirm in (False, True)},
+        (0.40, 0.0, 0.245))
     assert safe([blob]) == {False: 0, True: 7}  # seen once: not yet
     assert safe([blob, blob]) == {False: 0, True: 0}  # seen again the next frame: it counts
     assert safe([blob, obs, blob, obs, blob]) == {False: 0, True: 7}  # flickering, never twice running
@@ -234,24 +243,10 @@ def test_a_floating_point_seen_in_one_frame_only_never_counts_and_one_seen_in_tw
 
 
 def test_with_confirm_all_a_standing_point_seen_in_one_frame_only_never_counts_and_one_seen_twice_does():
-    env = TrackedNavEnv(open_floor(walls=[wall_ahead(4.0)], size=(14.0, 14.0)))
-    obs, info = env.reset(seed=0)
-    k, mount = env.config.sim.camera.policy_intrinsics(), env.sim.robot.optical_in_base()
-    planners = {confirm: DepthPlanner.for_env(env, PlannerConfig(see_through_m=0.2, confirm_all=confirm))
-                for confirm in (False, True)}
-    env.close()
     # low in front of the tracks, lower than any part's top: never floating, so confirm_floating would pass it
-    local = np.linalg.inv(mount) @ np.array([0.60, 0.0, 0.08, 1.0])
-    u, v = round(k.fx * local[0] / local[2] + k.cx), round(k.fy * local[1] / local[2] + k.cy)
-    blob = obs.copy()
-    blob[-1, v - 3:v + 4, u - 3:u + 4] = local[2]
-
-    def safe(frames: list[np.ndarray]) -> dict[bool, int]:
-        for step, frame in enumerate(frames):
-            for planner in planners.values():
-                planner(frame, {**info, "motion": (0.0, 0.0, 0.0), "step": step})
-        return {confirm: int(planner.safe_actions.sum()) for confirm, planner in planners.items()}
-
+    obs, blob, safe = sightings_of_a_blob(
+        {confirm: PlannerConfig(see_through_m=0.2, confirm_all=confirm) for confirm in (False, True)},
+        (0.60, 0.0, 0.08))
     open_floor_safe = safe([obs, obs])
     assert open_floor_safe == {False: 7, True: 7}
     blocked = safe([obs, blob])[False]
