@@ -89,12 +89,15 @@ def shield_config(args: argparse.Namespace, sensor: str | None = None) -> Shield
                              "--shield-by-part, --shield-confirm-floating, --shield-confirm-all and --shield-recover "
                              "need --planner-shield FRAMES")
         return None
+    def listed(settings: dict[str, object]) -> str:
+        return ", ".join(f"{k} {v}" for k, v in settings.items())
+
     preset = args.shield_preset or "auto"  # without a --sensor (drive-policy) auto is plain
     if preset == "auto":
         preset = "stereo" if sensor == "stereo" else "plain"
         if preset == "stereo":
-            settings = ", ".join(f"{k} {v}" for k, v in SHIELD_PRESETS[preset].items())
-            print(f"planner shield: the stereo preset, as for any active-stereo camera ({settings}); "
+            print(f"planner shield: the stereo preset, as for any active-stereo camera "
+                  f"({listed(SHIELD_PRESETS[preset])}); "
                   "--shield-preset plain for the default shield", file=sys.stderr)
     given = {k: v for k, v in tuned.items() if v is not None}
     try:
@@ -103,8 +106,7 @@ def shield_config(args: argparse.Namespace, sensor: str | None = None) -> Shield
         from_preset = {k: v for k, v in SHIELD_PRESETS[preset].items() if k not in given}
         if not from_preset:
             raise
-        settings = ", ".join(f"{k} {v}" for k, v in from_preset.items())
-        raise ValueError(f"{e} (the {preset} preset sets {settings}; give those --shield-* options too, or "
+        raise ValueError(f"{e} (the {preset} preset sets {listed(from_preset)}; give those --shield-* options too, or "
                          f"--shield-preset plain)") from None
 
 
